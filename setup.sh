@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# Sets a fresh Debian machine up for ChatStitch (run as root, or a user with sudo):
+#   1. Debian packages for headless OpenGL rendering (EGL, Mesa) and Python venvs;
+#   2. a virtual environment in .venv with the CPU build of torch;
+#   3. chatstitch itself (editable) with the benchmark peers and the dev tools.
+# Safe to run again: each step is skipped when already done.
+set -euo pipefail
+cd "$(dirname "$0")"
+
+APT_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libglib2.0-0)
+TORCH_PIN="torch==2.13.0"   # the CPU wheel; a bare `torch` would pull a multi-GB CUDA build
+PYTHON="${PYTHON:-python3}"
+VENV=.venv
+
+say() { printf '\033[1m[setup]\033[0m %s\n' "$*"; }
+
+missing=()
+for package in "${APT_PACKAGES[@]}"; do
+    dpkg-query -W -f='${Status}' "$package" 2>/dev/null | grep -q "install ok installed" || missing+=("$package")
+done
+if ! "$PYTHON" -c "import venv, ensurepip" 2>/dev/null; then missing+=(python3-venv); fi
+if ((${#missing[@]})); then
+    say "installing Debian packages: ${missing[*]}"
+    SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO=sudo
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+if [ ! -x "$VENV/bin/python" ]; then
+    say "creating $VENV with $("$PYTHON" --version)"
+    "$PYTHON" -m venv "$VENV"
+fi
+PIP=("$VENV/bin/python" -m pip install --quiet --disable-pip-version-check)
+
+if ! "$VENV/bin/python" -c "import torch" 2>/dev/null; then
+    say "installing $TORCH_PIN (CPU)"
+    "${PIP[@]}" "$TORCH_PIN"
+fi
+stamp="$VENV/.chatstitch-installed"
+if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
+    say "installing chatstitch with [bench,dev]"
+    "${PIP[@]}" -e ".[bench,dev]"
+    touch "$stamp"
+fi
+say "ready: $VENV/bin/chatstitch --help"

@@ -1,0 +1,98 @@
+"""The baseline methods, each a short recipe that returns one warp per camera (left to right).
+
+- ``identity``: no warp; images side by side, each overlapping its neighbour by an assumed fraction.
+- ``calibrated``: the rotation-only cylinder around the ego, from ``cam2ego`` and K.
+- ``homography``: each camera's own cylinder image, chained to the centre camera by SIFT + RANSAC.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from chatstitch.errors import InputError
+from chatstitch.stitching.cylinder import cylinder_maps
+from chatstitch.stitching.features import match_homography
+from chatstitch.stitching.rig import Rig
+from chatstitch.stitching.warps import CylinderHomographyWarp, GlobalCylinderWarp, PlacementWarp, Warp
+
+ASSUMED_OVERLAP = 0.15
+
+
+@dataclass(frozen=True)
+class WarpSet:
+    warps: list[Warp]
+    period: float | None = None
+    notes: tuple[str, ...] = ()
+
+
+def centre_index(count: int) -> int:
+    """The reference camera that every other camera is propagated to."""
+    return count // 2
+
+
+def identity(rig: Rig, images: list[np.ndarray], assumed_overlap: float = ASSUMED_OVERLAP) -> WarpSet:
+    offsets = np.cumsum([0.0] + [im.shape[1] * (1.0 - assumed_overlap) for im in images[:-1]])
+    return WarpSet([PlacementWarp(float(x)) for x in offsets], notes=(f"assumed overlap {assumed_overlap:.0%}",))
+
+
+def calibrated(rig: Rig, images: list[np.ndarray]) -> WarpSet:
+    if not rig.has_extrinsics:
+        raise InputError(
+            f"rig {rig.name}: method 'calibrated' needs cam2ego for every camera; use --method homography"
+        )
+    cameras = rig.ordered
+    focal = float(np.mean([c.intrinsics[0, 0] for c in cameras]))
+    axis = cameras[centre_index(len(cameras))].extrinsics[:3, 2]
+    centre_azimuth = math.atan2(axis[1], axis[0])
+    period = 2 * math.pi * focal if rig.closed else None
+    # On a closed ring the wrap-around falls behind the centre camera, half a turn away.
+    azimuth_left = centre_azimuth + math.pi if rig.closed else centre_azimuth
+    warps: list[Warp] = [GlobalCylinderWarp(c.intrinsics, c.extrinsics, focal, azimuth_left) for c in cameras]
+    return WarpSet(warps, period, notes=("rotation-only: camera translation (parallax) is ignored",))
+
+
+def homography(rig: Rig, images: list[np.ndarray]) -> WarpSet:
+    cameras = rig.ordered
+    cylinders = []
+    for camera, image in zip(cameras, images):
+        map_x, map_y, valid = cylinder_maps(camera.intrinsics, image.shape[1], image.shape[0])
+        cylinders.append((cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR), valid))
+    centre = centre_index(len(cameras))
+    # to_centre[i] takes camera i's cylinder pixels into the centre camera's cylinder frame.
+    to_centre: list[np.ndarray] = [np.eye(3) for _ in cameras]
+    for i in range(centre + 1, len(cameras)):
+        H, _ = _pair(cylinders, cameras, target=i, reference=i - 1)
+        to_centre[i] = to_centre[i - 1] @ H
+    for i in range(centre - 1, -1, -1):
+        H, _ = _pair(cylinders, cameras, target=i, reference=i + 1)
+        to_centre[i] = to_centre[i + 1] @ H
+    warps: list[Warp] = [CylinderHomographyWarp(c.intrinsics, H) for c, H in zip(cameras, to_centre)]
+    return WarpSet(warps, notes=("open chain to the centre camera; a closed ring's last seam is not enforced",))
+
+
+def _pair(cylinders, cameras, target: int, reference: int) -> tuple[np.ndarray, int]:
+    (image_t, mask_t), (image_r, mask_r) = cylinders[target], cylinders[reference]
+    label = f"cameras {cameras[target].name} -> {cameras[reference].name}"
+    # Left-to-right order is known: only the sides that face each other can overlap.
+    target_is_right = target > reference
+    mask_t = _side(mask_t, left=target_is_right)
+    mask_r = _side(mask_r, left=not target_is_right)
+    return match_homography(image_t, image_r, mask_t, mask_r, label=label)
+
+
+def _side(mask: np.ndarray, left: bool) -> np.ndarray:
+    """The mask limited to the half of the image nearest the neighbour."""
+    limited = mask.copy()
+    half = mask.shape[1] // 2
+    if left:
+        limited[:, half:] = False
+    else:
+        limited[:, :half] = False
+    return limited
+
+
+METHODS = {"identity": identity, "calibrated": calibrated, "homography": homography}

@@ -1,0 +1,131 @@
+"""Seam quality: the paper's overlap-only PSNR / SSIM, extended to N images.
+
+For each adjacent pair of warped images (and the wrap-around pair of a closed ring) the scores
+are computed over the overlap of their warp masks only: pixels outside the overlap are excluded,
+not zeroed. A set's score is the mean over its seams.
+
+Conventions (identical to ``shared/tools/seam_metrics.py`` so outside checks agree):
+- PSNR uses the mean squared error over all channels of the overlap, floored at ``MSE_FLOOR``;
+  identical images therefore score the cap ``PSNR_CAP_DB`` (about 148.1 dB), never infinity.
+- Gain-normalised PSNR first fits a per-channel least-squares gain of b onto a over the overlap:
+  it isolates alignment from the cameras' auto-exposure.
+- SSIM is scikit-image's on the grayscale bounding box of the overlap, averaged over the overlap.
+- A seam with fewer than ``MIN_OVERLAP_PX`` overlap pixels has no score (it is counted apart).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import cv2
+import numpy as np
+from skimage.metrics import structural_similarity
+
+MSE_FLOOR = 1e-10
+PSNR_CAP_DB = 10 * math.log10(255.0**2 / MSE_FLOOR)
+MIN_OVERLAP_PX = 100
+SSIM_MIN_SIDE = 7
+
+
+@dataclass(frozen=True)
+class SeamScore:
+    pair: tuple[int, int]
+    overlap_px: int
+    overlap_frac: float
+    psnr: float | None
+    gpsnr: float | None
+    ssim: float | None
+
+
+@dataclass(frozen=True)
+class SetScore:
+    seams: list[SeamScore] = field(default_factory=list)
+
+    @property
+    def scored(self) -> list[SeamScore]:
+        return [s for s in self.seams if s.psnr is not None]
+
+    def _mean(self, name: str) -> float | None:
+        values = [getattr(s, name) for s in self.scored if getattr(s, name) is not None]
+        return float(np.mean(values)) if values else None
+
+    @property
+    def psnr(self) -> float | None:
+        return self._mean("psnr")
+
+    @property
+    def gpsnr(self) -> float | None:
+        return self._mean("gpsnr")
+
+    @property
+    def ssim(self) -> float | None:
+        return self._mean("ssim")
+
+    @property
+    def overlap_frac(self) -> float | None:
+        return float(np.mean([s.overlap_frac for s in self.seams])) if self.seams else None
+
+    def as_dict(self) -> dict:
+        return {
+            "mean_psnr": self.psnr,
+            "mean_gpsnr": self.gpsnr,
+            "mean_ssim": self.ssim,
+            "mean_overlap_frac": self.overlap_frac,
+            "seams_without_overlap": len(self.seams) - len(self.scored),
+            "seams": [{**asdict(s), "pair": list(s.pair)} for s in self.seams],
+        }
+
+
+def psnr(a: np.ndarray, b: np.ndarray) -> float:
+    """PSNR in dB of two equally shaped arrays of 0..255 values (capped at ``PSNR_CAP_DB``)."""
+    mse = float(np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2))
+    return 10 * math.log10(255.0**2 / max(mse, MSE_FLOOR))
+
+
+def gain_normalised_psnr(a: np.ndarray, b: np.ndarray) -> float:
+    """PSNR after the per-channel least-squares gain of b onto a. a, b: (P, C) overlap pixels."""
+    a = a.astype(np.float64)
+    b = b.astype(np.float64)
+    gain = (a * b).sum(0) / np.maximum((b * b).sum(0), 1e-9)
+    return psnr(a, b * gain)
+
+
+def overlap_ssim(img_a: np.ndarray, img_b: np.ndarray, overlap: np.ndarray) -> float | None:
+    """Mean SSIM over the overlap. img_*: (H, W, 3) uint8 BGR; overlap: (H, W) bool."""
+    ys, xs = np.nonzero(overlap)
+    y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+    if min(y1 - y0, x1 - x0) < SSIM_MIN_SIDE:
+        return None
+    gray_a = cv2.cvtColor(img_a[y0:y1, x0:x1], cv2.COLOR_BGR2GRAY)
+    gray_b = cv2.cvtColor(img_b[y0:y1, x0:x1], cv2.COLOR_BGR2GRAY)
+    _, ssim_map = structural_similarity(gray_a, gray_b, full=True, data_range=255)
+    return float(ssim_map[overlap[y0:y1, x0:x1]].mean())
+
+
+def seam_score(
+    img_a: np.ndarray, mask_a: np.ndarray, img_b: np.ndarray, mask_b: np.ndarray, pair: tuple[int, int]
+) -> SeamScore:
+    """Scores of one seam. img_*: (H, W, 3) uint8 in panorama coordinates; mask_*: (H, W) bool."""
+    overlap = mask_a & mask_b
+    count = int(overlap.sum())
+    fraction = count / max(1, min(int(mask_a.sum()), int(mask_b.sum())))
+    if count < MIN_OVERLAP_PX:
+        return SeamScore(pair, count, fraction, None, None, None)
+    a, b = img_a[overlap], img_b[overlap]
+    return SeamScore(pair, count, fraction, psnr(a, b), gain_normalised_psnr(a, b), overlap_ssim(img_a, img_b, overlap))
+
+
+def adjacent_pairs(count: int, closed: bool) -> list[tuple[int, int]]:
+    """Seams of a left-to-right chain, plus the wrap-around seam of a closed ring."""
+    pairs = [(i, i + 1) for i in range(count - 1)]
+    if closed and count > 2:
+        pairs.append((count - 1, 0))
+    return pairs
+
+
+def score_set(warped: list[tuple[np.ndarray, np.ndarray]], closed: bool = False) -> SetScore:
+    """Scores of every seam of a set of warped (image, bool mask) pairs, left to right."""
+    return SetScore(
+        [seam_score(*warped[i], *warped[j], pair=(i, j)) for i, j in adjacent_pairs(len(warped), closed)]
+    )

@@ -1,0 +1,196 @@
+"""The Panorama: a stitched image plus, per camera, the exact maps that built it.
+
+Saved as the architecture's contract (``chatstitch stitch --out DIR``)::
+
+    DIR/panorama.png                 the composite
+    DIR/panorama.npz                 map_x_i, map_y_i (float32, NaN where camera i has no sample),
+                                     mask_i (uint8 composition mask), i in rig order
+    DIR/warped/NN_image.png          camera NN's raw input sampled through its maps (no photometric change)
+    DIR/warped/NN_mask.png           camera NN's warp mask (255 where its map samples the image)
+    DIR/report.json                  method, cameras, timings, per-seam scores
+    DIR/rig.json                     the rig that was stitched, image paths made absolute
+
+Saving is atomic: everything is written to a temporary sibling folder that replaces DIR at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from chatstitch.errors import InputError
+from chatstitch.stitching.composition import blend, blend_weights
+from chatstitch.stitching.ego_projection import MapInverse, Projection, project_points
+from chatstitch.stitching.rig import Rig, load_rig
+
+NO_SAMPLE = -10.0  # where a map is NaN, cv2.remap is sent far outside the image (black)
+
+
+def remap(image: np.ndarray, map_x: np.ndarray, map_y: np.ndarray) -> np.ndarray:
+    """Sample an (h, w, 3) image through (H, W) maps with NaN holes -> (H, W, 3), black in holes."""
+    return cv2.remap(
+        image,
+        np.nan_to_num(map_x, nan=NO_SAMPLE),
+        np.nan_to_num(map_y, nan=NO_SAMPLE),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+    )
+
+
+@dataclass
+class Panorama:
+    image: np.ndarray
+    maps: list[tuple[np.ndarray, np.ndarray]]
+    masks: list[np.ndarray]
+    names: list[str]
+    source_sizes: list[tuple[int, int]]
+    method: str
+    closed: bool = False
+    warped: list[np.ndarray] = field(default_factory=list)
+    report: dict = field(default_factory=dict)
+    rig: Rig | None = None
+    wraps: bool = False  # the canvas is exactly one turn wide and its columns wrap around
+    _weights: np.ndarray | None = field(default=None, repr=False)
+    _inverses: list[MapInverse] | None = field(default=None, repr=False)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(height, width) of the canvas."""
+        return self.image.shape[0], self.image.shape[1]
+
+    @property
+    def warp_masks(self) -> list[np.ndarray]:
+        """Per camera (H, W) bool: True where its map samples its image."""
+        return [np.isfinite(mx) & np.isfinite(my) for mx, my in self.maps]
+
+    @property
+    def weights(self) -> np.ndarray:
+        """(N, H, W) float32 blend weights, derived from the composition masks once and cached."""
+        if self._weights is None:
+            self._weights = blend_weights(self.masks, self.warp_masks)
+        return self._weights
+
+    def project(self, points_ego: np.ndarray) -> Projection:
+        """(N, 3) ego-frame points -> panorama pixels through this panorama's own maps.
+
+        Returns ``.pixels`` (N, 2) [u, v] (NaN where not visible), ``.camera`` (N,) (-1 where not
+        visible), ``.visible`` (N,) and ``.approximate`` (True when the rig has no extrinsics).
+        """
+        if self.rig is None:
+            raise InputError("this panorama was saved without its rig.json; re-run `chatstitch stitch`")
+        if self._inverses is None:
+            self._inverses = [MapInverse(mx, my, wrap=self.wraps) for mx, my in self.maps]
+        return project_points(self.rig, self.maps, self.masks, self.source_sizes, points_ego,
+                              wrap=self.wraps, inverses=self._inverses)
+
+    def restitch(self, images: list[np.ndarray]) -> np.ndarray:
+        """Composite new frames of the same rig through the cached maps -> (H, W, 3) uint8."""
+        if len(images) != len(self.maps):
+            raise InputError(f"restitch needs {len(self.maps)} images (one per camera), got {len(images)}")
+        for name, image, (height, width) in zip(self.names, images, self.source_sizes):
+            if image.shape[:2] != (height, width):
+                raise InputError(
+                    f"restitch: camera {name} image is {image.shape[1]}x{image.shape[0]}, "
+                    f"the panorama was built for {width}x{height}"
+                )
+        warped = [remap(image, mx, my) for image, (mx, my) in zip(images, self.maps)]
+        return blend(warped, self.weights)
+
+    def save(self, out_dir: str | Path) -> Path:
+        out_dir = Path(out_dir).resolve()
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+        try:
+            self._write(staging)
+            _replace_dir(staging, out_dir)
+        except BaseException:
+            shutil.rmtree(staging, ignore_errors=True)
+            raise
+        return out_dir
+
+    def _write(self, folder: Path) -> None:
+        (folder / "warped").mkdir()
+        _write_png(folder / "panorama.png", self.image)
+        arrays = {}
+        for i, ((mx, my), mask) in enumerate(zip(self.maps, self.masks)):
+            arrays[f"map_x_{i}"] = mx.astype(np.float32)
+            arrays[f"map_y_{i}"] = my.astype(np.float32)
+            arrays[f"mask_{i}"] = mask.astype(np.uint8)
+        np.savez_compressed(folder / "panorama.npz", **arrays)
+        for i, (image, valid) in enumerate(zip(self.warped, self.warp_masks)):
+            _write_png(folder / "warped" / f"{i:02d}_image.png", image)
+            _write_png(folder / "warped" / f"{i:02d}_mask.png", valid.astype(np.uint8) * 255)
+        report = {
+            **self.report,
+            "method": self.method,
+            "closed": self.closed,
+            "wraps": self.wraps,
+            "cameras": self.names,
+            "source_sizes": [list(s) for s in self.source_sizes],
+            "canvas": list(self.size),
+        }
+        (folder / "report.json").write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+        if self.rig is not None:
+            absolute = self.rig.model_copy(deep=True)
+            for camera in absolute.cameras:
+                camera.image = str(self.rig.image_path(camera))
+            (folder / "rig.json").write_text(absolute.to_json() + "\n", encoding="utf-8")
+
+    @classmethod
+    def load(cls, out_dir: str | Path) -> Panorama:
+        out_dir = Path(out_dir)
+        report_path = out_dir / "report.json"
+        if not report_path.is_file():
+            raise InputError(f"{out_dir}: not a stitch result (no report.json); run `chatstitch stitch` first")
+        report = json.loads(report_path.read_text(encoding="utf-8"))
+        image = cv2.imread(str(out_dir / "panorama.png"), cv2.IMREAD_COLOR)
+        if image is None:
+            raise InputError(f"{out_dir / 'panorama.png'}: missing or unreadable")
+        with np.load(out_dir / "panorama.npz") as data:
+            count = len(report["cameras"])
+            maps = [(data[f"map_x_{i}"], data[f"map_y_{i}"]) for i in range(count)]
+            masks = [data[f"mask_{i}"] for i in range(count)]
+        warped = [cv2.imread(str(out_dir / "warped" / f"{i:02d}_image.png"), cv2.IMREAD_COLOR) for i in range(count)]
+        return cls(
+            image=image,
+            maps=maps,
+            masks=masks,
+            names=list(report["cameras"]),
+            source_sizes=[tuple(s) for s in report["source_sizes"]],
+            method=report["method"],
+            closed=bool(report.get("closed", False)),
+            wraps=bool(report.get("wraps", False)),
+            warped=[w for w in warped if w is not None],
+            report=report,
+            rig=load_rig(out_dir / "rig.json") if (out_dir / "rig.json").is_file() else None,
+        )
+
+
+def _write_png(path: Path, image: np.ndarray) -> None:
+    if not cv2.imwrite(str(path), image):
+        raise OSError(f"{path}: could not write the image (disk full or no permission?)")
+
+
+def _replace_dir(staging: Path, target: Path) -> None:
+    """Move a finished folder into place; the previous result is removed only after the swap."""
+    if target.exists():
+        if not target.is_dir():
+            raise InputError(f"{target}: exists and is not a folder; choose another --out")
+        if any(target.iterdir()) and not (target / "report.json").is_file():
+            raise InputError(
+                f"{target}: folder has other files and is not a previous stitch result; "
+                "refusing to replace it, choose an empty or new --out"
+            )
+        old = target.with_name(f".{target.name}.old-{os.getpid()}")
+        target.rename(old)
+        staging.rename(target)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        staging.rename(target)

@@ -1,0 +1,88 @@
+"""``stitch(rig, images, method)``: the recipe every method shares.
+
+warps (method) -> canvas -> per-camera maps -> warped images -> composition masks -> blend -> scores
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from chatstitch.errors import InputError
+from chatstitch.stitching import baselines
+from chatstitch.stitching.canvas import build_maps, fit_canvas
+from chatstitch.stitching.composition import blend, blend_weights, ownership_masks
+from chatstitch.stitching.metrics import score_set
+from chatstitch.stitching.panorama import Panorama, remap
+from chatstitch.stitching.rig import Rig
+
+DEFAULT_METHOD = "calibrated"
+MethodFn = Callable[[Rig, list[np.ndarray]], baselines.WarpSet]
+
+
+def available_methods() -> dict[str, MethodFn]:
+    return dict(baselines.METHODS)
+
+
+STAGES = ("estimate", "maps", "warp", "compose", "score")
+
+
+def stitch(
+    rig: Rig,
+    images: list[np.ndarray],
+    method: str = DEFAULT_METHOD,
+    on_stage: Callable[[str], None] | None = None,
+) -> Panorama:
+    """Stitch the rig's images (left to right, (h, w, 3) uint8 BGR) into a Panorama.
+
+    ``on_stage`` is called with each finished stage's name (one of ``STAGES``), for progress bars.
+    """
+    methods = available_methods()
+    if method not in methods:
+        raise InputError(f"unknown method {method!r}; choose one of {', '.join(methods)}")
+    if len(images) != len(rig.cameras):
+        raise InputError(f"rig {rig.name} has {len(rig.cameras)} cameras but {len(images)} images were given")
+    timings: dict[str, float] = {}
+    clock = time.perf_counter()
+
+    def lap(stage: str) -> None:
+        nonlocal clock
+        now = time.perf_counter()
+        timings[stage] = round(now - clock, 4)
+        clock = now
+        if on_stage is not None:
+            on_stage(stage)
+
+    sizes = [im.shape[:2] for im in images]
+    warp_set = methods[method](rig, images)
+    lap("estimate")
+    canvas = fit_canvas(warp_set.warps, sizes, warp_set.period)
+    maps = build_maps(canvas, warp_set.warps, sizes)
+    lap("maps")
+    warped = [remap(image, mx, my) for image, (mx, my) in zip(images, maps)]
+    warp_masks = [np.isfinite(mx) for mx, _ in maps]
+    lap("warp")
+    masks = ownership_masks(warp_masks)
+    weights = blend_weights(masks, warp_masks)
+    image = blend(warped, weights)
+    lap("compose")
+    scores = score_set(list(zip(warped, warp_masks)), closed=rig.closed)
+    lap("score")
+    timings["total"] = round(sum(timings.values()), 4)
+    report = {"rig": rig.name, "timings_s": timings, "notes": list(warp_set.notes), **scores.as_dict()}
+    return Panorama(
+        image=image,
+        maps=maps,
+        masks=masks,
+        names=[c.name for c in rig.ordered],
+        source_sizes=sizes,
+        method=method,
+        closed=rig.closed,
+        wraps=warp_set.period is not None,
+        warped=warped,
+        report=report,
+        rig=rig,
+        _weights=weights,
+    )
