@@ -182,6 +182,39 @@ def evaluate(
 
 @app.command()
 @user_errors
+def mark(
+    result: Annotated[Path, typer.Option("--result", help="a folder written by `chatstitch stitch`")],
+    partners: Annotated[Path, typer.Option("--partners", help="partners JSON file (see README)")],
+    out: Annotated[Path, typer.Option("--out", help="PNG to write with the partners marked and boxed")],
+) -> None:
+    """Mark and box partner vehicles on a stitched panorama (from their GPS, heading and size)."""
+    import cv2
+
+    from chatstitch.stitching.panorama import Panorama
+    from chatstitch.tools.marks import draw_marks, measure_partners
+    from chatstitch.tools.partners import load_partners
+
+    panorama = Panorama.load(result)
+    ego = panorama.rig.ego if panorama.rig is not None else None
+    marks = measure_partners(panorama, load_partners(partners), ego)
+    image = draw_marks(panorama.image, marks, wraps=panorama.wraps)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(out), image):
+        raise InputError(f"{out}: could not write the image (use a .png or .jpg name)")
+    for item in marks:
+        where = (
+            f"at ({item.projection.center_pixel[0]:.0f}, {item.projection.center_pixel[1]:.0f}) "
+            f"in camera {panorama.names[item.projection.camera]}"
+            if item.projection.center_pixel is not None
+            else ("partly in view" if item.projection.visible else "not visible from any camera")
+        )
+        typer.echo(f"partner {item.partner.id}: {item.projection.distance_m:.1f} m, {where}"
+                   + (" (approximate: the rig has no extrinsics)" if item.projection.approximate else ""))
+    typer.echo(f"wrote {out}")
+
+
+@app.command()
+@user_errors
 def score(result: Annotated[Path, typer.Argument(help="a folder written by `chatstitch stitch`")]) -> None:
     """Re-score a stitch result from its contract files (per-seam overlap PSNR / SSIM)."""
     from chatstitch.stitching.metrics import score_set

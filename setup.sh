@@ -4,6 +4,9 @@
 #   2. a virtual environment in .venv with the CPU build of torch;
 #   3. chatstitch itself (editable) with the benchmark peers and the dev tools.
 # Safe to run again: each step is skipped when already done.
+#   ./setup.sh          set up only
+#   ./setup.sh demo     set up, then stitch the bundled sample street and mark its partners (out/street)
+#   ./setup.sh test     set up, then run the test suite
 set -euo pipefail
 cd "$(dirname "$0")"
 
@@ -43,3 +46,20 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
     touch "$stamp"
 fi
 say "ready: $VENV/bin/chatstitch --help"
+
+case "${1:-}" in
+    "") ;;
+    demo)
+        "$VENV/bin/chatstitch" stitch --rig samples/street/rig.json --out out/street
+        "$VENV/bin/chatstitch" mark --result out/street --partners samples/street/partners.json \
+            --out out/street/marked.png
+        ;;
+    test)
+        shift
+        exec "$VENV/bin/pytest" -q -p no:cacheprovider "$@"
+        ;;
+    *)
+        echo "usage: ./setup.sh [demo | test [PYTEST ARGS]]" >&2
+        exit 2
+        ;;
+esac

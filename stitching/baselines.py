@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from chatstitch.errors import InputError
+from chatstitch.errors import InputError, StitchingError
 from chatstitch.stitching.cylinder import cylinder_maps
 from chatstitch.stitching.features import match_homography
 from chatstitch.stitching.rig import Rig
@@ -46,11 +46,13 @@ def calibrated(rig: Rig, images: list[np.ndarray]) -> WarpSet:
         )
     cameras = rig.ordered
     focal = float(np.mean([c.intrinsics[0, 0] for c in cameras]))
-    axis = cameras[centre_index(len(cameras))].extrinsics[:3, 2]
-    centre_azimuth = math.atan2(axis[1], axis[0])
     period = 2 * math.pi * focal if rig.closed else None
-    # On a closed ring the wrap-around falls behind the centre camera, half a turn away.
-    azimuth_left = centre_azimuth + math.pi if rig.closed else centre_azimuth
+    if rig.closed:
+        # A full turn with ego forward in the middle: the wrap-around seam falls straight behind.
+        azimuth_left = math.pi
+    else:
+        axis = cameras[centre_index(len(cameras))].extrinsics[:3, 2]
+        azimuth_left = math.atan2(axis[1], axis[0])  # any value: the canvas origin absorbs it
     warps: list[Warp] = [GlobalCylinderWarp(c.intrinsics, c.extrinsics, focal, azimuth_left) for c in cameras]
     return WarpSet(warps, period, notes=("rotation-only: camera translation (parallax) is ignored",))
 
@@ -75,13 +77,21 @@ def homography(rig: Rig, images: list[np.ndarray]) -> WarpSet:
 
 
 def _pair(cylinders, cameras, target: int, reference: int) -> tuple[np.ndarray, int]:
+    """Match the whole images first; if that fails, only the halves that face each other.
+
+    The second try uses the known left-to-right order: at low overlap, repeated texture elsewhere
+    in the frame drowns the few true matches in the ratio test.
+    """
     (image_t, mask_t), (image_r, mask_r) = cylinders[target], cylinders[reference]
     label = f"cameras {cameras[target].name} -> {cameras[reference].name}"
-    # Left-to-right order is known: only the sides that face each other can overlap.
-    target_is_right = target > reference
-    mask_t = _side(mask_t, left=target_is_right)
-    mask_r = _side(mask_r, left=not target_is_right)
-    return match_homography(image_t, image_r, mask_t, mask_r, label=label)
+    try:
+        return match_homography(image_t, image_r, mask_t, mask_r, label=label)
+    except StitchingError:
+        target_is_right = target > reference
+        return match_homography(
+            image_t, image_r, _side(mask_t, left=target_is_right), _side(mask_r, left=not target_is_right),
+            label=f"{label} (facing halves)",
+        )
 
 
 def _side(mask: np.ndarray, left: bool) -> np.ndarray:

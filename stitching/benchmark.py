@@ -156,6 +156,11 @@ def collect_sets(config: BenchConfig, progress: bool) -> list[BenchSet]:
     return sets
 
 
+def applicable(bench_set: BenchSet, method: str) -> bool:
+    """The calibrated cylinder needs extrinsics; sets without them do not count against it."""
+    return method != "calibrated" or bench_set.rig.has_extrinsics
+
+
 def run_one(bench_set: BenchSet, images: list[np.ndarray], method: str) -> Row:
     from chatstitch.stitching.peers import PEERS, run_peer
 
@@ -201,11 +206,11 @@ def run_benchmark(config: BenchConfig, out_dir: Path, progress: bool = False) ->
         raise InputError(f"--methods: unknown {', '.join(unknown)}; choose from {', '.join(known)}")
     sets = collect_sets(config, progress)
     rows: list[Row] = []
-    jobs = [(s, m) for s in sets for m in methods]
+    jobs = [(s, m) for s in sets for m in methods if applicable(s, m)]
     with tqdm(total=len(jobs), desc="eval", disable=not progress, unit="run") as bar:
         for bench_set in sets:
             images, _ = load_images(bench_set.rig)
-            for method in methods:
+            for method in (m for m in methods if applicable(bench_set, m)):
                 bar.set_postfix_str(f"{bench_set.name} {method}")
                 rows.append(run_one(bench_set, images, method))
                 bar.update(1)

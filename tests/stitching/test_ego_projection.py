@@ -1,0 +1,140 @@
+"""Panorama.project against the renderer's ground truth (depth, segmentation, exact K and cam2ego)."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from chatstitch.errors import InputError
+from chatstitch.stitching import load_images, load_rig, rig_from_folder, stitch
+from chatstitch.stitching.ego_projection import camera_pixels
+
+CAR_CODE = 100  # synthetic segmentation: 100 + car id
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory):
+    from chatstitch.rendering.synthetic_world import SynthConfig, generate
+
+    out = tmp_path_factory.mktemp("proj") / "arc"
+    result = generate(SynthConfig(n_cameras=5, fov_deg=80, overlap=0.3, width=480, height=270, seed=4), out)
+    rig = load_rig(result.rig)
+    scene = json.loads(result.scene.read_text())
+    names = [f"{i:02d}_{c.name}" for i, c in enumerate(rig.ordered)]
+    depth = [np.load(out / "depth" / f"{n}.npy") for n in names]
+    seg = [cv2.imread(str(out / "seg" / f"{n}.png"), cv2.IMREAD_UNCHANGED) for n in names]
+    return rig, scene, depth, seg
+
+
+def unproject(rig, index: int, depth: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    camera = rig.ordered[index]
+    z = depth[pixels[:, 1], pixels[:, 0]]
+    rays = np.linalg.solve(camera.intrinsics, np.stack([pixels[:, 0], pixels[:, 1], np.ones(len(pixels))]))
+    cam = rays * z
+    return (camera.extrinsics[:3, :3] @ cam + camera.extrinsics[:3, 3:4]).T
+
+
+def sampled_surface_points(rig, depth, count=300, seed=0):
+    rng = np.random.default_rng(seed)
+    points = []
+    for index, d in enumerate(depth):
+        ys, xs = np.nonzero(d > 0)
+        pick = rng.choice(len(xs), count, replace=False)
+        points.append(unproject(rig, index, d, np.stack([xs[pick], ys[pick]], 1)))
+    return np.concatenate(points)
+
+
+def _bilinear(grid, u, v):
+    return cv2.remap(grid, np.float32([[u]]), np.float32([[v]]), cv2.INTER_LINEAR)[0, 0]
+
+
+@pytest.mark.parametrize("method", ["calibrated", "identity", "homography"])
+def test_projected_pixel_samples_the_true_source_pixel(world, method):
+    """Where project() puts a 3D point, the chosen camera's map reads back that point's true pixel."""
+    rig, _, depth, _ = world
+    images, _ = load_images(rig)
+    panorama = stitch(rig, images, method)
+    points = sampled_surface_points(rig, depth)
+    result = panorama.project(points)
+    truth = camera_pixels(rig, points)
+    assert result.visible.mean() > 0.95
+    errors = []
+    for k in np.nonzero(result.visible)[0]:
+        cam = result.camera[k]
+        map_x, map_y = panorama.maps[cam]
+        u, v = result.pixels[k]
+        read = np.array([_bilinear(map_x, u, v), _bilinear(map_y, u, v)])
+        errors.append(np.linalg.norm(read - truth[cam][0][k]))
+    errors = np.array(errors)
+    assert np.nanmax(errors) < 2.0  # source-resolution pixels
+    assert np.nanmedian(errors) < 0.2
+
+
+def test_every_visible_car_centre_lands_on_that_car(world):
+    rig, scene, _, seg = world
+    images, _ = load_images(rig)
+    panorama = stitch(rig, images, "calibrated")
+    # The panorama's segmentation: each camera's seg through its own maps, kept where it owns the pixel.
+    seg_pano = np.zeros(panorama.size, np.uint16)
+    for (map_x, map_y), mask, labels in zip(panorama.maps, panorama.masks, seg):
+        warped = cv2.remap(labels, np.nan_to_num(map_x, nan=-10), np.nan_to_num(map_y, nan=-10), cv2.INTER_NEAREST,
+                           borderMode=cv2.BORDER_CONSTANT)
+        seg_pano[mask > 0] = warped[mask > 0]
+    checked = 0
+    for car in scene["cars"]:
+        centre = np.array([car["centre_ego"]])
+        result = panorama.project(centre)
+        if not result.visible[0]:
+            continue
+        cam = result.camera[0]
+        src = camera_pixels(rig, centre)[cam][0][0]
+        if seg[cam][int(round(src[1])), int(round(src[0]))] != CAR_CODE + car["id"]:
+            continue  # the centre's ray is blocked by something else in that camera: not a visible car centre
+        u, v = np.round(result.pixels[0]).astype(int)
+        window = seg_pano[max(0, v - 1): v + 2, max(0, u - 1): u + 2]
+        assert (window == CAR_CODE + car["id"]).any(), f"car {car['id']} centre at {(u, v)} misses the car"
+        checked += 1
+    assert checked >= 3
+
+
+def test_blind_gap_and_bad_input(world):
+    rig, _, _, _ = world
+    images, _ = load_images(rig)
+    panorama = stitch(rig, images, "calibrated")
+    assert not rig.closed
+    result = panorama.project(np.array([[-20.0, 0.0, 1.0], [20.0, 0.0, 1.0]]))  # behind: the arc's blind gap
+    assert list(result.visible) == [False, True]
+    assert result.camera[0] == -1 and np.isnan(result.pixels[0]).all()
+    with pytest.raises(InputError, match=r"\(N, 3\)"):
+        panorama.project(np.zeros((4, 2)))
+    with pytest.raises(InputError, match="NaN"):
+        panorama.project(np.array([[np.nan, 0, 0]]))
+
+
+def test_closed_ring_sees_behind(tmp_path):
+    from chatstitch.rendering.synthetic_world import SynthConfig, generate
+
+    rig = load_rig(generate(SynthConfig(n_cameras=6, fov_deg=70, closed=True, width=240, height=136, seed=5),
+                            tmp_path / "ring").rig)
+    images, _ = load_images(rig)
+    panorama = stitch(rig, images, "calibrated")
+    result = panorama.project(np.array([[-20.0, 0.0, 1.6], [20.0, 0.0, 1.6], [0.0, 20.0, 1.6]]))
+    assert result.visible.all()
+    width = panorama.size[1]
+    # Behind lands at the wrap-around seam, ahead in the middle, left a quarter turn to the left of it.
+    assert min(result.pixels[0, 0], width - result.pixels[0, 0]) < 0.05 * width
+    assert abs(result.pixels[1, 0] - width / 2) < 0.05 * width
+    assert abs(result.pixels[2, 0] - width / 4) < 0.05 * width
+
+
+def test_rig_without_extrinsics_is_approximate(weir_small):
+    rig = rig_from_folder(weir_small, 60.0)
+    images, _ = load_images(rig)
+    panorama = stitch(rig, images, "homography")
+    result = panorama.project(np.array([[10.0, 0.0, 0.0], [-10.0, 0.0, 0.0]]))
+    assert result.approximate
+    assert result.visible[0] and not result.visible[1]
+    assert result.camera[0] == 1  # straight ahead is the centre camera
