@@ -16,7 +16,7 @@ from typing import Annotated, TypeVar
 import typer
 from tqdm import tqdm
 
-from chatstitch.errors import ChatStitchError, InputError
+from chatstitch.errors import ChatStitchError, InputError, validation_message
 
 app = typer.Typer(
     name="chatstitch",
@@ -27,6 +27,12 @@ app = typer.Typer(
 )
 
 F = TypeVar("F", bound=Callable)
+
+
+def _register_sub_apps() -> None:
+    from chatstitch.asset_bank.cli import assets_app
+
+    app.add_typer(assets_app, name="assets", help="The 3D asset bank: list, show, add vehicle models.")
 
 
 def user_errors(command: F) -> F:
@@ -70,14 +76,18 @@ RigOption = Annotated[Path | None, typer.Option("--rig", help="rig JSON file (se
 ImagesOption = Annotated[
     Path | None, typer.Option("--images", help="folder of images, left to right by file name (with --fov)")
 ]
-FovOption = Annotated[float | None, typer.Option("--fov", help="horizontal field of view in degrees (with --images)")]
+FovOption = Annotated[
+    float | None, typer.Option("--fov", help="horizontal field of view in degrees (with --images)")
+]
 ClosedOption = Annotated[bool, typer.Option("--closed", help="the cameras form a 360-degree ring")]
 
 
 @app.command()
 @user_errors
 def stitch(
-    out: Annotated[Path, typer.Option("--out", help="output folder (created; a previous result is replaced)")],
+    out: Annotated[
+        Path, typer.Option("--out", help="output folder (created; a previous result is replaced)")
+    ],
     rig: RigOption = None,
     images: ImagesOption = None,
     fov: FovOption = None,
@@ -94,7 +104,9 @@ def stitch(
     pictures, warnings = load_images(the_rig)
     for warning in warnings:
         _warn(warning)
-    with tqdm(total=len(STAGES) + 1, desc=f"stitch {the_rig.name} ({chosen})", unit="stage", file=sys.stderr) as bar:
+    with tqdm(
+        total=len(STAGES) + 1, desc=f"stitch {the_rig.name} ({chosen})", unit="stage", file=sys.stderr
+    ) as bar:
         panorama = run_stitch(the_rig, pictures, chosen, on_stage=lambda stage: bar.update(1))
         bar.set_postfix_str("saving")
         panorama.save(out)
@@ -116,15 +128,25 @@ def stitch(
 def synth(
     out: Annotated[Path, typer.Option("--out", help="output folder for the synthetic rig")],
     cameras: Annotated[int, typer.Option("--cameras", "-n", help="number of cameras (2..8)")] = 6,
-    fov: Annotated[float, typer.Option("--fov", help="horizontal field of view of each camera, degrees")] = 70.0,
-    overlap: Annotated[float, typer.Option("--overlap", help="fraction of the FOV shared by neighbours")] = 0.15,
+    fov: Annotated[
+        float, typer.Option("--fov", help="horizontal field of view of each camera, degrees")
+    ] = 70.0,
+    overlap: Annotated[
+        float, typer.Option("--overlap", help="fraction of the FOV shared by neighbours")
+    ] = 0.15,
     width: Annotated[int, typer.Option("--width", help="image width in pixels")] = 640,
     height: Annotated[int, typer.Option("--height", help="image height in pixels")] = 360,
     frames: Annotated[int, typer.Option("--frames", help="length of the time sequence (0: one frame)")] = 0,
     seed: Annotated[int, typer.Option("--seed", help="random seed; same seed, same world")] = 0,
-    photos: Annotated[Path | None, typer.Option("--photos", help="folder of photos to texture buildings")] = None,
-    baseline: Annotated[float, typer.Option("--baseline", help="scale of the camera mount offsets (parallax)")] = 1.0,
-    ring: Annotated[bool | None, typer.Option("--ring/--arc", help="force a closed ring or an open arc")] = None,
+    photos: Annotated[
+        Path | None, typer.Option("--photos", help="folder of photos to texture buildings")
+    ] = None,
+    baseline: Annotated[
+        float, typer.Option("--baseline", help="scale of the camera mount offsets (parallax)")
+    ] = 1.0,
+    ring: Annotated[
+        bool | None, typer.Option("--ring/--arc", help="force a closed ring or an open arc")
+    ] = None,
     overwrite: Annotated[bool, typer.Option("--overwrite", help="replace an existing --out")] = False,
 ) -> None:
     """Render a synthetic street from a ring of cameras on a vehicle, with ground truth."""
@@ -135,13 +157,19 @@ def synth(
 
     try:
         config = SynthConfig(
-            n_cameras=cameras, fov_deg=fov, overlap=overlap, width=width, height=height,
-            n_frames=frames, seed=seed, photos_dir=photos, baseline_scale=baseline, closed=ring,
+            n_cameras=cameras,
+            fov_deg=fov,
+            overlap=overlap,
+            width=width,
+            height=height,
+            n_frames=frames,
+            seed=seed,
+            photos_dir=photos,
+            baseline_scale=baseline,
+            closed=ring,
         )
     except ValidationError as error:
-        from chatstitch.stitching.rig import _describe_validation_error
-
-        raise InputError(f"synth: {_describe_validation_error(error)}") from None
+        raise InputError(validation_message(error, "synth")) from None
     result = generate(config, out, progress=True, overwrite=overwrite)
     rig = load_rig(result.rig)
     frames_note = f", {len(result.frame_rigs)} frames in {result.sequence.parent}" if result.sequence else ""
@@ -157,10 +185,12 @@ def evaluate(
     out: Annotated[Path, typer.Option("--out", help="folder for results.json, table.md and plot.png")] = Path(
         "bench/results"
     ),
-    sets: Annotated[str, typer.Option("--sets", help="comma list of: synthetic, real, or rig JSON / folders")] = (
-        "synthetic,real"
-    ),
-    methods: Annotated[str, typer.Option("--methods", help="comma list of methods and peers (default: all)")] = "",
+    sets: Annotated[
+        str, typer.Option("--sets", help="comma list of: synthetic, real, or rig JSON / folders")
+    ] = ("synthetic,real"),
+    methods: Annotated[
+        str, typer.Option("--methods", help="comma list of methods and peers (default: all)")
+    ] = "",
     per_n: Annotated[int, typer.Option("--per-n", help="synthetic sets per camera count")] = 20,
     min_cameras: Annotated[int, typer.Option("--min-cameras", help="smallest synthetic N")] = 2,
     max_cameras: Annotated[int, typer.Option("--max-cameras", help="largest synthetic N")] = 6,
@@ -208,8 +238,10 @@ def mark(
             if item.projection.center_pixel is not None
             else ("partly in view" if item.projection.visible else "not visible from any camera")
         )
-        typer.echo(f"partner {item.partner.id}: {item.projection.distance_m:.1f} m, {where}"
-                   + (" (approximate: the rig has no extrinsics)" if item.projection.approximate else ""))
+        typer.echo(
+            f"partner {item.partner.id}: {item.projection.distance_m:.1f} m, {where}"
+            + (" (approximate: the rig has no extrinsics)" if item.projection.approximate else "")
+        )
     typer.echo(f"wrote {out}")
 
 
@@ -223,6 +255,9 @@ def score(result: Annotated[Path, typer.Argument(help="a folder written by `chat
     panorama = Panorama.load(result)
     scores = score_set(list(zip(panorama.warped, panorama.warp_masks)), closed=panorama.closed)
     typer.echo(json.dumps(scores.as_dict(), indent=2))
+
+
+_register_sub_apps()
 
 
 def main() -> None:  # pragma: no cover - console entry point

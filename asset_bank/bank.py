@@ -40,11 +40,11 @@ from chatstitch.asset_bank.manifest import (
     NamedColour,
     check_asset_id,
     load_manifest,
+    looks_like_path,
     save_manifest,
     write_atomic,
 )
-from chatstitch.errors import InputError
-from chatstitch.tools.pose import validation_message
+from chatstitch.errors import InputError, validation_message
 from chatstitch.tools.view import AssetFrame, axis_vector
 
 MAX_FACES = 2_000_000
@@ -157,7 +157,11 @@ def _glb_face_claim(path: Path, data: bytes) -> int:
         meshes = gltf.get("meshes", []) or []
         instances = [0] * len(meshes)
         for node in gltf.get("nodes", []) or []:
-            if isinstance(node, dict) and isinstance(node.get("mesh"), int) and 0 <= node["mesh"] < len(meshes):
+            if (
+                isinstance(node, dict)
+                and isinstance(node.get("mesh"), int)
+                and 0 <= node["mesh"] < len(meshes)
+            ):
                 instances[node["mesh"]] += 1
         total = 0
         for index, mesh in enumerate(meshes):
@@ -286,7 +290,8 @@ def load_mesh_file(path: str | Path) -> trimesh.Scene:
     except InputError:
         raise
     except Exception as error:  # trimesh raises many kinds on bad bytes
-        detail = str(error).splitlines()[0][:160] if str(error) else type(error).__name__
+        text = str(error).strip()
+        detail = text.splitlines()[0][:160] if text else f"{type(error).__name__} (corrupt or truncated data)"
         raise InputError(f"mesh file {path} is not a valid {suffix[1:].upper()} mesh: {detail}") from None
     if not isinstance(scene, trimesh.Scene):
         scene = trimesh.Scene(scene)
@@ -295,7 +300,8 @@ def load_mesh_file(path: str | Path) -> trimesh.Scene:
         raise InputError(f"mesh file {path} has no triangles (points or lines only, or empty)")
     if faces > MAX_FACES:
         raise InputError(
-            f"mesh file {path} has {_fmt_faces(faces)} triangles, more than the {_fmt_faces(MAX_FACES)} allowed"
+            f"mesh file {path} has {_fmt_faces(faces)} triangles, "
+            f"more than the {_fmt_faces(MAX_FACES)} allowed"
         )
     bounds = scene.bounds
     if bounds is None or not np.isfinite(bounds).all() or not (np.ptp(bounds, axis=0) > 0).all():
@@ -403,10 +409,11 @@ class AssetBank:
 
     def get(self, asset_id: str) -> AssetEntry:
         """The entry of ``asset_id``; unknown ids are an ``InputError`` naming the closest ids."""
-        check_asset_id(asset_id)
+        if not isinstance(asset_id, str) or looks_like_path(asset_id):
+            check_asset_id(asset_id)  # the one-line "not a string" / "looks like a file path" error
         if asset_id in self._entries:
             return self._entries[asset_id]
-        close = difflib.get_close_matches(asset_id, self.ids, n=3, cutoff=0.5)
+        close = difflib.get_close_matches(asset_id.lower(), self.ids, n=3, cutoff=0.5)
         hint = f"did you mean {', '.join(repr(c) for c in close)}? " if close else ""
         raise InputError(f"unknown asset id {asset_id!r}; {hint}known ids: {', '.join(self.ids)}")
 
@@ -485,13 +492,17 @@ class AssetBank:
         the category's typical length at the mesh's proportions. Returns the new entry.
         """
         source = Path(file).expanduser()
+        if colour is not None and colour not in COLOURS:
+            raise InputError(f"colour {colour!r} is not one of: {', '.join(COLOURS)}")
         if category not in CATEGORIES:
             raise InputError(f"category {category!r} is not one of: {', '.join(CATEGORIES)}")
         if asset_id is not None:
             check_asset_id(asset_id)
             if asset_id in self._entries:
                 raise InputError(f"asset id {asset_id!r} already exists; pick another --id")
-        target_dir = Path(bank_dir).expanduser() if bank_dir is not None else (self.user_dir or default_user_dir())
+        target_dir = (
+            Path(bank_dir).expanduser() if bank_dir is not None else (self.user_dir or default_user_dir())
+        )
         _check_writable_bank_dir(target_dir)
         scene = load_mesh_file(source)
 
@@ -516,8 +527,10 @@ class AssetBank:
                 while asset_id in taken:
                     asset_id, n = f"{base}_{n}", n + 1
             elif asset_id in taken:
-                raise InputError(f"asset id {asset_id!r} already exists in {manifest_path}; pick another --id")
-            default_colour = NamedColour(name=colour, rgb=COLOURS[colour]) if colour in COLOURS else None
+                raise InputError(
+                    f"asset id {asset_id!r} already exists in {manifest_path}; pick another --id"
+                )
+            default_colour = NamedColour(name=colour, rgb=COLOURS[colour]) if colour else None
             paint = _paint_material(scene)
             mesh_rel = f"meshes/{asset_id}.glb"
             try:

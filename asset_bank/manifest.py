@@ -38,8 +38,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from chatstitch.errors import InputError
-from chatstitch.tools.pose import validation_message
+from chatstitch.errors import InputError, validation_message
 from chatstitch.tools.view import AssetFrame
 
 MANIFEST_NAME = "manifest.json"
@@ -189,7 +188,9 @@ class AssetEntry(BaseModel):
     @model_validator(mode="after")
     def _paint(self) -> AssetEntry:
         if self.recolourable and not self.paint_material:
-            raise ValueError(f"asset {self.id!r}: recolourable is true, so paint_material must name a material")
+            raise ValueError(
+                f"asset {self.id!r}: recolourable is true, so paint_material must name a material"
+            )
         return self
 
     @property
@@ -239,7 +240,9 @@ def load_manifest(path: str | Path) -> Manifest:
     try:
         data = json.loads(text)
     except json.JSONDecodeError as error:
-        raise InputError(f"asset manifest {path} is not valid JSON: {error.msg} at line {error.lineno}") from None
+        raise InputError(
+            f"asset manifest {path} is not valid JSON: {error.msg} at line {error.lineno}"
+        ) from None
     return parse_manifest(data, f"asset manifest {path}")
 
 

@@ -89,7 +89,7 @@ def bevelled_prism(profile: Sequence[tuple[float, float]], width: float, bevel: 
     half = width / 2.0
     slices = [(-half, inset), (-half + bevel, pts), (half - bevel, pts), (half, inset)]
     n = len(pts)
-    vertices = np.concatenate([np.column_stack([p[:, 0], np.full(n, l), p[:, 1]]) for l, p in slices])
+    vertices = np.concatenate([np.column_stack([p[:, 0], np.full(n, y), p[:, 1]]) for y, p in slices])
     faces = []
     for s in range(3):
         a, b = s * n, (s + 1) * n
@@ -107,10 +107,10 @@ def bevelled_prism(profile: Sequence[tuple[float, float]], width: float, bevel: 
     return mesh
 
 
-def box(f: tuple[float, float], l: tuple[float, float], u: tuple[float, float]) -> trimesh.Trimesh:
-    """An axis-aligned box spanning the given (min, max) ranges, in (f, l, u)."""
-    lo = np.array([f[0], l[0], u[0]])
-    hi = np.array([f[1], l[1], u[1]])
+def box(f: tuple[float, float], left: tuple[float, float], u: tuple[float, float]) -> trimesh.Trimesh:
+    """An axis-aligned box spanning the given (min, max) ranges of f, l (``left``) and u."""
+    lo = np.array([f[0], left[0], u[0]])
+    hi = np.array([f[1], left[1], u[1]])
     mesh = trimesh.creation.box(extents=hi - lo)
     mesh.apply_translation((lo + hi) / 2.0)
     return mesh

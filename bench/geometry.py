@@ -35,8 +35,13 @@ WORK = Path("bench/work/geometry")
 def panorama_segmentation(panorama, seg):
     out = np.zeros(panorama.size, np.uint16)
     for (map_x, map_y), mask, labels in zip(panorama.maps, panorama.masks, seg):
-        warped = cv2.remap(labels, np.nan_to_num(map_x, nan=-10), np.nan_to_num(map_y, nan=-10),
-                           cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)
+        warped = cv2.remap(
+            labels,
+            np.nan_to_num(map_x, nan=-10),
+            np.nan_to_num(map_y, nan=-10),
+            cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_CONSTANT,
+        )
         out[mask > 0] = warped[mask > 0]
     return out
 
@@ -88,27 +93,51 @@ def measure(n: int, seed: int):
                 continue  # the centre's own ray is blocked: no visible centre to aim at
             u, v = result.pixels[0]
             map_x, map_y = panorama.maps[cam]
-            read = cv2.remap(np.dstack([map_x, map_y]), np.float32([[u]]), np.float32([[v]]), cv2.INTER_LINEAR)[0, 0]
+            read = cv2.remap(
+                np.dstack([map_x, map_y]), np.float32([[u]]), np.float32([[v]]), cv2.INTER_LINEAR
+            )[0, 0]
             ui, vi = int(round(u)), int(round(v))
-            hit = bool((seg_pano[max(0, vi - 1): vi + 2, max(0, ui - 1): ui + 2] == code).any())
-            box = PartnerBox(center=tuple(car["centre_ego"]), length_m=car["length"], width_m=car["width"],
-                             height_m=car["height"], yaw_deg=car["yaw_deg"])
+            hit = bool((seg_pano[max(0, vi - 1) : vi + 2, max(0, ui - 1) : ui + 2] == code).any())
+            box = PartnerBox(
+                center=tuple(car["centre_ego"]),
+                length_m=car["length"],
+                width_m=car["width"],
+                height_m=car["height"],
+                yaw_deg=car["yaw_deg"],
+            )
             projection = project_box(panorama, box)
             iou, coverage = box_scores(projection.bbox, silhouette, panorama.size[1], panorama.wraps)
-            rows.append({"n": n, "seed": seed, "car": car["id"], "method": method, "failed": False, "error_px": float(np.linalg.norm(read - truth)),
-                         "hit": hit, "iou": iou, "coverage": coverage})
+            rows.append(
+                {
+                    "n": n,
+                    "seed": seed,
+                    "car": car["id"],
+                    "method": method,
+                    "failed": False,
+                    "error_px": float(np.linalg.norm(read - truth)),
+                    "hit": hit,
+                    "iou": iou,
+                    "coverage": coverage,
+                }
+            )
     return rows
 
 
 def table(rows) -> str:
-    lines = ["| method | N | cars | median readback error px | max error px | centre on car | mean box IoU | "
-             "min silhouette coverage |", "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| method | N | cars | median readback error px | max error px | centre on car | mean box IoU | "
+        "min silhouette coverage |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for method in METHODS:
         for n in sorted({r["n"] for r in rows}):
             mine = [r for r in rows if r["method"] == method and r["n"] == n and not r["failed"]]
             failed = sum(1 for r in rows if r["method"] == method and r["n"] == n and r["failed"])
             if not mine:
-                lines.append(f"| {method} | {n} | 0 | - | - | - | - | - |" + (f" ({failed} sets failed)" if failed else ""))
+                lines.append(
+                    f"| {method} | {n} | 0 | - | - | - | - | - |"
+                    + (f" ({failed} sets failed)" if failed else "")
+                )
                 continue
             errors = np.array([r["error_px"] for r in mine])
             lines.append(

@@ -36,7 +36,9 @@ def centre_index(count: int) -> int:
 
 def identity(rig: Rig, images: list[np.ndarray], assumed_overlap: float = ASSUMED_OVERLAP) -> WarpSet:
     offsets = np.cumsum([0.0] + [im.shape[1] * (1.0 - assumed_overlap) for im in images[:-1]])
-    return WarpSet([PlacementWarp(float(x)) for x in offsets], notes=(f"assumed overlap {assumed_overlap:.0%}",))
+    return WarpSet(
+        [PlacementWarp(float(x)) for x in offsets], notes=(f"assumed overlap {assumed_overlap:.0%}",)
+    )
 
 
 def calibrated(rig: Rig, images: list[np.ndarray]) -> WarpSet:
@@ -73,7 +75,9 @@ def homography(rig: Rig, images: list[np.ndarray]) -> WarpSet:
         H, _ = _pair(cylinders, cameras, target=i, reference=i + 1)
         to_centre[i] = to_centre[i + 1] @ H
     warps: list[Warp] = [CylinderHomographyWarp(c.intrinsics, H) for c, H in zip(cameras, to_centre)]
-    return WarpSet(warps, notes=("open chain to the centre camera; a closed ring's last seam is not enforced",))
+    return WarpSet(
+        warps, notes=("open chain to the centre camera; a closed ring's last seam is not enforced",)
+    )
 
 
 def _pair(cylinders, cameras, target: int, reference: int) -> tuple[np.ndarray, int]:
@@ -89,7 +93,10 @@ def _pair(cylinders, cameras, target: int, reference: int) -> tuple[np.ndarray, 
     except StitchingError:
         target_is_right = target > reference
         return match_homography(
-            image_t, image_r, _side(mask_t, left=target_is_right), _side(mask_r, left=not target_is_right),
+            image_t,
+            image_r,
+            _side(mask_t, left=target_is_right),
+            _side(mask_r, left=not target_is_right),
             label=f"{label} (facing halves)",
         )
 

@@ -31,7 +31,10 @@ def shared_data() -> Path:
     """The project's ``../shared/data`` (beside a checkout), or $CHATSTITCH_SHARED_DATA."""
     override = os.environ.get("CHATSTITCH_SHARED_DATA")
     candidates = [Path(override)] if override else []
-    candidates += [Path(__file__).resolve().parents[2] / "shared" / "data", Path.cwd().parent / "shared" / "data"]
+    candidates += [
+        Path(__file__).resolve().parents[2] / "shared" / "data",
+        Path.cwd().parent / "shared" / "data",
+    ]
     return next((c for c in candidates if c.is_dir()), candidates[0])
 
 
@@ -99,16 +102,21 @@ def synthetic_sets(config: BenchConfig, progress: bool) -> list[BenchSet]:
     plans = [(n, k) for n in range(low, high + 1) for k in range(config.synthetic_per_n)]
     for n, k in tqdm(plans, desc="synthetic sets", disable=not progress, unit="set"):
         spread = k / max(1, config.synthetic_per_n - 1)
-        fov = SYNTH_FOV_RANGE[0] + (SYNTH_FOV_RANGE[1] - SYNTH_FOV_RANGE[0]) * ((k * 7) % config.synthetic_per_n) / max(
-            1, config.synthetic_per_n - 1
-        )
+        fov = SYNTH_FOV_RANGE[0] + (SYNTH_FOV_RANGE[1] - SYNTH_FOV_RANGE[0]) * (
+            (k * 7) % config.synthetic_per_n
+        ) / max(1, config.synthetic_per_n - 1)
         overlap = SYNTH_OVERLAP_RANGE[0] + (SYNTH_OVERLAP_RANGE[1] - SYNTH_OVERLAP_RANGE[0]) * spread
         scale = SYNTH_BASELINE_SCALES[k % len(SYNTH_BASELINE_SCALES)]
         name = f"synth_n{n}_{k:02d}"
         folder = config.work_dir / "synthetic" / name
         synth_config = SynthConfig(
-            n_cameras=n, fov_deg=round(fov, 1), overlap=round(overlap, 3), baseline_scale=scale,
-            width=SYNTH_SIZE[0], height=SYNTH_SIZE[1], seed=1000 * n + k,
+            n_cameras=n,
+            fov_deg=round(fov, 1),
+            overlap=round(overlap, 3),
+            baseline_scale=scale,
+            width=SYNTH_SIZE[0],
+            height=SYNTH_SIZE[1],
+            seed=1000 * n + k,
         )
         if not (folder / "rig.json").is_file():
             generate(synth_config, folder, overwrite=True)
@@ -120,11 +128,15 @@ def synthetic_sets(config: BenchConfig, progress: bool) -> list[BenchSet]:
 def real_sets(config: BenchConfig) -> list[BenchSet]:
     data = shared_data()
     if not data.is_dir():
-        raise InputError(f"{data}: shared data not found; set CHATSTITCH_SHARED_DATA or pass rig files to --sets")
+        raise InputError(
+            f"{data}: shared data not found; set CHATSTITCH_SHARED_DATA or pass rig files to --sets"
+        )
     out = []
     for name, (relative, fov) in REAL_SETS.items():
         fov = config.folder_fov_deg or fov
-        out.append(BenchSet(name, f"real: {name}", rig_from_folder(data / relative, fov), f"assumed FOV {fov:g}"))
+        out.append(
+            BenchSet(name, f"real: {name}", rig_from_folder(data / relative, fov), f"assumed FOV {fov:g}")
+        )
     return out
 
 
@@ -164,8 +176,13 @@ def applicable(bench_set: BenchSet, method: str) -> bool:
 def run_one(bench_set: BenchSet, images: list[np.ndarray], method: str) -> Row:
     from chatstitch.stitching.peers import PEERS, run_peer
 
-    base = {"set": bench_set.name, "group": bench_set.group, "n": len(images), "method": method,
-            "detail": bench_set.detail}
+    base = {
+        "set": bench_set.name,
+        "group": bench_set.group,
+        "n": len(images),
+        "method": method,
+        "detail": bench_set.detail,
+    }
     input_area = sum(im.shape[0] * im.shape[1] for im in images)
     if method in PEERS:
         result = run_peer(method, images)
@@ -193,7 +210,12 @@ def _scored_row(base, seconds, canvas, input_area, scores, error, complete) -> R
         error = f"canvas {canvas[1]}x{canvas[0]} exceeds {MAX_CANVAS_FACTOR:g}x the input area"
     values = {}
     if scores is not None and success:
-        values = {"psnr": scores.psnr, "gpsnr": scores.gpsnr, "ssim": scores.ssim, "overlap_frac": scores.overlap_frac}
+        values = {
+            "psnr": scores.psnr,
+            "gpsnr": scores.gpsnr,
+            "ssim": scores.ssim,
+            "overlap_frac": scores.overlap_frac,
+        }
     return Row(**base, success=success, seconds=seconds, error=error, canvas=canvas, **values)
 
 
@@ -235,7 +257,7 @@ def splits(values: list[float]) -> list[float | None]:
     """Means of the Easy / Moderate / Hard thirds of values sorted best first (30% / 60% cuts)."""
     ordered = sorted(values, reverse=True)
     count = len(ordered)
-    return [_mean(ordered[int(round(lo * count)): int(round(hi * count))]) for _, lo, hi in SPLITS]
+    return [_mean(ordered[int(round(lo * count)) : int(round(hi * count))]) for _, lo, hi in SPLITS]
 
 
 def render_tables(rows: list[Row], methods: list[str]) -> str:
@@ -275,7 +297,8 @@ def _family_table(family: str, rows: list[Row], methods: list[str]) -> str:
         mean_psnr = _mean(psnrs)
         ratio = mean_psnr / identity_psnr if mean_psnr is not None and identity_psnr else None
         lines.append(
-            f"| {method} | {len(ok)}/{len(mine)} | {_fmt(p_e)} | {_fmt(p_m)} | {_fmt(p_h)} | {_fmt(mean_psnr)} | "
+            f"| {method} | {len(ok)}/{len(mine)} | {_fmt(p_e)} | {_fmt(p_m)} | {_fmt(p_h)} | "
+            f"{_fmt(mean_psnr)} | "
             f"{_fmt(_mean(r.gpsnr for r in ok))} | {_fmt(s_e, 3)} | {_fmt(s_m, 3)} | {_fmt(s_h, 3)} | "
             f"{_fmt(_mean(ssims), 3)} | {_fmt(_mean(r.overlap_frac for r in ok), 3)} | {_fmt(ratio, 3)} | "
             f"{_fmt(_mean(r.seconds for r in mine))} |"
@@ -307,7 +330,7 @@ def _per_n_table(rows: list[Row], methods: list[str]) -> str:
 
 
 def plot(rows: list[Row], methods: list[str], path: Path) -> None:
-    """Bar chart: mean seam PSNR per set group and method; success rate printed above each bar."""
+    """Two panels per set group and method: mean seam PSNR of the successes, and the success rate."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -315,22 +338,22 @@ def plot(rows: list[Row], methods: list[str], path: Path) -> None:
 
     groups = list(dict.fromkeys(r.group for r in rows))
     width = 0.8 / max(1, len(methods))
-    figure, axis = plt.subplots(figsize=(max(6.0, 1.4 * len(groups) + 2), 4.2))
+    figure, (top, bottom) = plt.subplots(2, 1, figsize=(max(6.0, 1.4 * len(groups) + 2), 6.4), sharex=True)
     for index, method in enumerate(methods):
-        heights, labels = [], []
+        psnr, success = [], []
         for group in groups:
             mine = [r for r in rows if r.group == group and r.method == method]
             ok = [r for r in mine if r.success]
-            heights.append(_mean(r.psnr for r in ok) or 0.0)
-            labels.append(f"{len(ok)}/{len(mine)}" if mine else "")
+            psnr.append(_mean(r.psnr for r in ok) or 0.0)
+            success.append(len(ok) / len(mine) if mine else 0.0)
         xs = np.arange(len(groups)) + index * width
-        bars = axis.bar(xs, heights, width, label=method)
-        for bar, label in zip(bars, labels):
-            axis.annotate(label, (bar.get_x() + bar.get_width() / 2, bar.get_height()), ha="center",
-                          va="bottom", fontsize=6, rotation=90)
-    axis.set_xticks(np.arange(len(groups)) + 0.4 - width / 2, groups, rotation=30, ha="right", fontsize=8)
-    axis.set_ylabel("mean seam PSNR, dB (0: failed or not scorable)")
-    axis.legend(fontsize=7, ncol=2)
+        top.bar(xs, psnr, width, label=method)
+        bottom.bar(xs, success, width, label=method)
+    top.set_ylabel("mean seam PSNR, dB\n(0: failed or no warps)")
+    bottom.set_ylabel("success rate")
+    bottom.set_ylim(0, 1.05)
+    bottom.set_xticks(np.arange(len(groups)) + 0.4 - width / 2, groups, rotation=30, ha="right", fontsize=8)
+    top.legend(fontsize=7, ncol=3)
     figure.tight_layout()
-    figure.savefig(path, dpi=120)
+    figure.savefig(path, dpi=110)
     plt.close(figure)

@@ -70,12 +70,16 @@ def fit_canvas(
 def camera_block(canvas: Canvas, warp: Warp, size: tuple[int, int]) -> tuple[slice, slice]:
     """Rows and columns of the canvas a camera can touch (all columns on a wrapping canvas)."""
     u, v = footprint(warp, size)
-    rows = slice(max(0, int(np.floor(v.min() - canvas.origin_v)) - 1),
-                 min(canvas.height, int(np.ceil(v.max() - canvas.origin_v)) + 2))
+    rows = slice(
+        max(0, int(np.floor(v.min() - canvas.origin_v)) - 1),
+        min(canvas.height, int(np.ceil(v.max() - canvas.origin_v)) + 2),
+    )
     if canvas.period is not None:
         return rows, slice(0, canvas.width)
-    cols = slice(max(0, int(np.floor(u.min() - canvas.origin_u)) - 1),
-                 min(canvas.width, int(np.ceil(u.max() - canvas.origin_u)) + 2))
+    cols = slice(
+        max(0, int(np.floor(u.min() - canvas.origin_u)) - 1),
+        min(canvas.width, int(np.ceil(u.max() - canvas.origin_u)) + 2),
+    )
     return rows, cols
 
 

@@ -17,9 +17,7 @@ FEATHER_PX = 31
 
 def ownership_masks(warp_masks: Sequence[np.ndarray]) -> list[np.ndarray]:
     """(H, W) bool warp masks -> (H, W) uint8 composition masks (255 where the camera is used)."""
-    depth = np.stack(
-        [cv2.distanceTransform(m.astype(np.uint8), cv2.DIST_L2, 3) for m in warp_masks]
-    )
+    depth = np.stack([cv2.distanceTransform(m.astype(np.uint8), cv2.DIST_L2, 3) for m in warp_masks])
     owner = np.argmax(depth, axis=0)
     covered = depth.max(axis=0) > 0
     return [((owner == i) & covered).astype(np.uint8) * 255 for i in range(len(warp_masks))]

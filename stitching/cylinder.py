@@ -18,7 +18,9 @@ def _focal_and_centre(K: np.ndarray) -> tuple[float, float, float]:
 
 def source_to_cylinder(x: np.ndarray, y: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Forward projection: source pixels (any shape) -> cylinder image pixels (same shape)."""
-    rays = np.linalg.solve(K, np.stack([x, y, np.ones_like(x)], axis=0).reshape(3, -1)).reshape((3,) + x.shape)
+    rays = np.linalg.solve(K, np.stack([x, y, np.ones_like(x)], axis=0).reshape(3, -1)).reshape(
+        (3,) + x.shape
+    )
     f, cx, cy = _focal_and_centre(K)
     longitude = np.arctan2(rays[0], rays[2])
     height = rays[1] / np.hypot(rays[0], rays[2])

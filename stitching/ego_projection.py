@@ -93,10 +93,14 @@ class MapInverse:
         for _ in range(NEWTON_STEPS):
             value = _bilinear(self.map_x, self.map_y, q, self.wrap)
             step = 0.5
-            du = (_bilinear(self.map_x, self.map_y, q + [step, 0], self.wrap)
-                  - _bilinear(self.map_x, self.map_y, q - [step, 0], self.wrap)) / (2 * step)
-            dv = (_bilinear(self.map_x, self.map_y, q + [0, step], self.wrap)
-                  - _bilinear(self.map_x, self.map_y, q - [0, step], self.wrap)) / (2 * step)
+            du = (
+                _bilinear(self.map_x, self.map_y, q + [step, 0], self.wrap)
+                - _bilinear(self.map_x, self.map_y, q - [step, 0], self.wrap)
+            ) / (2 * step)
+            dv = (
+                _bilinear(self.map_x, self.map_y, q + [0, step], self.wrap)
+                - _bilinear(self.map_x, self.map_y, q - [0, step], self.wrap)
+            ) / (2 * step)
             jacobian = np.stack([du, dv], axis=2)  # (M, 2 source, 2 canvas)
             ok = np.all(np.isfinite(jacobian), axis=(1, 2)) & np.all(np.isfinite(value), axis=1)
             ok &= np.abs(np.linalg.det(np.where(ok[:, None, None], jacobian, np.eye(2)))) > 1e-9
@@ -134,7 +138,9 @@ def validate_points(points_ego: np.ndarray) -> np.ndarray:
     if points.ndim == 1 and points.shape == (3,):
         points = points[None]
     if points.ndim != 2 or points.shape[1] != 3:
-        raise InputError(f"points must be an (N, 3) array of ego-frame metres, got shape {list(points.shape)}")
+        raise InputError(
+            f"points must be an (N, 3) array of ego-frame metres, got shape {list(points.shape)}"
+        )
     if not np.all(np.isfinite(points)):
         raise InputError("points contain NaN or infinite coordinates")
     return points
@@ -206,7 +212,13 @@ def _approximate(rig: Rig, inverses: list[MapInverse], masks, sizes, points: np.
     pixels = np.stack([u_cyl, v_cyl, np.ones_like(u_cyl)], axis=1) @ affine
     in_front = np.abs(longitude) < np.pi
     canvas_h, canvas_w = inverses[centre].map_x.shape
-    inside = in_front & (pixels[:, 0] >= 0) & (pixels[:, 0] < canvas_w) & (pixels[:, 1] >= 0) & (pixels[:, 1] < canvas_h)
+    inside = (
+        in_front
+        & (pixels[:, 0] >= 0)
+        & (pixels[:, 0] < canvas_w)
+        & (pixels[:, 1] >= 0)
+        & (pixels[:, 1] < canvas_h)
+    )
     camera = np.full(len(points), -1)
     rows = np.clip(np.round(np.nan_to_num(pixels[:, 1])).astype(int), 0, canvas_h - 1)
     cols = np.clip(np.round(np.nan_to_num(pixels[:, 0])).astype(int), 0, canvas_w - 1)

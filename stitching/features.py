@@ -44,11 +44,15 @@ def match_homography(
     knn = cv2.BFMatcher(cv2.NORM_L2).knnMatch(desc_t, desc_r, k=2)
     good = [m[0] for m in knn if len(m) == 2 and m[0].distance < RATIO_TEST * m[1].distance]
     if len(good) < MIN_INLIERS:
-        raise StitchingError(f"{label}: only {len(good)} feature matches (need {MIN_INLIERS}); too little overlap?")
+        raise StitchingError(
+            f"{label}: only {len(good)} feature matches (need {MIN_INLIERS}); too little overlap?"
+        )
     src = np.float32([kp_t[m.queryIdx].pt for m in good])
     dst = np.float32([kp_r[m.trainIdx].pt for m in good])
     H, inliers = cv2.findHomography(src, dst, cv2.RANSAC, RANSAC_REPROJECTION_PX)
     count = int(inliers.sum()) if inliers is not None else 0
     if H is None or count < MIN_INLIERS:
-        raise StitchingError(f"{label}: RANSAC kept {count} inliers (need {MIN_INLIERS}); the images do not overlap")
+        raise StitchingError(
+            f"{label}: RANSAC kept {count} inliers (need {MIN_INLIERS}); the images do not overlap"
+        )
     return H, count

@@ -113,7 +113,9 @@ def seam_score(
     if count < MIN_OVERLAP_PX:
         return SeamScore(pair, count, fraction, None, None, None)
     a, b = img_a[overlap], img_b[overlap]
-    return SeamScore(pair, count, fraction, psnr(a, b), gain_normalised_psnr(a, b), overlap_ssim(img_a, img_b, overlap))
+    return SeamScore(
+        pair, count, fraction, psnr(a, b), gain_normalised_psnr(a, b), overlap_ssim(img_a, img_b, overlap)
+    )
 
 
 def adjacent_pairs(count: int, closed: bool) -> list[tuple[int, int]]:

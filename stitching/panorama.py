@@ -87,8 +87,15 @@ class Panorama:
             raise InputError("this panorama was saved without its rig.json; re-run `chatstitch stitch`")
         if self._inverses is None:
             self._inverses = [MapInverse(mx, my, wrap=self.wraps) for mx, my in self.maps]
-        return project_points(self.rig, self.maps, self.masks, self.source_sizes, points_ego,
-                              wrap=self.wraps, inverses=self._inverses)
+        return project_points(
+            self.rig,
+            self.maps,
+            self.masks,
+            self.source_sizes,
+            points_ego,
+            wrap=self.wraps,
+            inverses=self._inverses,
+        )
 
     def restitch(self, images: list[np.ndarray]) -> np.ndarray:
         """Composite new frames of the same rig through the cached maps -> (H, W, 3) uint8."""
@@ -148,7 +155,9 @@ class Panorama:
         out_dir = Path(out_dir)
         report_path = out_dir / "report.json"
         if not report_path.is_file():
-            raise InputError(f"{out_dir}: not a stitch result (no report.json); run `chatstitch stitch` first")
+            raise InputError(
+                f"{out_dir}: not a stitch result (no report.json); run `chatstitch stitch` first"
+            )
         report = json.loads(report_path.read_text(encoding="utf-8"))
         image = cv2.imread(str(out_dir / "panorama.png"), cv2.IMREAD_COLOR)
         if image is None:
@@ -157,7 +166,9 @@ class Panorama:
             count = len(report["cameras"])
             maps = [(data[f"map_x_{i}"], data[f"map_y_{i}"]) for i in range(count)]
             masks = [data[f"mask_{i}"] for i in range(count)]
-        warped = [cv2.imread(str(out_dir / "warped" / f"{i:02d}_image.png"), cv2.IMREAD_COLOR) for i in range(count)]
+        warped = [
+            cv2.imread(str(out_dir / "warped" / f"{i:02d}_image.png"), cv2.IMREAD_COLOR) for i in range(count)
+        ]
         return cls(
             image=image,
             maps=maps,

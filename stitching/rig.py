@@ -27,7 +27,7 @@ from pydantic import (
     model_validator,
 )
 
-from chatstitch.errors import InputError
+from chatstitch.errors import InputError, validation_message
 from chatstitch.tools.pose import GeoPose
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
@@ -168,17 +168,6 @@ class Rig(BaseModel):
         return self.model_dump_json(indent=2, exclude_none=True)
 
 
-def _describe_validation_error(error: ValidationError) -> str:
-    parts = []
-    for item in error.errors():
-        location = ""
-        for piece in item["loc"]:
-            location += f"[{piece}]" if isinstance(piece, int) else (f".{piece}" if location else str(piece))
-        message = item["msg"].removeprefix("Value error, ")
-        parts.append(f"{location or 'rig'}: {message}")
-    return "; ".join(parts)
-
-
 def parse_rig(data: object, source: str, root: Path) -> Rig:
     """Validate a rig already read from JSON; ``source`` names it in error messages."""
     if not isinstance(data, dict):
@@ -186,7 +175,7 @@ def parse_rig(data: object, source: str, root: Path) -> Rig:
     try:
         rig = Rig.model_validate(data)
     except ValidationError as error:
-        raise InputError(f"{source}: {_describe_validation_error(error)}") from None
+        raise InputError(validation_message(error, source)) from None
     return rig.with_root(root)
 
 
@@ -205,7 +194,9 @@ def load_rig(path: str | Path) -> Rig:
 def intrinsics_from_fov(width: int, height: int, hfov_deg: float) -> np.ndarray:
     """(3, 3) pinhole K with square pixels and the principal point at the image centre."""
     if not (math.isfinite(hfov_deg) and MIN_FOV_DEG <= hfov_deg <= MAX_FOV_DEG):
-        raise InputError(f"--fov {hfov_deg}: horizontal field of view must be in [{MIN_FOV_DEG}, {MAX_FOV_DEG}] degrees")
+        raise InputError(
+            f"--fov {hfov_deg}: horizontal field of view must be in [{MIN_FOV_DEG}, {MAX_FOV_DEG}] degrees"
+        )
     focal = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
     return np.array([[focal, 0.0, (width - 1) / 2.0], [0.0, focal, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
 
@@ -218,14 +209,17 @@ def rig_from_folder(folder: str | Path, hfov_deg: float, closed: bool = False) -
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
     if len(files) < MIN_CAMERAS:
         raise InputError(
-            f"{folder}: found {len(files)} image(s) ({', '.join(IMAGE_SUFFIXES)}); a rig needs at least {MIN_CAMERAS}"
+            f"{folder}: found {len(files)} image(s) ({', '.join(IMAGE_SUFFIXES)}); "
+            f"a rig needs at least {MIN_CAMERAS}"
         )
     cameras = []
     for file in files:
         height, width = _image_size(file)
         k = intrinsics_from_fov(width, height, hfov_deg)
         cameras.append({"name": file.stem, "image": file.name, "K": k.tolist()})
-    return parse_rig({"name": folder.name, "cameras": cameras, "closed": closed}, str(folder), folder.resolve())
+    return parse_rig(
+        {"name": folder.name, "cameras": cameras, "closed": closed}, str(folder), folder.resolve()
+    )
 
 
 def _image_size(path: Path) -> tuple[int, int]:

@@ -10,7 +10,9 @@ from chatstitch.cli import app
 runner = CliRunner()
 
 
-@pytest.mark.parametrize("verb", [[], ["stitch"], ["synth"], ["eval"], ["score"]])
+@pytest.mark.parametrize(
+    "verb", [[], ["stitch"], ["synth"], ["eval"], ["score"], ["mark"], ["assets"], ["assets", "list"]]
+)
 def test_help_everywhere(verb):
     result = runner.invoke(app, [*verb, "--help"])
     assert result.exit_code == 0, result.output
@@ -25,31 +27,48 @@ def _one_line_error(result, fragment: str) -> None:
 
 
 def test_missing_rig_is_one_line(tmp_path):
-    _one_line_error(runner.invoke(app, ["stitch", "--rig", str(tmp_path / "x.json"), "--out", str(tmp_path / "o")]),
-                    "rig file not found")
+    _one_line_error(
+        runner.invoke(app, ["stitch", "--rig", str(tmp_path / "x.json"), "--out", str(tmp_path / "o")]),
+        "rig file not found",
+    )
     assert not (tmp_path / "o").exists()
 
 
 def test_images_without_fov(tmp_path):
-    _one_line_error(runner.invoke(app, ["stitch", "--images", str(tmp_path), "--out", str(tmp_path / "o")]),
-                    "also give --fov")
+    _one_line_error(
+        runner.invoke(app, ["stitch", "--images", str(tmp_path), "--out", str(tmp_path / "o")]),
+        "also give --fov",
+    )
 
 
 def test_bad_rig_field_is_named(tmp_path, tiny_images):
-    (tiny_images / "rig.json").write_text('{"cameras": [{"name": "a", "image": "a.png", "K": [[1]]}, '
-                                          '{"name": "b", "image": "b.png", "K": [[1]]}]}')
-    result = runner.invoke(app, ["stitch", "--rig", str(tiny_images / "rig.json"), "--out", str(tmp_path / "o")])
-    _one_line_error(result, "cameras[0].K: K must be 3x3")
+    (tiny_images / "rig.json").write_text(
+        '{"cameras": [{"name": "a", "image": "a.png", "K": [[1]]}, '
+        '{"name": "b", "image": "b.png", "K": [[1]]}]}'
+    )
+    result = runner.invoke(
+        app, ["stitch", "--rig", str(tiny_images / "rig.json"), "--out", str(tmp_path / "o")]
+    )
+    _one_line_error(result, "cameras[0].K = [[1]]: K must be 3x3")
 
 
 def test_bad_synth_config_is_one_line(tmp_path):
-    _one_line_error(runner.invoke(app, ["synth", "--out", str(tmp_path / "s"), "--cameras", "1"]), "n_cameras")
+    _one_line_error(
+        runner.invoke(app, ["synth", "--out", str(tmp_path / "s"), "--cameras", "1"]), "n_cameras"
+    )
 
 
 def test_stitch_folder_writes_contract(weir_small, tmp_path):
-    result = runner.invoke(app, ["stitch", "--images", str(weir_small), "--fov", "60", "--out", str(tmp_path / "w")])
+    result = runner.invoke(
+        app, ["stitch", "--images", str(weir_small), "--fov", "60", "--out", str(tmp_path / "w")]
+    )
     assert result.exit_code == 0, result.output
     assert "mean seam PSNR" in result.stdout
-    assert {p.name for p in (tmp_path / "w").iterdir()} >= {"panorama.png", "panorama.npz", "report.json", "warped"}
+    assert {p.name for p in (tmp_path / "w").iterdir()} >= {
+        "panorama.png",
+        "panorama.npz",
+        "report.json",
+        "warped",
+    }
     score = runner.invoke(app, ["score", str(tmp_path / "w")])
     assert score.exit_code == 0 and '"mean_psnr"' in score.stdout

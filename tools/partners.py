@@ -14,9 +14,9 @@ from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from chatstitch.errors import InputError
+from chatstitch.errors import InputError, validation_message
 from chatstitch.tools.perspective import PartnerBox
-from chatstitch.tools.pose import GeoPose, PartnerPosition, heading_to_ego_yaw, partner_to_ego, validation_message
+from chatstitch.tools.pose import GeoPose, PartnerPosition, heading_to_ego_yaw, partner_to_ego
 
 
 class Partner(BaseModel):
@@ -45,12 +45,19 @@ class Partner(BaseModel):
             yaw = self.yaw_deg
         elif self.heading_deg is not None:
             if ego is None:
-                raise InputError(f"partner {self.id}: heading_deg needs the ego's heading; give yaw_deg instead")
+                raise InputError(
+                    f"partner {self.id}: heading_deg needs the ego's heading; give yaw_deg instead"
+                )
             yaw = heading_to_ego_yaw(ego.heading_deg, self.heading_deg)
         else:
             yaw = 0.0
-        return PartnerBox(center=(x, y, z + self.height_m / 2), length_m=self.length_m, width_m=self.width_m,
-                          height_m=self.height_m, yaw_deg=yaw)
+        return PartnerBox(
+            center=(x, y, z + self.height_m / 2),
+            length_m=self.length_m,
+            width_m=self.width_m,
+            height_m=self.height_m,
+            yaw_deg=yaw,
+        )
 
 
 class PartnersFile(BaseModel):

@@ -28,9 +28,18 @@ FACE_SAMPLES = 9
 # Corner order: bottom face then top face, each (front-left, front-right, rear-right, rear-left).
 _SIGNS = np.array([(1, 1), (1, -1), (-1, -1), (-1, 1)], dtype=np.float64)
 EDGES = (
-    (0, 1), (1, 2), (2, 3), (3, 0),  # bottom
-    (4, 5), (5, 6), (6, 7), (7, 4),  # top
-    (0, 4), (1, 5), (2, 6), (3, 7),  # verticals
+    (0, 1),
+    (1, 2),
+    (2, 3),
+    (3, 0),  # bottom
+    (4, 5),
+    (5, 6),
+    (6, 7),
+    (7, 4),  # top
+    (0, 4),
+    (1, 5),
+    (2, 6),
+    (3, 7),  # verticals
 )
 # Faces as corner indices with their outward normal in the box frame (x forward, y left, z up).
 FACES = (
@@ -81,7 +90,9 @@ class BoxProjection(BaseModel):
     corner_outside: list[bool] = Field(description="seen by no camera")
     edges: list[list[tuple[float, float]]] = Field(description=f"12 polylines of {EDGE_SAMPLES} points")
     edge_hidden: list[bool]
-    bbox: tuple[float, float, float, float] | None = Field(description="x0, y0, x1, y1 of all visible samples")
+    bbox: tuple[float, float, float, float] | None = Field(
+        description="x0, y0, x1, y1 of all visible samples"
+    )
     distance_m: float
     pixels_per_metre: float | None
     wraps: bool = False
@@ -109,8 +120,9 @@ def _face_points(corners: np.ndarray) -> np.ndarray:
     t = np.linspace(0.0, 1.0, FACE_SAMPLES)
     a, b = (g.ravel()[:, None] for g in np.meshgrid(t, t))
     faces = []
-    for (i, j, _, l), _normal in FACES:
-        origin, side_1, side_2 = corners[i], corners[j] - corners[i], corners[l] - corners[i]
+    for (first, second, _, last), _normal in FACES:
+        origin = corners[first]
+        side_1, side_2 = corners[second] - origin, corners[last] - origin
         faces.append(origin + a * side_1 + b * side_2)
     return np.concatenate(faces)
 
@@ -144,12 +156,15 @@ def project_box(panorama: Panorama, box: PartnerBox | dict) -> BoxProjection:
     if panorama.wraps and result.visible[0]:
         pixels[:, 0] = _unwrap(pixels[:, 0], pixels[0, 0], width)
     facing = _front_facing(box, viewer)
-    corner_hidden = [not any(facing[f] for f, (indices, _) in enumerate(FACES) if c in indices) for c in range(8)]
+    corner_hidden = [
+        not any(facing[f] for f, (indices, _) in enumerate(FACES) if c in indices) for c in range(8)
+    ]
     edge_hidden = [
-        not any(facing[f] for f, (indices, _) in enumerate(FACES) if a in indices and b in indices) for a, b in EDGES
+        not any(facing[f] for f, (indices, _) in enumerate(FACES) if a in indices and b in indices)
+        for a, b in EDGES
     ]
     corner_px = pixels[2:10]
-    edges_px = pixels[10: 10 + len(EDGES) * EDGE_SAMPLES].reshape(len(EDGES), EDGE_SAMPLES, 2)
+    edges_px = pixels[10 : 10 + len(EDGES) * EDGE_SAMPLES].reshape(len(EDGES), EDGE_SAMPLES, 2)
     seen = np.isfinite(pixels[2:, 0])
     bbox = None
     if seen.any():

@@ -31,7 +31,7 @@ import numpy as np
 import pymap3d
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from chatstitch.errors import InputError
+from chatstitch.errors import InputError, _short, validation_message
 
 MAX_PARTNER_RANGE_M = 1000.0
 """A partner farther than this (horizontal distance, metres) is refused as a likely typo."""
@@ -58,37 +58,14 @@ class GeoPose(BaseModel):
 # --------------------------------------------------------------------------------------------
 
 
-def _fmt(value: Any) -> str:
-    """A short rendering of a user value for an error message."""
-    if isinstance(value, float):
-        return f"{value:g}"
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def validation_message(exc: ValidationError, what: str) -> str:
-    """One line from a pydantic ``ValidationError``: ``what: field = value: reason; ...``."""
-    parts = []
-    for err in exc.errors():
-        loc = ".".join(str(p) for p in err.get("loc", ()))
-        msg = str(err.get("msg", "invalid")).removeprefix("Value error, ")
-        if err.get("type") in ("value_error", "assertion_error") and not loc:
-            parts.append(msg)  # a model-level check that already names its fields
-        elif "input" in err and err.get("type") != "missing":
-            parts.append(f"{loc or 'value'} = {_fmt(err['input'])}: {msg}")
-        else:
-            parts.append(f"{loc or 'value'}: {msg}")
-    return f"{what}: " + "; ".join(parts)
-
-
 def _finite(name: str, value: Any) -> float:
     """``value`` as a float, or an ``InputError`` naming ``name`` when it is not a finite number."""
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise InputError(f"{name} = {_fmt(value)} is not a number") from None
+        raise InputError(f"{name} = {_short(value)} is not a number") from None
     if not math.isfinite(number):
-        raise InputError(f"{name} = {_fmt(number)} is not a finite number")
+        raise InputError(f"{name} = {_short(number)} is not a finite number")
     return number
 
 
@@ -116,7 +93,7 @@ def as_geopose(ego: GeoPose | Mapping[str, Any] | None, what: str = "ego pose") 
         return ego
     if not isinstance(ego, Mapping):
         raise InputError(
-            f"{what} must be a GeoPose or a mapping with lat, lon, alt?, heading_deg?; got {_fmt(ego)}"
+            f"{what} must be a GeoPose or a mapping with lat, lon, alt?, heading_deg?; got {_short(ego)}"
         )
     try:
         return GeoPose.model_validate(dict(ego))
@@ -395,7 +372,7 @@ class PartnerPosition(BaseModel):
         if not isinstance(data, Mapping):
             raise InputError(
                 "partner position must be a mapping: {'gps': {lat, lon}}, {'ego': [x, y]} or "
-                f"{{'enu': [e, n]}}; got {_fmt(data)}"
+                f"{{'enu': [e, n]}}; got {_short(data)}"
             )
         try:
             return cls.model_validate(dict(data))

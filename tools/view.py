@@ -34,8 +34,8 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from chatstitch.errors import InputError
-from chatstitch.tools.pose import validation_message, wrap_deg_180
+from chatstitch.errors import InputError, validation_message
+from chatstitch.tools.pose import wrap_deg_180
 
 Axis = Literal["+x", "-x", "+y", "-y", "+z", "-z"]
 

@@ -80,8 +80,13 @@ def test_every_visible_car_centre_lands_on_that_car(world):
     # The panorama's segmentation: each camera's seg through its own maps, kept where it owns the pixel.
     seg_pano = np.zeros(panorama.size, np.uint16)
     for (map_x, map_y), mask, labels in zip(panorama.maps, panorama.masks, seg):
-        warped = cv2.remap(labels, np.nan_to_num(map_x, nan=-10), np.nan_to_num(map_y, nan=-10), cv2.INTER_NEAREST,
-                           borderMode=cv2.BORDER_CONSTANT)
+        warped = cv2.remap(
+            labels,
+            np.nan_to_num(map_x, nan=-10),
+            np.nan_to_num(map_y, nan=-10),
+            cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_CONSTANT,
+        )
         seg_pano[mask > 0] = warped[mask > 0]
     checked = 0
     for car in scene["cars"]:
@@ -94,7 +99,7 @@ def test_every_visible_car_centre_lands_on_that_car(world):
         if seg[cam][int(round(src[1])), int(round(src[0]))] != CAR_CODE + car["id"]:
             continue  # the centre's ray is blocked by something else in that camera: not a visible car centre
         u, v = np.round(result.pixels[0]).astype(int)
-        window = seg_pano[max(0, v - 1): v + 2, max(0, u - 1): u + 2]
+        window = seg_pano[max(0, v - 1) : v + 2, max(0, u - 1) : u + 2]
         assert (window == CAR_CODE + car["id"]).any(), f"car {car['id']} centre at {(u, v)} misses the car"
         checked += 1
     assert checked >= 3
@@ -117,8 +122,12 @@ def test_blind_gap_and_bad_input(world):
 def test_closed_ring_sees_behind(tmp_path):
     from chatstitch.rendering.synthetic_world import SynthConfig, generate
 
-    rig = load_rig(generate(SynthConfig(n_cameras=6, fov_deg=70, closed=True, width=240, height=136, seed=5),
-                            tmp_path / "ring").rig)
+    rig = load_rig(
+        generate(
+            SynthConfig(n_cameras=6, fov_deg=70, closed=True, width=240, height=136, seed=5),
+            tmp_path / "ring",
+        ).rig
+    )
     images, _ = load_images(rig)
     panorama = stitch(rig, images, "calibrated")
     result = panorama.project(np.array([[-20.0, 0.0, 1.6], [20.0, 0.0, 1.6], [0.0, 20.0, 1.6]]))

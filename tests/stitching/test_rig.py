@@ -33,16 +33,40 @@ def test_valid_rig_loads_in_order(tiny_images):
     [
         ([cam("a", "a.png")], {}, "cameras: List should have at least 2 items"),
         ([cam("a", "a.png"), cam("a", "b.png")], {}, "duplicate camera names: a"),
-        ([cam("a", "a.png"), {**cam("b", "b.png"), "K": [[1, 0], [0, 1]]}], {}, "cameras[1].K: K must be 3x3"),
-        ([cam("a", "a.png"), {**cam("b", "b.png"), "K": [[-5, 0, 1], [0, 5, 1], [0, 0, 1]]}], {},
-         "cameras[1].K: K has a non-positive focal length"),
-        ([cam("a", "a.png"), cam("b", "b.png", cam2ego=np.eye(4).tolist())], {},
-         "cam2ego must be given for every camera or for none"),
-        ([cam("a", "a.png", cam2ego=(2 * np.eye(4)).tolist()), cam("b", "b.png", cam2ego=np.eye(4).tolist())], {},
-         "cameras[0].cam2ego: cam2ego must have last row"),
+        (
+            [cam("a", "a.png"), {**cam("b", "b.png"), "K": [[1, 0], [0, 1]]}],
+            {},
+            "cameras[1].K | K must be 3x3",
+        ),
+        (
+            [cam("a", "a.png"), {**cam("b", "b.png"), "K": [[-5, 0, 1], [0, 5, 1], [0, 0, 1]]}],
+            {},
+            "cameras[1].K | K has a non-positive focal length",
+        ),
+        (
+            [cam("a", "a.png"), cam("b", "b.png", cam2ego=np.eye(4).tolist())],
+            {},
+            "cam2ego must be given for every camera or for none",
+        ),
+        (
+            [
+                cam("a", "a.png", cam2ego=(2 * np.eye(4)).tolist()),
+                cam("b", "b.png", cam2ego=np.eye(4).tolist()),
+            ],
+            {},
+            "cameras[0].cam2ego | cam2ego must have last row",
+        ),
         ([cam("a", "a.png"), cam("b", "b.png")], {"order": ["a", "c"]}, "order must list every camera name"),
-        ([cam("a", "a.png"), cam("b", "b.png", dist=[0.1])], {}, "cameras[1].dist: dist must have 4 or 5"),
-        ([cam("a", "a.png"), cam("b", "b.png")], {"colour": "red"}, "colour: Extra inputs are not permitted"),
+        (
+            [cam("a", "a.png"), cam("b", "b.png", dist=[0.1])],
+            {},
+            "cameras[1].dist = [0.1]: dist must have 4 or 5",
+        ),
+        (
+            [cam("a", "a.png"), cam("b", "b.png")],
+            {"colour": "red"},
+            "colour = 'red': Extra inputs are not permitted",
+        ),
     ],
 )
 def test_bad_rig_is_refused_naming_the_field(tiny_images, cameras, extra, expected):
@@ -50,7 +74,8 @@ def test_bad_rig_is_refused_naming_the_field(tiny_images, cameras, extra, expect
     with pytest.raises(InputError) as error:
         load_rig(path)
     assert str(path) in str(error.value)
-    assert expected in str(error.value)
+    for fragment in expected.split(" | "):
+        assert fragment in str(error.value)
 
 
 def test_non_finite_number_is_refused(tiny_images):
@@ -66,7 +91,9 @@ def test_non_finite_number_is_refused(tiny_images):
 def test_rotation_that_is_not_orthonormal_is_refused(tiny_images):
     skew = np.eye(4)
     skew[0, 1] = 0.5
-    path = write_rig(tiny_images, [cam("a", "a.png", cam2ego=skew.tolist()), cam("b", "b.png", cam2ego=np.eye(4).tolist())])
+    path = write_rig(
+        tiny_images, [cam("a", "a.png", cam2ego=skew.tolist()), cam("b", "b.png", cam2ego=np.eye(4).tolist())]
+    )
     with pytest.raises(InputError, match="not a rotation"):
         load_rig(path)
 

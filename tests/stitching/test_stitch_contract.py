@@ -30,7 +30,9 @@ def check_contract(out, rig, images):
     assert report["cameras"] == [c.name for c in rig.ordered]
     assert set(report["timings_s"]) >= {"estimate", "maps", "warp", "compose", "total"}
     with np.load(out / "panorama.npz") as data:
-        assert sorted(data.files) == sorted(f"{k}_{i}" for i in range(len(images)) for k in ("map_x", "map_y", "mask"))
+        assert sorted(data.files) == sorted(
+            f"{k}_{i}" for i in range(len(images)) for k in ("map_x", "map_y", "mask")
+        )
         for i, image in enumerate(images):
             map_x, map_y, mask = data[f"map_x_{i}"], data[f"map_y_{i}"], data[f"mask_{i}"]
             assert map_x.dtype == map_y.dtype == np.float32 and mask.dtype == np.uint8
@@ -67,7 +69,9 @@ def test_calibrated_aligns_a_rig_without_parallax(tmp_path):
     """With camera centres 0.16 m apart the rotation-only cylinder is nearly exact; identity is not."""
     from chatstitch.rendering.synthetic_world import SynthConfig, generate
 
-    config = SynthConfig(n_cameras=5, fov_deg=80, overlap=0.3, width=480, height=270, seed=4, baseline_scale=0.1)
+    config = SynthConfig(
+        n_cameras=5, fov_deg=80, overlap=0.3, width=480, height=270, seed=4, baseline_scale=0.1
+    )
     rig = load_rig(generate(config, tmp_path / "tight").rig)
     images, _ = load_images(rig)
     identity = stitch(rig, images, "identity").report
@@ -81,7 +85,9 @@ def test_calibrated_aligns_a_rig_without_parallax(tmp_path):
 def test_closed_ring_wraps_one_turn(tmp_path):
     from chatstitch.rendering.synthetic_world import SynthConfig, generate
 
-    generate(SynthConfig(n_cameras=6, fov_deg=70, closed=True, width=240, height=136, seed=5), tmp_path / "ring")
+    generate(
+        SynthConfig(n_cameras=6, fov_deg=70, closed=True, width=240, height=136, seed=5), tmp_path / "ring"
+    )
     rig = load_rig(tmp_path / "ring" / "rig.json")
     assert rig.closed
     images, _ = load_images(rig)

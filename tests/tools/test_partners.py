@@ -32,8 +32,10 @@ def test_sample_partners_match_the_ground_truth():
 @pytest.mark.parametrize(
     ("content", "fragment"),
     [
-        ('{"partners": [{"id": 1, "position": {"ego": [10, 0]}}, {"id": 1, "position": {"ego": [5, 0]}}]}',
-         "duplicate partner ids: 1"),
+        (
+            '{"partners": [{"id": 1, "position": {"ego": [10, 0]}}, {"id": 1, "position": {"ego": [5, 0]}}]}',
+            "duplicate partner ids: 1",
+        ),
         ('{"partners": [{"id": 1, "position": {"ego": [10, 0]}, "length_m": -2}]}', "length_m"),
         ('{"partners": [{"id": 1}]}', "position"),
         ("[1, 2", "not valid JSON"),
@@ -59,12 +61,24 @@ def test_mark_the_sample_street(tmp_path):
     stitched = runner.invoke(app, ["stitch", "--rig", str(SAMPLE / "rig.json"), "--out", str(tmp_path / "s")])
     assert stitched.exit_code == 0, stitched.output
     out = tmp_path / "marked.png"
-    result = runner.invoke(app, ["mark", "--result", str(tmp_path / "s"), "--partners",
-                                 str(SAMPLE / "partners.json"), "--out", str(out)])
+    result = runner.invoke(
+        app,
+        [
+            "mark",
+            "--result",
+            str(tmp_path / "s"),
+            "--partners",
+            str(SAMPLE / "partners.json"),
+            "--out",
+            str(out),
+        ],
+    )
     assert result.exit_code == 0, result.output
     lines = [line for line in result.stdout.splitlines() if line.startswith("partner ")]
     assert len(lines) == len(load_partners(SAMPLE / "partners.json"))
-    assert "partner 5:" in result.stdout and "in camera" in result.stdout.split("partner 5:")[1].splitlines()[0]
+    assert (
+        "partner 5:" in result.stdout and "in camera" in result.stdout.split("partner 5:")[1].splitlines()[0]
+    )
     plain = cv2.imread(str(tmp_path / "s" / "panorama.png"))
     marked = cv2.imread(str(out))
     changed = np.abs(marked.astype(int) - plain.astype(int)).sum(axis=2) > 0

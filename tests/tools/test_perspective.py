@@ -28,15 +28,25 @@ def scene(tmp_path_factory):
     seg = [cv2.imread(str(out / "seg" / f"{n}.png"), cv2.IMREAD_UNCHANGED) for n in names]
     seg_pano = np.zeros(panorama.size, np.uint16)
     for (map_x, map_y), mask, labels in zip(panorama.maps, panorama.masks, seg):
-        warped = cv2.remap(labels, np.nan_to_num(map_x, nan=-10), np.nan_to_num(map_y, nan=-10),
-                           cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)
+        warped = cv2.remap(
+            labels,
+            np.nan_to_num(map_x, nan=-10),
+            np.nan_to_num(map_y, nan=-10),
+            cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_CONSTANT,
+        )
         seg_pano[mask > 0] = warped[mask > 0]
     return panorama, json.loads(result.scene.read_text()), seg_pano
 
 
 def car_box(car: dict) -> PartnerBox:
-    return PartnerBox(center=tuple(car["centre_ego"]), length_m=car["length"], width_m=car["width"],
-                      height_m=car["height"], yaw_deg=car["yaw_deg"])
+    return PartnerBox(
+        center=tuple(car["centre_ego"]),
+        length_m=car["length"],
+        width_m=car["width"],
+        height_m=car["height"],
+        yaw_deg=car["yaw_deg"],
+    )
 
 
 def silhouette_coverage(projection, silhouette: np.ndarray, width: int) -> float:
@@ -78,7 +88,9 @@ def test_hidden_corners_are_on_the_far_side(scene):
     assert not any(projection.corner_outside)
     assert len(projection.edges) == 12 and all(len(e) == EDGE_SAMPLES for e in projection.edges)
     focal = panorama.rig.ordered[0].intrinsics[0, 0]
-    assert projection.pixels_per_metre == pytest.approx(focal / np.linalg.norm((box.center - viewer)[:2]), rel=0.05)
+    assert projection.pixels_per_metre == pytest.approx(
+        focal / np.linalg.norm((box.center - viewer)[:2]), rel=0.05
+    )
     assert projection.distance_m == pytest.approx(float(np.linalg.norm(box.center - viewer)))
 
 

@@ -204,7 +204,7 @@ def test_non_finite_numbers(bad):
     _raises(ego_to_gps, EGO, 1.0, bad, match=r"^y = .* is not a finite number")
     _raises(heading_to_ego_yaw, bad, 0.0, match=r"ego heading_deg = .* not a finite number")
     _raises(ego_yaw_to_heading, 0.0, bad, match=r"partner yaw_deg = .* not a finite number")
-    _raises(partner_to_ego, EGO, {"ego": [1.0, bad]}, match=r"ego\.1 = .*finite number")
+    _raises(partner_to_ego, EGO, {"ego": [1.0, bad]}, match=r"ego\[1\] = .*finite number")
     _raises(partner_to_ego, EGO, {"gps": {"lat": bad, "lon": 1.0}}, match=r"gps\.lat = .*finite number")
     _raises(gps_to_ego_many, EGO, np.array([[39.95, bad, 0.0]]), match=r"row 0: longitude = .* not a finite")
     _raises(
