@@ -6,17 +6,16 @@ other deliberate failures (a stitch that cannot be done) exit 1; never a traceba
 
 from __future__ import annotations
 
-import functools
 import json
 import sys
-from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, TypeVar
+from typing import Annotated
 
 import typer
 from tqdm import tqdm
 
-from chatstitch.errors import ChatStitchError, InputError, validation_message
+from chatstitch.cli_errors import user_errors
+from chatstitch.errors import InputError, validation_message
 
 app = typer.Typer(
     name="chatstitch",
@@ -26,30 +25,11 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-F = TypeVar("F", bound=Callable)
-
 
 def _register_sub_apps() -> None:
     from chatstitch.asset_bank.cli import assets_app
 
     app.add_typer(assets_app, name="assets", help="The 3D asset bank: list, show, add vehicle models.")
-
-
-def user_errors(command: F) -> F:
-    """Turn the project's errors into one line on stderr and the matching exit code."""
-
-    @functools.wraps(command)
-    def wrapper(*args, **kwargs):
-        try:
-            return command(*args, **kwargs)
-        except ChatStitchError as error:
-            typer.echo(f"error: {error}", err=True)
-            raise typer.Exit(error.exit_code) from None
-        except KeyboardInterrupt:
-            typer.echo("interrupted; nothing was written", err=True)
-            raise typer.Exit(130) from None
-
-    return wrapper  # type: ignore[return-value]
 
 
 def _warn(message: str) -> None:

@@ -6,14 +6,13 @@ errors and 1 for the rest; never a traceback.
 
 from __future__ import annotations
 
-import functools
 import json
-from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, TypeVar
+from typing import Annotated
 
 import typer
 
+from chatstitch.cli_errors import user_errors
 from chatstitch.errors import ChatStitchError
 
 assets_app = typer.Typer(
@@ -23,26 +22,12 @@ assets_app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-F = TypeVar("F", bound=Callable)
-
 BankOption = Annotated[
     Path | None,
     typer.Option(
         "--bank", help="user bank folder (default $CHATSTITCH_ASSETS or ~/.cache/chatstitch/assets)"
     ),
 ]
-
-
-def _errors(command: F) -> F:
-    @functools.wraps(command)
-    def wrapper(*args, **kwargs):
-        try:
-            return command(*args, **kwargs)
-        except ChatStitchError as error:
-            typer.echo(f"error: {error}", err=True)
-            raise typer.Exit(error.exit_code) from None
-
-    return wrapper  # type: ignore[return-value]
 
 
 def _bank(bank_dir: Path | None):
@@ -52,7 +37,7 @@ def _bank(bank_dir: Path | None):
 
 
 @assets_app.command("list")
-@_errors
+@user_errors
 def list_assets(bank: BankOption = None) -> None:
     """One line per asset: id, category, size (length x width x height, m), licence."""
     entries = _bank(bank).entries()
@@ -65,7 +50,7 @@ def list_assets(bank: BankOption = None) -> None:
 
 
 @assets_app.command("show")
-@_errors
+@user_errors
 def show(
     asset_id: Annotated[str, typer.Argument(help="asset id, e.g. suv")], bank: BankOption = None
 ) -> None:
@@ -78,7 +63,7 @@ def show(
 
 
 @assets_app.command("add")
-@_errors
+@user_errors
 def add(
     file: Annotated[Path, typer.Argument(help="a .glb, .obj or .ply mesh file")],
     category: Annotated[
@@ -124,7 +109,7 @@ def add(
 
 
 @assets_app.command("build-field")
-@_errors
+@user_errors
 def build_field(asset_id: Annotated[str, typer.Argument(help="asset id")], bank: BankOption = None) -> None:
     """Train a radiance field for an asset (not available yet)."""
     _bank(bank).get(asset_id)

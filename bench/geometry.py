@@ -32,20 +32,6 @@ METHODS = ("identity", "calibrated", "homography")
 WORK = Path("bench/work/geometry")
 
 
-def panorama_segmentation(panorama, seg):
-    out = np.zeros(panorama.size, np.uint16)
-    for (map_x, map_y), mask, labels in zip(panorama.maps, panorama.masks, seg):
-        warped = cv2.remap(
-            labels,
-            np.nan_to_num(map_x, nan=-10),
-            np.nan_to_num(map_y, nan=-10),
-            cv2.INTER_NEAREST,
-            borderMode=cv2.BORDER_CONSTANT,
-        )
-        out[mask > 0] = warped[mask > 0]
-    return out
-
-
 def box_scores(bbox, silhouette, width, wraps):
     ys, xs = np.nonzero(silhouette)
     xs = xs.astype(float)
@@ -77,7 +63,7 @@ def measure(n: int, seed: int):
         except StitchingError:
             rows.append({"n": n, "method": method, "failed": True})
             continue
-        seg_pano = panorama_segmentation(panorama, seg)
+        seg_pano = panorama.compose_labels(seg)
         for car in scene["cars"]:
             code = CAR_CODE + car["id"]
             silhouette = seg_pano == code

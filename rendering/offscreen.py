@@ -40,9 +40,8 @@ import pyrender  # must follow the environment set-up above
 CV_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
 DEFAULT_ZNEAR_M = 0.05
 DEFAULT_ZFAR_M = 1000.0
-_SHARED = "shared"
 
-_renderers: dict[str, pyrender.OffscreenRenderer] = {}
+_renderer: pyrender.OffscreenRenderer | None = None
 
 
 def pyrender_module() -> ModuleType:
@@ -60,20 +59,20 @@ def get_renderer(width: int, height: int) -> pyrender.OffscreenRenderer:
     key = (int(width), int(height))
     if key[0] <= 0 or key[1] <= 0:
         raise ValueError(f"render size must be positive, got {key[0]}x{key[1]}")
-    renderer = _renderers.get(_SHARED)
-    if renderer is None:
-        renderer = pyrender.OffscreenRenderer(viewport_width=key[0], viewport_height=key[1])
-        _renderers[_SHARED] = renderer
-    renderer.viewport_width, renderer.viewport_height = key
-    return renderer
+    global _renderer
+    if _renderer is None:
+        _renderer = pyrender.OffscreenRenderer(viewport_width=key[0], viewport_height=key[1])
+    _renderer.viewport_width, _renderer.viewport_height = key
+    return _renderer
 
 
 def release_renderers() -> None:
     """Free the shared renderer's GL context (at exit)."""
-    while _renderers:
-        _, renderer = _renderers.popitem()
+    global _renderer
+    if _renderer is not None:
         with contextlib.suppress(Exception):  # tearing down at exit must never raise
-            renderer.delete()
+            _renderer.delete()
+        _renderer = None
 
 
 atexit.register(release_renderers)

@@ -97,6 +97,24 @@ class Panorama:
             inverses=self._inverses,
         )
 
+    def compose_labels(self, labels: list[np.ndarray]) -> np.ndarray:
+        """Per-camera (h, w) integer label images -> (H, W) labels as the panorama shows them.
+
+        Each pixel takes the label its owning camera sees there (nearest sample, no blending), 0
+        where no camera owns it: ground-truth segmentation in panorama coordinates.
+        """
+        out = np.zeros(self.size, labels[0].dtype)
+        for (map_x, map_y), owned, image in zip(self.maps, self.masks, labels):
+            warped = cv2.remap(
+                image,
+                np.nan_to_num(map_x, nan=NO_SAMPLE),
+                np.nan_to_num(map_y, nan=NO_SAMPLE),
+                cv2.INTER_NEAREST,
+                borderMode=cv2.BORDER_CONSTANT,
+            )
+            out[owned > 0] = warped[owned > 0]
+        return out
+
     def restitch(self, images: list[np.ndarray]) -> np.ndarray:
         """Composite new frames of the same rig through the cached maps -> (H, W, 3) uint8."""
         if len(images) != len(self.maps):

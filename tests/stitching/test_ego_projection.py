@@ -77,17 +77,7 @@ def test_every_visible_car_centre_lands_on_that_car(world):
     rig, scene, _, seg = world
     images, _ = load_images(rig)
     panorama = stitch(rig, images, "calibrated")
-    # The panorama's segmentation: each camera's seg through its own maps, kept where it owns the pixel.
-    seg_pano = np.zeros(panorama.size, np.uint16)
-    for (map_x, map_y), mask, labels in zip(panorama.maps, panorama.masks, seg):
-        warped = cv2.remap(
-            labels,
-            np.nan_to_num(map_x, nan=-10),
-            np.nan_to_num(map_y, nan=-10),
-            cv2.INTER_NEAREST,
-            borderMode=cv2.BORDER_CONSTANT,
-        )
-        seg_pano[mask > 0] = warped[mask > 0]
+    seg_pano = panorama.compose_labels(seg)
     checked = 0
     for car in scene["cars"]:
         centre = np.array([car["centre_ego"]])

@@ -26,16 +26,7 @@ def scene(tmp_path_factory):
     panorama = stitch(rig, images, "calibrated")
     names = [f"{i:02d}_{c.name}" for i, c in enumerate(rig.ordered)]
     seg = [cv2.imread(str(out / "seg" / f"{n}.png"), cv2.IMREAD_UNCHANGED) for n in names]
-    seg_pano = np.zeros(panorama.size, np.uint16)
-    for (map_x, map_y), mask, labels in zip(panorama.maps, panorama.masks, seg):
-        warped = cv2.remap(
-            labels,
-            np.nan_to_num(map_x, nan=-10),
-            np.nan_to_num(map_y, nan=-10),
-            cv2.INTER_NEAREST,
-            borderMode=cv2.BORDER_CONSTANT,
-        )
-        seg_pano[mask > 0] = warped[mask > 0]
+    seg_pano = panorama.compose_labels(seg)
     return panorama, json.loads(result.scene.read_text()), seg_pano
 
 
