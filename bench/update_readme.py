@@ -1,0 +1,65 @@
+"""Copy the measured tables from bench/results into README.md, between the bench markers.
+
+Usage (after ./bench/stitch.sh and bench/geometry.py): .venv/bin/python bench/update_readme.py
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+RESULTS = Path("bench/results")
+README = Path("README.md")
+
+
+def section(markdown: str, title: str) -> str:
+    """The body of the '### title' block of a table.md, without its heading."""
+    for block in markdown.split("### ")[1:]:
+        if block.startswith(title):
+            return block.split("\n", 1)[1].strip()
+    raise SystemExit(f"{RESULTS / 'table.md'} has no section {title!r}; run ./bench/stitch.sh first")
+
+
+def real_table(rows: list[dict]) -> str:
+    real = [r for r in rows if r["group"].startswith("real")]
+    sets = list(dict.fromkeys(r["set"] for r in real))
+    methods = list(dict.fromkeys(r["method"] for r in real))
+    lines = ["| method | " + " | ".join(sets) + " |", "|---|" + "---|" * len(sets)]
+    for method in methods:
+        cells = []
+        for name in sets:
+            found = [r for r in real if r["set"] == name and r["method"] == method]
+            if not found:
+                cells.append("n/a")
+            elif not found[0]["success"]:
+                cells.append("failed")
+            elif found[0]["psnr"] is None:
+                cells.append("ok, no warps to score")
+            else:
+                cells.append(f"{found[0]['psnr']:.2f} / {found[0]['ssim']:.3f}")
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def fill(readme: str, name: str, body: str) -> str:
+    pattern = re.compile(rf"(<!-- bench:{name} -->\n).*?(\n<!-- /bench:{name} -->)", re.S)
+    if not pattern.search(readme):
+        raise SystemExit(f"README.md has no <!-- bench:{name} --> markers")
+    return pattern.sub(lambda m: m.group(1) + body + m.group(2), readme)
+
+
+def main() -> None:
+    table = (RESULTS / "table.md").read_text()
+    rows = json.loads((RESULTS / "results.json").read_text())
+    readme = README.read_text()
+    readme = fill(readme, "synthetic", section(table, "synthetic (all N)"))
+    readme = fill(readme, "per-n", section(table, "synthetic, by camera count"))
+    readme = fill(readme, "real", real_table(rows))
+    readme = fill(readme, "geometry", (RESULTS / "geometry.md").read_text().strip())
+    README.write_text(readme)
+    print("README.md tables updated from bench/results")
+
+
+if __name__ == "__main__":
+    main()
