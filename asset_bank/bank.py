@@ -44,6 +44,7 @@ from chatstitch.asset_bank.manifest import (
     save_manifest,
     write_atomic,
 )
+from chatstitch.asset_bank.procedural import PROCEDURAL_VEHICLES
 from chatstitch.errors import InputError, validation_message
 from chatstitch.tools.view import AssetFrame, axis_vector
 
@@ -57,16 +58,11 @@ BUNDLED_DIR = Path(__file__).resolve().parent
 """The bundled bank folder (inside the package; read-only)."""
 
 TYPICAL_DIMS: dict[str, tuple[float, float, float]] = {
-    "sedan": (4.7, 1.8, 1.45),
-    "hatchback": (4.0, 1.75, 1.48),
+    # The procedural vehicles are built at their category's typical size: one table serves both.
+    **{spec.asset_id: (spec.length_m, spec.width_m, spec.height_m) for spec in PROCEDURAL_VEHICLES},
     "coupe": (4.5, 1.8, 1.35),
     "wagon": (4.8, 1.8, 1.5),
-    "suv": (4.7, 1.9, 1.75),
     "jeep": (4.0, 1.8, 1.8),
-    "van": (5.0, 1.95, 1.95),
-    "pickup": (5.3, 1.9, 1.8),
-    "truck": (7.5, 2.45, 3.4),
-    "bus": (12.0, 2.55, 3.2),
     "other": (4.5, 1.8, 1.5),
 }
 """Length, width, height (m) per category: used for an added mesh whose own units are not metres."""
