@@ -72,7 +72,12 @@ def stitch(
     images: ImagesOption = None,
     fov: FovOption = None,
     closed: ClosedOption = False,
-    method: Annotated[str, typer.Option("--method", help="identity | calibrated | homography")] = "",
+    method: Annotated[
+        str,
+        typer.Option(
+            "--method", help="identity | calibrated | homography | mesh (calibrated + adapted mesh)"
+        ),
+    ] = "",
 ) -> None:
     """Stitch a rig into a panorama and write the Panorama contract files to --out."""
     from chatstitch.stitching.rig import load_images

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -14,19 +15,40 @@ from chatstitch.errors import InputError
 from chatstitch.stitching import baselines
 from chatstitch.stitching.canvas import build_maps, fit_canvas
 from chatstitch.stitching.composition import blend, blend_weights, ownership_masks
+from chatstitch.stitching.mesh_adapt import AdaptConfig, adapt_maps
 from chatstitch.stitching.metrics import score_set
 from chatstitch.stitching.panorama import Panorama, remap
 from chatstitch.stitching.rig import Rig
 
 DEFAULT_METHOD = "calibrated"
+DEFAULT_ADAPTATION = AdaptConfig()
 MethodFn = Callable[[Rig, list[np.ndarray]], baselines.WarpSet]
 
 
-def available_methods() -> dict[str, MethodFn]:
-    return dict(baselines.METHODS)
+@dataclass(frozen=True)
+class Method:
+    """A method: its initial warps and, optionally, a refinement of the sampled maps."""
+
+    warps: MethodFn
+    adapt: bool = False
 
 
-STAGES = ("estimate", "maps", "warp", "compose", "score")
+def _initial_motion(rig: Rig, images: list[np.ndarray]) -> baselines.WarpSet:
+    """Calibration when the rig has it, features + RANSAC otherwise."""
+    return baselines.calibrated(rig, images) if rig.has_extrinsics else baselines.homography(rig, images)
+
+
+METHODS: dict[str, Method] = {
+    **{name: Method(fn) for name, fn in baselines.METHODS.items()},
+    "mesh": Method(_initial_motion, adapt=True),
+}
+
+
+def available_methods() -> dict[str, Method]:
+    return dict(METHODS)
+
+
+STAGES = ("estimate", "maps", "adapt", "warp", "compose", "score")
 
 
 def stitch(
@@ -34,6 +56,7 @@ def stitch(
     images: list[np.ndarray],
     method: str = DEFAULT_METHOD,
     on_stage: Callable[[str], None] | None = None,
+    adapt_config: AdaptConfig = DEFAULT_ADAPTATION,
 ) -> Panorama:
     """Stitch the rig's images (left to right, (h, w, 3) uint8 BGR) into a Panorama.
 
@@ -56,11 +79,18 @@ def stitch(
             on_stage(stage)
 
     sizes = [im.shape[:2] for im in images]
-    warp_set = methods[method](rig, images)
+    chosen = methods[method]
+    warp_set = chosen.warps(rig, images)
     lap("estimate")
     canvas = fit_canvas(warp_set.warps, sizes, warp_set.period)
     maps = build_maps(canvas, warp_set.warps, sizes)
     lap("maps")
+    adapt_report = None
+    if chosen.adapt:
+        maps, adapt_report = adapt_maps(
+            maps, images, closed=rig.closed, wraps=warp_set.period is not None, config=adapt_config
+        )
+    lap("adapt")
     warped = [remap(image, mx, my) for image, (mx, my) in zip(images, maps)]
     warp_masks = [np.isfinite(mx) for mx, _ in maps]
     lap("warp")
@@ -72,6 +102,8 @@ def stitch(
     lap("score")
     timings["total"] = round(sum(timings.values()), 4)
     report = {"rig": rig.name, "timings_s": timings, "notes": list(warp_set.notes), **scores.as_dict()}
+    if adapt_report is not None:
+        report["adaptation"] = adapt_report.as_dict()
     return Panorama(
         image=image,
         maps=maps,

@@ -55,8 +55,8 @@ def check_contract(out, rig, images):
     return report
 
 
-@pytest.mark.parametrize("method", ["identity", "calibrated", "homography"])
-def test_every_baseline_writes_the_contract(synth_rig, tmp_path, method):
+@pytest.mark.parametrize("method", ["identity", "calibrated", "homography", "mesh"])
+def test_every_method_writes_the_contract(synth_rig, tmp_path, method):
     images, _ = load_images(synth_rig)
     panorama = stitch(synth_rig, images, method)
     out = panorama.save(tmp_path / method)

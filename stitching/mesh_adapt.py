@@ -1,0 +1,308 @@
+"""Test-time mesh adaptation: a residual control-point mesh per camera, fitted to its neighbours.
+
+The initial motion comes from a baseline (the calibrated cylinder when the rig has cam2ego,
+features + RANSAC otherwise). Each camera then gets a (U+1) x (V+1) mesh of displacements on the
+panorama, found by a few Adam steps of an unsupervised loss on the input set itself: overlap
+alignment with the cameras already placed, plus smoothness and the paper's rectangular
+constraints (shape, size, fold) so the warp stays close to a rectangle. The centre camera is the
+anchor; cameras are adapted outwards from it, so each residual sits on top of its neighbour's
+(the paper's propagation: residuals add along the chain); on a closed ring the last camera meets
+both of its placed neighbours, which closes the loop.
+
+The optimisation runs on a canvas of at most ``working_width`` pixels; the fitted displacement is
+then applied to the full-resolution maps (``new_map(x) = map(x + d(x))``), so any resolution costs
+the same to estimate and the image is still sampled once.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from chatstitch.stitching.mesh_losses import fold_loss, regular_mesh, shape_loss, size_loss, smoothness_loss
+
+Maps = list[tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class AdaptConfig:
+    grid: int = 12  # U = V cells over each camera's footprint
+    working_width: int = 1024  # pixels of the optimisation canvas
+    steps: int = 150  # Adam steps per camera and pyramid level, at most
+    blur_px: tuple[float, ...] = (2.0, 0.8)  # coarse-to-fine smoothing of the images, working pixels
+    lr: float = 0.3  # working pixels per step: larger steps overshoot the photometric basin
+    smoothness: float = 0.01
+    gamma: float = 0.005  # weight of the rectangular constraints ...
+    shape: float = 1.0  # ... and of their three parts (paper: g1, g2, g3)
+    size: float = 1.0
+    fold: float = 10.0
+    keep_overlap: float = 0.5  # weight of the overlap a camera loses against where it started
+    patience: int = 40  # steps without improvement before stopping a level early
+    tolerance: float = 1e-4
+    seed: int = 0
+
+
+@dataclass
+class AdaptReport:
+    seconds: float = 0.0
+    steps: int = 0
+    loss_before: list[float] | None = None
+    loss_after: list[float] | None = None
+
+    def as_dict(self) -> dict:
+        return {
+            "seconds": round(self.seconds, 3),
+            "steps": self.steps,
+            "alignment_before": self.loss_before,
+            "alignment_after": self.loss_after,
+        }
+
+
+def _sample_full(array: np.ndarray, scale: float, height: int, width: int) -> np.ndarray:
+    """A full-canvas (H, W) array sampled at the pixel centres of a (height, width) working canvas."""
+    xs = (np.arange(width, dtype=np.float32) + 0.5) / scale - 0.5
+    ys = (np.arange(height, dtype=np.float32) + 0.5) / scale - 0.5
+    grid_x, grid_y = np.meshgrid(xs, ys)
+    return cv2.remap(
+        array, grid_x, grid_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan
+    )
+
+
+def _gray(image: np.ndarray, blur: float) -> torch.Tensor:
+    gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY).astype(np.float32) / 255.0
+    if blur > 0:
+        gray = cv2.GaussianBlur(gray, (0, 0), blur)
+    return torch.from_numpy(gray)[None, None]
+
+
+def _normalise(x: torch.Tensor, size: int) -> torch.Tensor:
+    """Pixel coordinates (centres at integers) -> grid_sample's [-1, 1] with align_corners=False."""
+    return (x + 0.5) / size * 2 - 1
+
+
+def _sample(image: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
+    """Bilinear samples of a (1, C, h, w) image at (1, H, W, 2) pixel coordinates -> (1, C, H, W)."""
+    h, w = image.shape[-2:]
+    grid = torch.stack([_normalise(coords[..., 0], w), _normalise(coords[..., 1], h)], dim=-1)
+    return F.grid_sample(image, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+
+
+class _Camera:
+    """One camera on the working canvas (rolled so that its footprint does not cross the wrap)."""
+
+    def __init__(self, map_x: np.ndarray, map_y: np.ndarray, shift: int):
+        self.shift = shift
+        mx, my = np.roll(map_x, shift, axis=1), np.roll(map_y, shift, axis=1)
+        valid = np.isfinite(mx) & np.isfinite(my)
+        rows, cols = np.nonzero(valid)
+        self.r0, self.r1 = int(rows.min()), int(rows.max()) + 1
+        self.c0, self.c1 = int(cols.min()), int(cols.max()) + 1
+        block = (slice(self.r0, self.r1), slice(self.c0, self.c1))
+        self.map = torch.from_numpy(
+            np.stack([np.nan_to_num(mx[block], nan=-1e4), np.nan_to_num(my[block], nan=-1e4)])
+        )[None]
+        self.valid = torch.from_numpy(valid[block].astype(np.float32))[None, None]
+        ys, xs = torch.meshgrid(
+            torch.arange(self.r1 - self.r0, dtype=torch.float32),
+            torch.arange(self.c1 - self.c0, dtype=torch.float32),
+            indexing="ij",
+        )
+        self.base = torch.stack([xs, ys], dim=-1)[None]  # (1, h, w, 2) block pixel coordinates
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return self.r1 - self.r0, self.c1 - self.c0
+
+    def warp(
+        self, source: torch.Tensor, displacement: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Warped source, hard validity and soft coverage, each (1, 1, h, w), for a (1, h, w, 2) displacement.
+
+        The soft coverage is differentiable in the displacement: it lets the loss see a camera
+        pulling away from its neighbour (which would shrink the overlap instead of aligning it).
+        """
+        at = self.base + displacement
+        coords = _sample(self.map, at).permute(0, 2, 3, 1)
+        coverage = _sample(self.valid, at)
+        return _sample(source, coords), (coverage > 0.999).float(), coverage
+
+    def place(self, block: torch.Tensor, width: int, height: int, fill: float = 0.0) -> torch.Tensor:
+        """A (1, C, h, w) block put back on the (rolled) working canvas -> (1, C, height, width)."""
+        out = torch.full((1, block.shape[1], height, width), fill)
+        out[..., self.r0 : self.r1, self.c0 : self.c1] = block
+        return out
+
+
+def _displacement(grid: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """(1, 2, U+1, V+1) control displacements -> (1, h, w, 2) dense, bilinear between controls."""
+    dense = F.interpolate(grid, size=size, mode="bilinear", align_corners=True)
+    return dense.permute(0, 2, 3, 1)
+
+
+def _roll_for(valid_columns: np.ndarray, width: int, wraps: bool) -> int:
+    """Roll that brings a camera's footprint to the middle of a wrapping canvas (0 otherwise)."""
+    if not wraps:
+        return 0
+    angles = valid_columns / width * 2 * np.pi
+    centre = np.angle(np.exp(1j * angles).mean()) / (2 * np.pi) * width
+    return int(round(width / 2 - centre)) % width
+
+
+def adapt_maps(
+    maps: Maps, images: list[np.ndarray], closed: bool, wraps: bool, config: AdaptConfig = AdaptConfig()
+) -> tuple[Maps, AdaptReport]:
+    """Fit a residual mesh per camera and return the adapted full-resolution maps.
+
+    maps: per camera (H, W) float32 map_x, map_y with NaN holes; images: (h, w, 3) uint8 BGR.
+    """
+    start = time.perf_counter()
+    torch.manual_seed(config.seed)
+    height, width = maps[0][0].shape
+    scale = min(1.0, config.working_width / width)
+    work_h, work_w = max(8, round(height * scale)), max(8, round(width * scale))
+    low = [
+        (_sample_full(mx, scale, work_h, work_w), _sample_full(my, scale, work_h, work_w)) for mx, my in maps
+    ]
+    count = len(maps)
+    centre = count // 2
+    order = list(range(centre + 1, count)) + list(range(centre - 1, -1, -1))
+    neighbours = {j: [k for k in (j - 1, j + 1) if 0 <= k < count] for j in range(count)}
+    if closed and count > 2:
+        neighbours[0].append(count - 1)
+        neighbours[count - 1].append(0)
+    report = AdaptReport(loss_before=[0.0] * count, loss_after=[0.0] * count)
+    grids: dict[int, torch.Tensor] = {}
+    cameras: dict[int, _Camera] = {}
+    for j in range(count):
+        columns = np.nonzero(np.isfinite(low[j][0]).any(axis=0))[0]
+        cameras[j] = _Camera(*low[j], shift=_roll_for(columns, work_w, wraps))
+    sources = {blur: [_gray(im, blur / scale) for im in images] for blur in config.blur_px}
+
+    def placed_warp(k: int, blur: float, shift: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Camera k's current warped image and validity on the canvas rolled by ``shift``."""
+        cam = cameras[k]
+        grid = grids.get(k, torch.zeros(1, 2, config.grid + 1, config.grid + 1))
+        with torch.no_grad():
+            warped, valid, _ = cam.warp(sources[blur][k], _displacement(grid, cam.size))
+        image = torch.roll(cam.place(warped, work_w, work_h), shift - cam.shift, dims=-1)
+        mask = torch.roll(cam.place(valid, work_w, work_h), shift - cam.shift, dims=-1)
+        return image, mask
+
+    grids[centre] = torch.zeros(1, 2, config.grid + 1, config.grid + 1)
+    placed = {centre}
+    finest = config.blur_px[-1]
+    for j in order:
+        cam = cameras[j]
+        refs = [k for k in neighbours[j] if k in placed]
+        grid = torch.zeros(1, 2, config.grid + 1, config.grid + 1, requires_grad=True)
+        references = {
+            blur: [_block(placed_warp(k, blur, cam.shift), cam) for k in refs] for blur in config.blur_px
+        }
+        report.loss_before[j] = _alignment(cam, sources[finest][j], grid, references[finest])
+        for blur in config.blur_px:
+            report.steps += _fit_level(cam, sources[blur][j], grid, references[blur], config)
+        grids[j] = grid.detach()
+        report.loss_after[j] = _alignment(cam, sources[finest][j], grids[j], references[finest])
+        placed.add(j)
+    adapted = [_apply(maps[j], cameras[j], grids.get(j), scale, work_w) for j in range(count)]
+    report.seconds = time.perf_counter() - start
+    return adapted, report
+
+
+Reference = tuple[torch.Tensor, torch.Tensor]
+
+
+def _block(placed: tuple[torch.Tensor, torch.Tensor], cam: _Camera) -> Reference:
+    """A neighbour's placed image and mask cut to this camera's block."""
+    image, mask = placed
+    return image[..., cam.r0 : cam.r1, cam.c0 : cam.c1], mask[..., cam.r0 : cam.r1, cam.c0 : cam.c1]
+
+
+def _alignment(cam: _Camera, source: torch.Tensor, grid: torch.Tensor, references: list[Reference]) -> float:
+    """Mean absolute difference over the overlaps with the placed neighbours (0..1 intensity)."""
+    with torch.no_grad():
+        warped, valid, _ = cam.warp(source, _displacement(grid, cam.size))
+        total, area = 0.0, 0.0
+        for image, mask in references:
+            overlap = valid * mask
+            total += float(((warped - image).abs() * overlap).sum())
+            area += float(overlap.sum())
+    return total / max(area, 1.0)
+
+
+def _fit_level(
+    cam: _Camera, source: torch.Tensor, grid: torch.Tensor, references: list[Reference], config: AdaptConfig
+) -> int:
+    """Adam steps on one pyramid level; keeps the best grid seen. Returns the steps taken."""
+    optimizer = torch.optim.Adam([grid], lr=config.lr)
+    block_h, block_w = cam.size
+    base_mesh = regular_mesh(config.grid, config.grid, block_w - 1, block_h - 1)
+    with torch.no_grad():
+        _, _, coverage = cam.warp(source, _displacement(grid, cam.size))
+        start_overlap = [float((coverage * mask).sum()) for _, mask in references]
+    best, best_grid, since_best, steps = float("inf"), grid.detach().clone(), 0, 0
+    for _ in range(config.steps):
+        warped, valid, coverage = cam.warp(source, _displacement(grid, cam.size))
+        alignment = torch.zeros(())
+        kept = torch.zeros(())
+        for (image, mask), area in zip(references, start_overlap):
+            overlap = valid * mask
+            alignment = alignment + ((warped - image).abs() * overlap).sum() / overlap.sum().clamp(min=1.0)
+            kept = kept + torch.relu(area - (coverage * mask).sum()) / max(area, 1.0)
+        mesh = base_mesh - grid.permute(0, 2, 3, 1)
+        rectangular = (
+            config.shape * shape_loss(mesh, block_w, block_h)
+            + config.size * size_loss(mesh, block_w, block_h)
+            + config.fold * fold_loss(mesh)
+        )
+        loss = (
+            alignment
+            + config.keep_overlap * kept
+            + config.smoothness * smoothness_loss(grid.permute(0, 2, 3, 1))
+            + config.gamma * rectangular
+        )
+        value = loss.item()
+        if value < best - config.tolerance:
+            best, best_grid, since_best = value, grid.detach().clone(), 0
+        else:
+            since_best += 1
+            if since_best >= config.patience:
+                break
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        steps += 1
+    with torch.no_grad():
+        grid.copy_(best_grid)
+    return steps
+
+
+def _apply(
+    full: tuple[np.ndarray, np.ndarray], cam: _Camera, grid: torch.Tensor | None, scale: float, work_w: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """new_map(x) = map(x + d(x)) at full resolution, d upsampled from the working canvas."""
+    map_x, map_y = full
+    if grid is None or not torch.any(grid != 0):
+        return map_x, map_y
+    height, width = map_x.shape
+    dense = _displacement(grid, cam.size)[0].numpy()  # (h, w, 2) working pixels
+    field = np.zeros((round(height * scale), work_w, 2), np.float32)
+    field[cam.r0 : cam.r1, cam.c0 : cam.c1] = dense
+    field = np.roll(field, -cam.shift, axis=1)
+    field = cv2.resize(field, (width, height), interpolation=cv2.INTER_LINEAR) / scale
+    xs, ys = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
+    at_x = xs + field[..., 0]
+    at_y = ys + field[..., 1]
+    if cam.shift:
+        at_x = np.mod(at_x, width)
+    new_x = cv2.remap(map_x, at_x, at_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    new_y = cv2.remap(map_y, at_x, at_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    invalid = ~(np.isfinite(new_x) & np.isfinite(new_y))
+    new_x[invalid] = np.nan
+    new_y[invalid] = np.nan
+    return new_x, new_y

@@ -1,0 +1,38 @@
+"""The rectangular constraints and smoothness of a control-point mesh."""
+
+from __future__ import annotations
+
+import torch
+
+from chatstitch.stitching.mesh_losses import fold_loss, regular_mesh, shape_loss, size_loss, smoothness_loss
+
+
+def test_a_regular_grid_costs_nothing():
+    mesh = regular_mesh(4, 6, width=60.0, height=40.0)
+    assert mesh.shape == (1, 5, 7, 2)
+    assert shape_loss(mesh, 60.0, 40.0) == 0
+    assert size_loss(mesh, 60.0, 40.0).abs() < 1e-6
+    assert fold_loss(mesh) == 0
+    assert smoothness_loss(mesh - regular_mesh(4, 6, 60.0, 40.0)) == 0
+
+
+def test_each_constraint_sees_its_own_defect():
+    base = regular_mesh(4, 4, width=40.0, height=40.0)
+    sheared = base.clone()
+    sheared[..., 1] += base[..., 0] * 0.2  # horizontal edges tilt: a shape defect, sizes unchanged
+    assert shape_loss(sheared, 40.0, 40.0) > 0.1
+    assert size_loss(sheared, 40.0, 40.0) < 1e-6
+    stretched = base.clone()
+    stretched[..., 0] *= 1.5  # cells 50% wider: a size defect only
+    assert size_loss(stretched, 40.0, 40.0) > 0.2 and shape_loss(stretched, 40.0, 40.0) == 0
+    folded = base.clone()
+    folded[:, :, 2, 0] = folded[:, :, 0, 0] - 1  # a column of points jumps left past its neighbour
+    assert fold_loss(folded) > 0 and fold_loss(stretched) == 0
+
+
+def test_smoothness_ignores_translation_but_not_bending():
+    shift = torch.full((1, 5, 5, 2), 3.0)
+    assert smoothness_loss(shift) == 0
+    bump = torch.zeros(1, 5, 5, 2)
+    bump[:, 2, 2] = 4.0
+    assert smoothness_loss(bump) > 1.0
