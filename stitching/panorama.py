@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 
 from chatstitch.errors import InputError
-from chatstitch.stitching.composition import blend, blend_weights
+from chatstitch.stitching.composition import blend_weights
 from chatstitch.stitching.ego_projection import MapInverse, Projection, project_points
 from chatstitch.stitching.rig import Rig, load_rig
 
@@ -59,6 +59,7 @@ class Panorama:
     wraps: bool = False  # the canvas is exactly one turn wide and its columns wrap around
     _weights: np.ndarray | None = field(default=None, repr=False)
     _inverses: list[MapInverse] | None = field(default=None, repr=False)
+    _restitcher: object | None = field(default=None, repr=False)
 
     @property
     def size(self) -> tuple[int, int]:
@@ -125,8 +126,11 @@ class Panorama:
                     f"restitch: camera {name} image is {image.shape[1]}x{image.shape[0]}, "
                     f"the panorama was built for {width}x{height}"
                 )
-        warped = [remap(image, mx, my) for image, (mx, my) in zip(images, self.maps)]
-        return blend(warped, self.weights)
+        if self._restitcher is None:
+            from chatstitch.stitching.restitch import Restitcher
+
+            self._restitcher = Restitcher.build(self.maps, self.weights, self.source_sizes)
+        return self._restitcher(images)
 
     def save(self, out_dir: str | Path) -> Path:
         out_dir = Path(out_dir).resolve()

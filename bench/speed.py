@@ -1,0 +1,114 @@
+"""Speed and memory of stitching a 5-camera 1600x900 rig, and of re-stitching video frames.
+
+Peers in the same run: a bare ``cv2.remap`` of one image to the same output size (the floor for
+any re-stitch), and the calibrated baseline. Each stitch runs in a fresh subprocess so its peak
+resident memory (ru_maxrss) is its own. Writes bench/results/speed.md and prints it.
+Usage: .venv/bin/python bench/speed.py [--repeat 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+WORK = Path("bench/work/speed")
+RIG = WORK / "rig5_1600x900"
+
+
+def ensure_rig() -> Path:
+    from chatstitch.rendering.synthetic_world import SynthConfig, generate
+
+    if not (RIG / "rig.json").is_file():
+        generate(
+            SynthConfig(n_cameras=5, fov_deg=70, overlap=0.15, width=1600, height=900, seed=3),
+            RIG,
+            overwrite=True,
+        )
+    return RIG / "rig.json"
+
+
+CHILD = """
+import json, resource, sys, time
+from chatstitch.stitching import load_images, load_rig, stitch
+rig = load_rig(sys.argv[1]); images, _ = load_images(rig)
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+start = time.perf_counter()
+panorama = stitch(rig, images, sys.argv[2])
+seconds = time.perf_counter() - start
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+report = panorama.report
+print(json.dumps({"seconds": seconds, "peak_mb": peak / 1024, "before_mb": base / 1024,
+                  "psnr": report["mean_psnr"], "canvas": list(panorama.size),
+                  "timings": report["timings_s"]}))
+"""
+
+
+def stitch_in_child(rig: Path, method: str) -> dict:
+    out = subprocess.run(
+        [sys.executable, "-c", CHILD, str(rig), method], check=True, capture_output=True, text=True
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def best_of(fn, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--out", type=Path, default=Path("bench/results"))
+    args = parser.parse_args()
+    from chatstitch.stitching import load_images, load_rig, stitch
+
+    rig_path = ensure_rig()
+    rows = {m: stitch_in_child(rig_path, m) for m in ("calibrated", "mesh")}
+    rig = load_rig(rig_path)
+    images, _ = load_images(rig)
+    panorama = stitch(rig, images, "calibrated")
+    panorama.restitch(images)  # builds the cached atlas map once
+    map_x, map_y = (np.nan_to_num(m, nan=-10.0) for m in panorama.maps[0])
+    bare = best_of(lambda: cv2.remap(images[0], map_x, map_y, cv2.INTER_LINEAR), args.repeat)
+    again = best_of(lambda: panorama.restitch(images), args.repeat)
+    height, width = panorama.size
+    lines = [
+        f"5 cameras 1600x900 -> {width}x{height} panorama "
+        f"(`bench/speed.py`, best of {args.repeat} for the frame rows)",
+        "",
+        "| what | seconds | peak memory MB | mean seam PSNR dB | ratio |",
+        "|---|---|---|---|---|",
+    ]
+    for method, row in rows.items():
+        ratio = row["seconds"] / rows["calibrated"]["seconds"]
+        lines.append(
+            f"| stitch `{method}` (whole recipe, adaptation included) | {row['seconds']:.2f} | "
+            f"{row['peak_mb']:.0f} | {row['psnr']:.2f} | {ratio:.2f}x calibrated |"
+        )
+    lines.append(f"| bare `cv2.remap` of one image to the panorama size | {bare:.4f} | - | - | 1.00 |")
+    lines.append(
+        f"| `Panorama.restitch` of a new 5-image frame | {again:.4f} | - | - | "
+        f"{again / bare:.2f}x bare remap |"
+    )
+    text = "\n".join(lines)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "speed.md").write_text(text + "\n")
+    (args.out / "speed.json").write_text(
+        json.dumps({"stitch": rows, "bare_remap_s": bare, "restitch_s": again}, indent=1)
+    )
+    print(text)
+
+
+if __name__ == "__main__":
+    main()

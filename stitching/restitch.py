@@ -1,0 +1,77 @@
+"""Fast re-stitching of new frames through cached maps (video).
+
+Most panorama pixels have one camera with all the weight; only the feather bands along the seams
+blend two. So the cameras' images are packed into one atlas (each tile padded with black, which is
+exactly what ``cv2.remap``'s constant border samples), one combined map sends every pixel to its
+owning camera's tile, and a single ``cv2.remap`` makes the whole panorama; the few band pixels are
+then blended from per-camera samples. The cost is one remap to the output size plus the bands.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+NO_SAMPLE = -10.0  # atlas coordinates far outside every tile: black, like a NaN map
+
+TILE_PAD = 2  # black rows/columns around each atlas tile: what remap's constant border would sample
+FULL_WEIGHT = 0.999
+
+
+@dataclass
+class Restitcher:
+    """Built once from a panorama's maps and blend weights; ``__call__`` composites a new frame."""
+
+    map_x: np.ndarray  # (H, W) float32 into the atlas
+    map_y: np.ndarray
+    tile_origins: list[tuple[int, int]]  # (row, col) of each camera's image inside the atlas
+    atlas_shape: tuple[int, int]
+    band_rows: np.ndarray  # (B,) canvas rows of the blended pixels
+    band_cols: np.ndarray
+    band_maps: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  # per camera: (B, 1) x, y and (B,) weight
+
+    @classmethod
+    def build(
+        cls, maps: list[tuple[np.ndarray, np.ndarray]], weights: np.ndarray, sizes: list[tuple[int, int]]
+    ) -> Restitcher:
+        """maps: per camera (H, W) float32 with NaN holes; weights: (N, H, W); sizes: (h, w) per camera."""
+        origins, row = [], 0
+        for height, _ in sizes:
+            origins.append((row + TILE_PAD, TILE_PAD))
+            row += height + 2 * TILE_PAD
+        atlas_shape = (row, max(w for _, w in sizes) + 2 * TILE_PAD)
+        owner = np.argmax(weights, axis=0)
+        covered = weights.max(axis=0) > 0
+        map_x = np.full(owner.shape, NO_SAMPLE, np.float32)
+        map_y = np.full(owner.shape, NO_SAMPLE, np.float32)
+        for index, ((mx, my), (top, left)) in enumerate(zip(maps, origins)):
+            mine = (owner == index) & covered & np.isfinite(mx)
+            map_x[mine] = mx[mine] + left
+            map_y[mine] = my[mine] + top
+        band = covered & (weights.max(axis=0) < FULL_WEIGHT)
+        rows, cols = np.nonzero(band)
+        band_maps = []
+        for index, ((mx, my), (top, left)) in enumerate(zip(maps, origins)):
+            x = np.nan_to_num(mx[rows, cols] + left, nan=NO_SAMPLE).astype(np.float32)[:, None]
+            y = np.nan_to_num(my[rows, cols] + top, nan=NO_SAMPLE).astype(np.float32)[:, None]
+            band_maps.append((x, y, weights[index, rows, cols].astype(np.float32)))
+        return cls(map_x, map_y, origins, atlas_shape, rows, cols, band_maps)
+
+    def __call__(self, images: list[np.ndarray]) -> np.ndarray:
+        """(h, w, 3) uint8 frames, one per camera -> (H, W, 3) uint8 panorama."""
+        atlas = np.zeros((*self.atlas_shape, 3), np.uint8)
+        for image, (top, left) in zip(images, self.tile_origins):
+            atlas[top : top + image.shape[0], left : left + image.shape[1]] = image
+        out = cv2.remap(atlas, self.map_x, self.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        if self.band_rows.size:
+            blended = np.zeros((self.band_rows.size, 3), np.float32)
+            for x, y, weight in self.band_maps:
+                used = weight > 0
+                if not used.any():
+                    continue
+                samples = cv2.remap(atlas, x[used], y[used], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+                blended[used] += samples[:, 0].astype(np.float32) * weight[used, None]
+            out[self.band_rows, self.band_cols] = np.clip(blended + 0.5, 0, 255).astype(np.uint8)
+        return out
