@@ -43,3 +43,48 @@ def blend(warped: Sequence[np.ndarray], weights: np.ndarray) -> np.ndarray:
     for image, weight in zip(warped, weights):
         out += image.astype(np.float32) * weight[..., None]
     return np.clip(out + 0.5, 0, 255).astype(np.uint8)
+
+
+# Gain compensation (as OpenCV's GainCompensator): per camera and channel, the gains that make
+# overlapping means agree, pulled towards 1 so a uniformly dark rig is not brightened.
+GAIN_NOISE_SIGMA = 10.0
+GAIN_PRIOR_SIGMA = 0.3  # looser than OpenCV's 0.1: car cameras auto-expose in big steps
+
+
+def exposure_gains(
+    warped: Sequence[np.ndarray], warp_masks: Sequence[np.ndarray], pairs: Sequence[tuple[int, int]]
+) -> np.ndarray:
+    """(N, 3) per-channel gains from the overlaps of the given camera pairs (least squares)."""
+    count = len(warped)
+    gains = np.ones((count, 3))
+    stats = []
+    for i, j in pairs:
+        overlap = warp_masks[i] & warp_masks[j]
+        pixels = int(overlap.sum())
+        if pixels:
+            stats.append((i, j, pixels, warped[i][overlap].mean(0), warped[j][overlap].mean(0)))
+    if not stats:
+        return gains
+    for channel in range(3):
+        system = np.zeros((count, count))
+        rhs = np.zeros(count)
+        for i, j, pixels, mean_i, mean_j in stats:
+            a, b = mean_i[channel], mean_j[channel]
+            # d/dg of pixels * ((g_i a - g_j b)^2 / sn^2) + prior terms, as in OpenCV's compensator.
+            system[i, i] += pixels * a * a / GAIN_NOISE_SIGMA**2
+            system[j, j] += pixels * b * b / GAIN_NOISE_SIGMA**2
+            system[i, j] -= pixels * a * b / GAIN_NOISE_SIGMA**2
+            system[j, i] -= pixels * a * b / GAIN_NOISE_SIGMA**2
+            for k in (i, j):
+                system[k, k] += pixels / GAIN_PRIOR_SIGMA**2
+                rhs[k] += pixels / GAIN_PRIOR_SIGMA**2
+        touched = np.diag(system) > 0
+        gains[touched, channel] = np.linalg.solve(system[np.ix_(touched, touched)], rhs[touched])
+    return gains
+
+
+def apply_gain(image: np.ndarray, gain: np.ndarray) -> np.ndarray:
+    """(h, w, 3) uint8 image times a (3,) per-channel gain, rounded and clipped, via a lookup table."""
+    levels = np.arange(256, dtype=np.float64)[:, None] * np.asarray(gain)[None, :]
+    table = np.clip(levels + 0.5, 0, 255).astype(np.uint8).reshape(256, 1, 3)
+    return cv2.LUT(image, table)

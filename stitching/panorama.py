@@ -26,8 +26,9 @@ import cv2
 import numpy as np
 
 from chatstitch.errors import InputError
-from chatstitch.stitching.composition import blend_weights
+from chatstitch.stitching.composition import apply_gain, blend_weights
 from chatstitch.stitching.ego_projection import MapInverse, Projection, project_points
+from chatstitch.stitching.restitch import Restitcher
 from chatstitch.stitching.rig import Rig, load_rig
 
 NO_SAMPLE = -10.0  # where a map is NaN, cv2.remap is sent far outside the image (black)
@@ -56,10 +57,11 @@ class Panorama:
     warped: list[np.ndarray] = field(default_factory=list)
     report: dict = field(default_factory=dict)
     rig: Rig | None = None
+    gains: np.ndarray | None = None  # (N, 3) exposure gains of the composite; None: all ones
     wraps: bool = False  # the canvas is exactly one turn wide and its columns wrap around
     _weights: np.ndarray | None = field(default=None, repr=False)
     _inverses: list[MapInverse] | None = field(default=None, repr=False)
-    _restitcher: object | None = field(default=None, repr=False)
+    _restitcher: Restitcher | None = field(default=None, repr=False)
 
     @property
     def size(self) -> tuple[int, int]:
@@ -70,6 +72,11 @@ class Panorama:
     def warp_masks(self) -> list[np.ndarray]:
         """Per camera (H, W) bool: True where its map samples its image."""
         return [np.isfinite(mx) & np.isfinite(my) for mx, my in self.maps]
+
+    @property
+    def exposure_gains(self) -> np.ndarray:
+        """(N, 3) per-camera, per-channel gains the composite applies (ones when none were fitted)."""
+        return np.ones((len(self.maps), 3)) if self.gains is None else np.asarray(self.gains)
 
     @property
     def weights(self) -> np.ndarray:
@@ -127,10 +134,8 @@ class Panorama:
                     f"the panorama was built for {width}x{height}"
                 )
         if self._restitcher is None:
-            from chatstitch.stitching.restitch import Restitcher
-
             self._restitcher = Restitcher.build(self.maps, self.weights, self.source_sizes)
-        return self._restitcher(images)
+        return self._restitcher([apply_gain(im, g) for im, g in zip(images, self.exposure_gains)])
 
     def save(self, out_dir: str | Path) -> Path:
         out_dir = Path(out_dir).resolve()
@@ -200,6 +205,7 @@ class Panorama:
             method=report["method"],
             closed=bool(report.get("closed", False)),
             wraps=bool(report.get("wraps", False)),
+            gains=np.asarray(report["exposure_gains"]) if "exposure_gains" in report else None,
             warped=[w for w in warped if w is not None],
             report=report,
             rig=load_rig(out_dir / "rig.json") if (out_dir / "rig.json").is_file() else None,

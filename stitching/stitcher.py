@@ -1,6 +1,7 @@
 """``stitch(rig, images, method)``: the recipe every method shares.
 
-warps (method) -> canvas -> per-camera maps -> warped images -> composition masks -> blend -> scores
+warps (method) -> canvas -> per-camera maps [-> adapted maps] -> warped images -> composition masks
+-> exposure gains -> blend (one atlas remap plus the seam bands) -> scores
 """
 
 from __future__ import annotations
@@ -14,10 +15,11 @@ import numpy as np
 from chatstitch.errors import InputError
 from chatstitch.stitching import baselines
 from chatstitch.stitching.canvas import build_maps, fit_canvas
-from chatstitch.stitching.composition import blend, blend_weights, ownership_masks
+from chatstitch.stitching.composition import apply_gain, blend_weights, exposure_gains, ownership_masks
 from chatstitch.stitching.mesh_adapt import AdaptConfig, adapt_maps
-from chatstitch.stitching.metrics import score_set
+from chatstitch.stitching.metrics import adjacent_pairs, score_set
 from chatstitch.stitching.panorama import Panorama, remap
+from chatstitch.stitching.restitch import Restitcher
 from chatstitch.stitching.rig import Rig
 
 DEFAULT_METHOD = "calibrated"
@@ -96,12 +98,20 @@ def stitch(
     lap("warp")
     masks = ownership_masks(warp_masks)
     weights = blend_weights(masks, warp_masks)
-    image = blend(warped, weights)
+    gains = exposure_gains(warped, warp_masks, adjacent_pairs(len(images), rig.closed))
+    restitcher = Restitcher.build(maps, weights, sizes)
+    image = restitcher([apply_gain(im, g) for im, g in zip(images, gains)])
     lap("compose")
     scores = score_set(list(zip(warped, warp_masks)), closed=rig.closed)
     lap("score")
     timings["total"] = round(sum(timings.values()), 4)
-    report = {"rig": rig.name, "timings_s": timings, "notes": list(warp_set.notes), **scores.as_dict()}
+    report = {
+        "rig": rig.name,
+        "timings_s": timings,
+        "notes": list(warp_set.notes),
+        "exposure_gains": np.round(gains, 4).tolist(),
+        **scores.as_dict(),
+    }
     if adapt_report is not None:
         report["adaptation"] = adapt_report.as_dict()
     return Panorama(
@@ -116,5 +126,7 @@ def stitch(
         warped=warped,
         report=report,
         rig=rig,
+        gains=gains,
         _weights=weights,
+        _restitcher=restitcher,
     )

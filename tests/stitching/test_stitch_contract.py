@@ -155,11 +155,14 @@ def test_save_replaces_a_result_but_never_a_foreign_folder(synth_rig, tmp_path):
 @pytest.mark.parametrize("method", ["calibrated", "mesh"])
 def test_fast_restitch_equals_remap_and_blend(synth_rig, method):
     """The atlas restitch gives what remapping every camera and blending would, for new frames too."""
-    from chatstitch.stitching.composition import blend
+    from chatstitch.stitching.composition import apply_gain, blend
 
     images, _ = load_images(synth_rig)
     panorama = stitch(synth_rig, images, method)
     rng = np.random.default_rng(0)
-    frames = [np.clip(im.astype(int) + rng.integers(-20, 20, im.shape), 0, 255).astype(np.uint8) for im in images]
-    expected = blend([remap(f, mx, my) for f, (mx, my) in zip(frames, panorama.maps)], panorama.weights)
+    frames = [
+        np.clip(im.astype(int) + rng.integers(-20, 20, im.shape), 0, 255).astype(np.uint8) for im in images
+    ]
+    gained = [apply_gain(f, g) for f, g in zip(frames, panorama.exposure_gains)]
+    expected = blend([remap(f, mx, my) for f, (mx, my) in zip(gained, panorama.maps)], panorama.weights)
     assert np.abs(panorama.restitch(frames).astype(int) - expected.astype(int)).max() <= 1
