@@ -93,8 +93,6 @@ class Panorama:
         """
         if self.rig is None:
             raise InputError("this panorama was saved without its rig.json; re-run `chatstitch stitch`")
-        if self._inverses is None:
-            self._inverses = [MapInverse(mx, my, wrap=self.wraps) for mx, my in self.maps]
         return project_points(
             self.rig,
             self.maps,
@@ -102,8 +100,29 @@ class Panorama:
             self.source_sizes,
             points_ego,
             wrap=self.wraps,
-            inverses=self._inverses,
+            inverses=self.inverses,
         )
+
+    @property
+    def inverses(self) -> list[MapInverse]:
+        """Per camera, the inverse of its map (source pixel -> panorama pixel), built once."""
+        if self._inverses is None:
+            self._inverses = [MapInverse(mx, my, wrap=self.wraps) for mx, my in self.maps]
+        return self._inverses
+
+    def camera_to_panorama(self, camera: int | str, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Source pixels [x, y] (M, 2) of one camera (index or name) -> (M, 2) panorama pixels, (M,) found.
+
+        Inverts that camera's own map, so it holds for any warp; NaN and False where the camera's
+        pixel does not appear on the panorama.
+        """
+        index = self.names.index(camera) if isinstance(camera, str) and camera in self.names else camera
+        if not isinstance(index, int) or not 0 <= index < len(self.maps):
+            raise InputError(f"camera {camera!r}: not one of {', '.join(self.names)}")
+        points = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        if not np.all(np.isfinite(points)):
+            raise InputError("camera_to_panorama: pixel coordinates must be finite")
+        return self.inverses[index](points)
 
     def compose_labels(self, labels: list[np.ndarray]) -> np.ndarray:
         """Per-camera (h, w) integer label images -> (H, W) labels as the panorama shows them.

@@ -137,3 +137,18 @@ def test_rig_without_extrinsics_is_approximate(weir_small):
     assert result.approximate
     assert result.visible[0] and not result.visible[1]
     assert result.camera[0] == 1  # straight ahead is the centre camera
+
+
+def test_camera_to_panorama_inverts_the_map(world):
+    rig, _, _, _ = world
+    images, _ = load_images(rig)
+    panorama = stitch(rig, images, "mesh")
+    height, width = panorama.source_sizes[1]
+    uv = np.array([[width / 2, height / 2], [10.0, 10.0], [width - 20.0, height / 3]])
+    pixels, found = panorama.camera_to_panorama(rig.ordered[1].name, uv)
+    assert found.all()
+    map_x, map_y = panorama.maps[1]
+    for (u, v), expected in zip(pixels, uv):
+        assert np.hypot(_bilinear(map_x, u, v) - expected[0], _bilinear(map_y, u, v) - expected[1]) < 0.5
+    with pytest.raises(InputError, match="not one of"):
+        panorama.camera_to_panorama("nope", uv)
