@@ -28,7 +28,7 @@ from chatstitch.tools.perspective import PartnerBox, project_box
 
 CAR_CODE = 100
 MIN_SILHOUETTE_PX = 150
-METHODS = ("identity", "calibrated", "homography")
+METHODS = ("identity", "calibrated", "homography", "mesh")
 WORK = Path("bench/work/geometry")
 
 

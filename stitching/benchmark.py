@@ -9,6 +9,7 @@ per-camera warps (OpenCV's Stitcher) report success and time only.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -87,10 +88,11 @@ class Row:
     detail: str = ""
 
 
-def all_methods() -> list[str]:
+def all_methods(with_ablations: bool = False) -> list[str]:
+    """Our methods then the peers; the ablations only when asked for."""
     from chatstitch.stitching.peers import PEERS
 
-    return [*available_methods(), *PEERS]
+    return [*available_methods(with_ablations), *PEERS]
 
 
 def synthetic_sets(config: BenchConfig, progress: bool) -> list[BenchSet]:
@@ -108,7 +110,6 @@ def synthetic_sets(config: BenchConfig, progress: bool) -> list[BenchSet]:
         overlap = SYNTH_OVERLAP_RANGE[0] + (SYNTH_OVERLAP_RANGE[1] - SYNTH_OVERLAP_RANGE[0]) * spread
         scale = SYNTH_BASELINE_SCALES[k % len(SYNTH_BASELINE_SCALES)]
         name = f"synth_n{n}_{k:02d}"
-        folder = config.work_dir / "synthetic" / name
         synth_config = SynthConfig(
             n_cameras=n,
             fov_deg=round(fov, 1),
@@ -118,6 +119,9 @@ def synthetic_sets(config: BenchConfig, progress: bool) -> list[BenchSet]:
             height=SYNTH_SIZE[1],
             seed=1000 * n + k,
         )
+        # The cache is keyed by the whole configuration: another --per-n spreads the sets differently.
+        digest = hashlib.sha256(synth_config.model_dump_json().encode()).hexdigest()[:10]
+        folder = config.work_dir / "synthetic" / f"{name}-{digest}"
         if not (folder / "rig.json").is_file():
             generate(synth_config, folder, overwrite=True)
         detail = f"fov {synth_config.fov_deg:g}, overlap {synth_config.overlap:.0%}, baseline x{scale:g}"
@@ -222,7 +226,7 @@ def _scored_row(base, seconds, canvas, input_area, scores, error, complete) -> R
 def run_benchmark(config: BenchConfig, out_dir: Path, progress: bool = False) -> str:
     """Run every method on every set; write results.json, table.md and plot.png; return the table."""
     methods = config.methods or all_methods()
-    known = all_methods()
+    known = all_methods(with_ablations=True)
     unknown = [m for m in methods if m not in known]
     if unknown:
         raise InputError(f"--methods: unknown {', '.join(unknown)}; choose from {', '.join(known)}")

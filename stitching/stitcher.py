@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -29,10 +29,10 @@ MethodFn = Callable[[Rig, list[np.ndarray]], baselines.WarpSet]
 
 @dataclass(frozen=True)
 class Method:
-    """A method: its initial warps and, optionally, a refinement of the sampled maps."""
+    """A method: its initial warps and, optionally, the adaptation of the sampled maps."""
 
     warps: MethodFn
-    adapt: bool = False
+    adapt: AdaptConfig | None = None
 
 
 def _initial_motion(rig: Rig, images: list[np.ndarray]) -> baselines.WarpSet:
@@ -42,12 +42,20 @@ def _initial_motion(rig: Rig, images: list[np.ndarray]) -> baselines.WarpSet:
 
 METHODS: dict[str, Method] = {
     **{name: Method(fn) for name, fn in baselines.METHODS.items()},
-    "mesh": Method(_initial_motion, adapt=True),
+    "mesh": Method(_initial_motion, adapt=DEFAULT_ADAPTATION),
+}
+# The paper's ablations of the rectangular constraints (the benchmark's --methods may name them).
+ABLATIONS: dict[str, Method] = {
+    "mesh-no-shape": Method(_initial_motion, adapt=replace(DEFAULT_ADAPTATION, shape=0.0)),
+    "mesh-no-size": Method(_initial_motion, adapt=replace(DEFAULT_ADAPTATION, size=0.0)),
+    "mesh-no-fold": Method(_initial_motion, adapt=replace(DEFAULT_ADAPTATION, fold=0.0)),
+    "mesh-no-rectangular": Method(_initial_motion, adapt=replace(DEFAULT_ADAPTATION, gamma=0.0)),
+    "mesh-no-overlap-keeping": Method(_initial_motion, adapt=replace(DEFAULT_ADAPTATION, keep_overlap=0.0)),
 }
 
 
-def available_methods() -> dict[str, Method]:
-    return dict(METHODS)
+def available_methods(with_ablations: bool = False) -> dict[str, Method]:
+    return {**METHODS, **(ABLATIONS if with_ablations else {})}
 
 
 STAGES = ("estimate", "maps", "adapt", "warp", "compose", "score")
@@ -58,13 +66,14 @@ def stitch(
     images: list[np.ndarray],
     method: str = DEFAULT_METHOD,
     on_stage: Callable[[str], None] | None = None,
-    adapt_config: AdaptConfig = DEFAULT_ADAPTATION,
+    adapt_config: AdaptConfig | None = None,
 ) -> Panorama:
     """Stitch the rig's images (left to right, (h, w, 3) uint8 BGR) into a Panorama.
 
-    ``on_stage`` is called with each finished stage's name (one of ``STAGES``), for progress bars.
+    ``on_stage`` is called with each finished stage's name (one of ``STAGES``), for progress bars;
+    ``adapt_config`` overrides an adapting method's own settings.
     """
-    methods = available_methods()
+    methods = available_methods(with_ablations=True)
     if method not in methods:
         raise InputError(f"unknown method {method!r}; choose one of {', '.join(methods)}")
     if len(images) != len(rig.cameras):
@@ -88,9 +97,13 @@ def stitch(
     maps = build_maps(canvas, warp_set.warps, sizes)
     lap("maps")
     adapt_report = None
-    if chosen.adapt:
+    if chosen.adapt is not None:
         maps, adapt_report = adapt_maps(
-            maps, images, closed=rig.closed, wraps=warp_set.period is not None, config=adapt_config
+            maps,
+            images,
+            closed=rig.closed,
+            wraps=warp_set.period is not None,
+            config=adapt_config or chosen.adapt,
         )
     lap("adapt")
     warped = [remap(image, mx, my) for image, (mx, my) in zip(images, maps)]
