@@ -6,9 +6,21 @@ user bank that ``AssetBank.add`` writes to. ``select_asset(bank, "a red SUV")`` 
 and a colour with a score and a reason; ``validate_asset_id`` checks an id a model proposed.
 """
 
-from chatstitch.asset_bank.bank import MAX_FACES, MAX_FILE_MB, AssetBank, load_mesh_file, recolour
-from chatstitch.asset_bank.manifest import CATEGORIES, COLOURS, AssetEntry, Manifest, NamedColour
-from chatstitch.asset_bank.selection import Selection, select_asset, validate_asset_id
+import importlib
+
+# Loaded on first use: the bank pulls in trimesh, which the command line must not pay for at start.
+_HOMES = {
+    **dict.fromkeys(("MAX_FACES", "MAX_FILE_MB", "AssetBank", "load_mesh_file", "recolour"), "bank"),
+    **dict.fromkeys(("CATEGORIES", "COLOURS", "AssetEntry", "Manifest", "NamedColour"), "manifest"),
+    **dict.fromkeys(("Selection", "select_asset", "validate_asset_id"), "selection"),
+}
+
+
+def __getattr__(name: str):
+    if name in _HOMES:
+        return getattr(importlib.import_module(f"chatstitch.asset_bank.{_HOMES[name]}"), name)
+    raise AttributeError(f"module 'chatstitch.asset_bank' has no attribute {name!r}")
+
 
 __all__ = [
     "CATEGORIES",
