@@ -14,6 +14,7 @@ Prints a small table (median of the rounds; the first, cold, round is not counte
 from __future__ import annotations
 
 import argparse
+import shutil
 import statistics
 import tempfile
 import time
@@ -25,22 +26,52 @@ DEFINE = (
     "mark it and box it"
 )
 ROUNDS = [
-    ("define + mark + box + asset", DEFINE, [
-        ("place_partner_gps", {"partner_id": "7", "lat": 39.95712, "lon": 116.31071, "heading_deg": 92,
-                               "category": "suv", "colour": "red"}),
-        ("measure_box", {"partner_id": "7", "length_m": 4.7, "width_m": 1.9, "height_m": 1.7}),
-        ("choose_asset", {"partner_id": "7", "description": "red SUV"}),
-    ]),
+    (
+        "define + mark + box + asset",
+        DEFINE,
+        [
+            (
+                "place_partner_gps",
+                {
+                    "partner_id": "7",
+                    "lat": 39.95712,
+                    "lon": 116.31071,
+                    "heading_deg": 92,
+                    "category": "suv",
+                    "colour": "red",
+                },
+            ),
+            ("measure_box", {"partner_id": "7", "length_m": 4.7, "width_m": 1.9, "height_m": 1.7}),
+            ("choose_asset", {"partner_id": "7", "description": "red SUV"}),
+        ],
+    ),
     ("colour only", "make it blue", [("set_colour", {"partner_id": "7", "colour": "blue"})]),
-    ("see-through (view + render style)", "show me car 7 through the building", [
-        ("compute_view", {"partner_id": "7"}),
-        ("set_render_style", {"partner_id": "7", "see_through": True}),
-    ]),
-    ("load 5 partners + box them", "load partners from samples/street/partners.json", [
-        ("load_partners_file", {"file": "street-partners"}),
-        *[("measure_box", {"partner_id": str(i)}) for i in range(1, 6)],
-    ]),
+    (
+        "see-through (view + style + 3D render)",
+        "show me car 5 through the building",
+        [
+            ("compute_view", {"partner_id": "5"}),
+            ("set_render_style", {"partner_id": "5", "see_through": True}),
+            ("render_partners", {"partner_id": "5"}),
+        ],
+    ),
+    (
+        "load 5 partners + box them",
+        "load partners from samples/street/partners.json",
+        [
+            ("load_partners_file", {"file": "street-partners"}),
+            *[("measure_box", {"partner_id": str(i)}) for i in range(1, 6)],
+        ],
+    ),
 ]
+
+
+def _cold(artifacts: Path) -> None:
+    """Forget the derived images (composites, render layers) so a round draws and renders again."""
+    from chatstitch.tools import agent_render
+
+    shutil.rmtree(artifacts / "composites", ignore_errors=True)
+    agent_render._LAYERS.clear()  # noqa: SLF001 - the bench's own cache reset
 
 
 def _direct(graph_tools, env, scene, calls):
@@ -49,10 +80,12 @@ def _direct(graph_tools, env, scene, calls):
     from chatstitch.tools.agent_common import apply_patch
 
     for name, args in calls:
+        if name not in graph_tools:  # e.g. render_partners without the renderer
+            continue
         runtime = SimpleNamespace(state={"draft": scene}, context=env.default, stream_writer=None)
         _, payload = graph_tools[name].func(**args, runtime=runtime)
         scene = apply_patch(scene, payload["ops"])
-    compose(env.store(None), scene)
+    compose(env.store(None), scene, lambda: env.bank(None))
     return scene
 
 
@@ -75,8 +108,10 @@ def main(argv: list[str] | None = None) -> None:
     tools = {t.name: t for module in TOOL_MODULES.values() for t in module.make_tools(env)}
 
     t0 = time.perf_counter()
-    first = graph.invoke({"messages": [("user", "Stitch the surround view from the sample street")]},
-                         {"configurable": {"thread_id": "warm"}})
+    first = graph.invoke(
+        {"messages": [("user", "Stitch the surround view from the sample street")]},
+        {"configurable": {"thread_id": "warm"}},
+    )
     stitch_s = time.perf_counter() - t0
     base_scene = first["scene"]
 
@@ -88,14 +123,19 @@ def main(argv: list[str] | None = None) -> None:
             # each round starts from the stitched scene (+ car 7 for the follow-ups)
             graph.invoke({"messages": [("user", "Stitch the surround view from the sample street")]}, config)
             start_scene = base_scene
-            if label != ROUNDS[0][0] and "load" not in label:
+            if label.startswith("see-through"):
+                graph.invoke({"messages": [("user", "load the sample partners")]}, config)
+                start_scene = graph.get_state(config).values["scene"]
+            elif label != ROUNDS[0][0] and "load" not in label:
                 graph.invoke({"messages": [("user", DEFINE)]}, config)
                 start_scene = graph.get_state(config).values["scene"]
+            _cold(artifacts)
             t = time.perf_counter()
             out = graph.invoke({"messages": [("user", command)]}, config)
             elapsed = time.perf_counter() - t
             if out["turn"].error:
                 raise SystemExit(f"{label}: the round failed: {out['turn'].error}")
+            _cold(artifacts)
             t = time.perf_counter()
             _direct(tools, env, start_scene, calls)
             direct = time.perf_counter() - t
@@ -122,15 +162,19 @@ def main(argv: list[str] | None = None) -> None:
         fresh_dir = Context(artifact_dir=Path(tempfile.mkdtemp(prefix="chatstitch-bench-cold-")))
         cold_env.default = fresh_dir
         t = time.perf_counter()
-        _direct(cold_tools, cold_env, base_scene.model_copy(update={"panorama_key": None}),
-                [("stitch_surround_view", {"rig": "street"})])
+        _direct(
+            cold_tools,
+            cold_env,
+            base_scene.model_copy(update={"panorama_key": None}),
+            [("stitch_surround_view", {"rig": "street"})],
+        )
         direct_times.append(time.perf_counter() - t)
     g, d = statistics.median(graph_times), statistics.median(direct_times)
     rows.append(("stitch into an empty store", g, d, (g - d) / d * 100))
 
     print(f"first stitch of the sample (cold, incl. imports of the tools): {stitch_s:.2f} s")
     print(f"median of {args.rounds} rounds each; rules model; InMemorySaver; artifacts in {artifacts}\n")
-    print(f"| round | graph.invoke (s) | same tools directly (s) | graph overhead |")
+    print("| round | graph.invoke (s) | same tools directly (s) | graph overhead |")
     print("|---|---:|---:|---:|")
     for label, g, d, overhead in rows:
         print(f"| {label} | {g:.3f} | {d:.3f} | {overhead:+.0f} % ({(g - d) * 1000:.0f} ms) |")

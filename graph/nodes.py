@@ -1,0 +1,806 @@
+"""The graph's nodes: the paper's seven agents, plus dispatch, apply, undo/redo and the answer.
+
+- ``task_manager``: the Task Management agent. Its LLM turns the user's command into one call of
+  ``plan_tasks`` / ``ask_user`` / ``undo`` / ``redo`` / ``reply`` (validated against the pydantic
+  schemas of ``tools.agent_tasks``; a malformed or schema-violating call is shown to the LLM
+  once, then reported); its function sorts the sub-tasks by dependency (stitch, pose, box,
+  asset, view, render) and starts the turn on a draft copy of the scene.
+- ``dispatch`` hands the next sub-task to its specialist.
+- one node per specialist (``background_stitching`` ... ``foreground_rendering``): its LLM turns
+  the one instruction into typed tool arguments; the call runs in that agent's ``ToolNode``.
+- ``apply`` merges the tool's scene patch into the draft, schedules the steps its change makes
+  stale (a partner that moved is re-boxed, a re-stitch re-measures everyone), or sends the
+  error back to the LLM once, or fails the turn.
+- ``clarify`` asks back with ``interrupt`` (resumed by ``Command(resume=answer)``).
+- ``history`` undoes / redoes by restoring a scene from the thread's checkpoint history.
+- ``compose`` draws the final image and commits the draft as the new scene revision;
+  ``respond`` answers in one or two sentences and clears the turn's working channels.
+"""
+
+from __future__ import annotations
+
+import contextvars
+import functools
+import json
+import uuid
+from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FuturesTimeout
+from dataclasses import dataclass, field
+from importlib import resources
+from typing import Any
+
+from langchain_core.language_models import BaseChatModel
+from langchain_core.messages import (
+    AIMessage,
+    BaseMessage,
+    HumanMessage,
+    RemoveMessage,
+    SystemMessage,
+    ToolMessage,
+)
+from langgraph.graph.message import REMOVE_ALL_MESSAGES
+from langgraph.types import interrupt
+from pydantic import ValidationError
+
+from chatstitch.errors import ChatStitchError, validation_message
+from chatstitch.graph.compose import compose
+from chatstitch.graph.context import Context
+from chatstitch.graph.scene import Scene
+from chatstitch.graph.state import (
+    AGENT_TITLES,
+    STAGE,
+    CallRecord,
+    Clarify,
+    History,
+    Task,
+    TurnReport,
+)
+from chatstitch.tools.agent_common import Env, apply_patch
+from chatstitch.tools.agent_render import renderer_available, video_available
+from chatstitch.tools.agent_tasks import PLANNER_SCHEMAS, PlanArgs, planner_tools
+
+FEEDBACK_PREFIX = "Tool call error:"
+PLANNER_TOOLS = planner_tools()
+_POOL = ThreadPoolExecutor(max_workers=4, thread_name_prefix="chatstitch-llm")
+CLEAR_WORK = [RemoveMessage(id=REMOVE_ALL_MESSAGES)]
+
+
+class ModelError(ChatStitchError):
+    """The LLM did not answer (timeout, network, provider error)."""
+
+
+@functools.lru_cache(maxsize=16)
+def load_prompt(agent: str) -> str:
+    return (resources.files("chatstitch.prompts") / f"{agent}.md").read_text(encoding="utf-8")
+
+
+def hidden_partners(scene: Scene) -> dict:
+    """Which partners count as 'hidden behind buildings', and the definition used (honestly)."""
+    if scene.rig is not None and scene.rig.ground_truth is not None:
+        return {
+            "ids": [p.id for p in scene.partners if p.hidden],
+            "definition": "partners that the rig's synthetic ground truth (scene.json, from rendered depth "
+            "and segmentation) shows hidden behind a building; partners it does not know are not counted",
+        }
+    return {
+        "ids": [p.id for p in scene.partners if p.visible],
+        "definition": "this rig has no depth or segmentation to measure occlusion, so every partner whose "
+        "box falls in a camera's field of view counts as possibly hidden",
+    }
+
+
+def context_block(ctx: Context, scene: Scene, history: History) -> str:
+    data = {
+        "scene": scene.summary(),
+        "files": ctx.files.listing(),
+        "capabilities": {"renderer": renderer_available(), "video": video_available()},
+        "hidden": hidden_partners(scene),
+        "last_tasks": [
+            t.model_dump(include={"agent", "instruction", "partner_id"}) for t in history.last_tasks
+        ],
+    }
+    return "<context>\n" + json.dumps(data, separators=(",", ":")) + "\n</context>"
+
+
+def tool_error_text(error: Exception) -> str:
+    """One line for the LLM (and, if it gives up, the user) from any tool failure."""
+    from langgraph.prebuilt.tool_node import ToolInvocationError
+
+    if isinstance(error, ToolInvocationError):
+        source = error.source
+        if isinstance(source, ValidationError):
+            parts = []
+            for item in source.errors():
+                loc = ".".join(str(p) for p in item.get("loc", ()) if p != "runtime")
+                if loc == "" and item.get("loc") == ("runtime",):
+                    continue
+                message = str(item.get("msg", "invalid")).removeprefix("Value error, ")
+                shown = (
+                    f" = {item['input']!r}" if "input" in item and not isinstance(item["input"], dict) else ""
+                )
+                parts.append(f"{loc}{shown}: {message}" if loc else message)
+            return f"Error: invalid arguments for {error.tool_name}: " + "; ".join(parts)
+        return f"Error: {error.tool_name}: {source}"
+    if isinstance(error, ValidationError):
+        return "Error: " + validation_message(error, "arguments")
+    if isinstance(error, ChatStitchError):
+        return f"Error: {error}"
+    return f"Error: internal error in the tool ({type(error).__name__}: {error})"
+
+
+def _text(message: BaseMessage) -> str:
+    content = message.content
+    if isinstance(content, list):
+        return " ".join(str(c.get("text", "")) if isinstance(c, dict) else str(c) for c in content)
+    return str(content)
+
+
+def _first_line(text: str) -> str:
+    text = text.strip().removeprefix("Error:").strip()
+    return text.splitlines()[0] if text else "no reason given"
+
+
+@dataclass
+class Agents:
+    """Everything the nodes share: the environment, the models and the tools of each agent."""
+
+    env: Env
+    instances: dict[str, BaseChatModel] = field(default_factory=dict)
+    tools: dict[str, list] = field(default_factory=dict)
+    graph: Any = None  # the compiled graph, for the checkpoint history (set by build_graph)
+    _by_name: dict[str, BaseChatModel] = field(default_factory=dict)
+    _bound: dict[tuple[str, int], Any] = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ models
+    def model(self, agent: str, ctx: Context) -> BaseChatModel:
+        if agent in self.instances:
+            return self.instances[agent]
+        if "*" in self.instances and agent not in ctx.models:
+            return self.instances["*"]
+        name = ctx.model_name(agent)
+        if name not in self._by_name:
+            from chatstitch.graph.graph import init_model
+
+            self._by_name[name] = init_model(name)
+        return self._by_name[name]
+
+    def bound(self, agent: str, ctx: Context, tools: list):
+        """The agent's model with its tools bound (bound once per model: schemas are costly)."""
+        model = self.model(agent, ctx)
+        key = (agent, id(model))
+        if key not in self._bound:
+            self._bound[key] = model.bind_tools(tools)
+        return self._bound[key]
+
+    def call_model(
+        self, agent: str, ctx: Context, messages: list[BaseMessage], tools: list, config
+    ) -> AIMessage:
+        model = self.bound(agent, ctx, tools)
+        context = contextvars.copy_context()
+        future = _POOL.submit(context.run, model.invoke, messages, config)
+        try:
+            result = future.result(timeout=ctx.llm_timeout_s)
+        except FuturesTimeout:
+            future.cancel()
+            raise ModelError(
+                f"the {AGENT_TITLES[agent]} model did not answer within {ctx.llm_timeout_s:g} s"
+            ) from None
+        except ChatStitchError:
+            raise
+        except Exception as error:  # provider / network errors become one line for the user
+            raise ModelError(
+                f"the {AGENT_TITLES[agent]} model failed ({type(error).__name__}: {error})"
+            ) from None
+        if not isinstance(result, AIMessage):
+            raise ModelError(
+                f"the {AGENT_TITLES[agent]} model returned {type(result).__name__}, not a message"
+            )
+        return result
+
+    # ------------------------------------------------------------------ Task Management
+    def task_manager(self, state: dict, config, runtime) -> dict:
+        ctx = self.env.context(runtime)
+        writer = runtime.stream_writer
+        clarify: Clarify | None = state.get("clarify")
+        continuing = clarify is not None and clarify.answer is not None
+        scene: Scene = state.get("scene") or Scene()
+        history: History = state.get("history") or History()
+        artifacts = dict(state.get("artifacts") or {})
+        update: dict[str, Any] = {}
+        if continuing:
+            turn: TurnReport = state["turn"]
+        else:
+            humans = [m for m in state.get("messages", []) if isinstance(m, HumanMessage)]
+            command = _text(humans[-1]) if humans else ""
+            turn = TurnReport(command=command)
+            update.update(
+                scene=scene,
+                history=history,
+                artifacts=artifacts,
+                draft=scene,
+                draft_artifacts=dict(artifacts),
+                plan=[],
+                work=CLEAR_WORK,
+                current=None,
+                attempts=0,
+                clarify=None,
+            )
+        writer({"agent": "task_management", "message": f"planning: {turn.command[:80]!r}"})
+        if not turn.command.strip():
+            return {
+                **update,
+                "turn": turn.model_copy(update={"notes": ["Please type a command."]}),
+                "route": "respond",
+            }
+        messages: list[BaseMessage] = [
+            SystemMessage(load_prompt("task_management") + "\n\n" + context_block(ctx, scene, history)),
+            HumanMessage(turn.command),
+        ]
+        if continuing:
+            messages += [AIMessage(clarify.question), HumanMessage(clarify.answer)]
+            update["clarify"] = None
+        calls = list(turn.calls)
+        parsed = None
+        for attempt in range(ctx.tool_retries + 1):
+            try:
+                response = self.call_model("task_management", ctx, messages, PLANNER_TOOLS, config)
+            except ModelError as error:
+                return {
+                    **update,
+                    "turn": turn.model_copy(update={"calls": calls, "error": str(error)}),
+                    "route": "respond",
+                }
+            parsed, problems = self._parse_planner(response)
+            for name, args, problem in problems:
+                calls.append(
+                    CallRecord(agent="task_management", name=name, args=args, ok=False, error=problem)
+                )
+            if parsed is not None:
+                calls.append(CallRecord(agent="task_management", name=parsed[0], args=parsed[2]))
+                break
+            messages.append(response)
+            feedback = "; ".join(p for _, _, p in problems)
+            messages.append(
+                HumanMessage(f"{FEEDBACK_PREFIX} {feedback}. Call exactly one of your tools, correctly.")
+            )
+            writer(
+                {"agent": "task_management", "message": f"invalid answer ({feedback}); attempt {attempt + 2}"}
+            )
+        if parsed is None:
+            error = (
+                f"the Task Management model gave no valid tool call ({calls[-1].error if calls else 'none'})"
+            )
+            return {
+                **update,
+                "turn": turn.model_copy(update={"calls": calls, "error": error}),
+                "route": "respond",
+            }
+        name, args_model, _ = parsed
+        turn = turn.model_copy(update={"calls": calls})
+        if name == "reply":
+            return {
+                **update,
+                "turn": turn.model_copy(update={"notes": [args_model.text]}),
+                "route": "respond",
+            }
+        if name == "ask_user":
+            question = Clarify(question=args_model.question, options=list(args_model.options))
+            return {**update, "turn": turn, "clarify": question, "route": "clarify"}
+        if name in ("undo", "redo"):
+            return {
+                **update,
+                "turn": turn.model_copy(update={"history": f"{name} {args_model.steps}"}),
+                "route": "history",
+            }
+        assert isinstance(args_model, PlanArgs)
+        tasks = sorted(
+            (
+                Task(agent=t.agent, instruction=t.instruction, partner_id=t.partner_id)
+                for t in args_model.tasks
+            ),
+            key=lambda t: STAGE[t.agent],
+        )
+        draft, draft_artifacts = (
+            update.get("draft", state.get("draft") or scene),
+            update.get("draft_artifacts", state.get("draft_artifacts") or artifacts),
+        )
+        if args_model.revert_last:
+            if len(history.lineage) < 2:
+                error = "there is no earlier change to correct"
+                return {**update, "turn": turn.model_copy(update={"error": error}), "route": "respond"}
+            found = self._revision(config, history.lineage[-2])
+            if found is None:
+                error = "the previous scene is not in this session's history (no checkpointer?)"
+                return {**update, "turn": turn.model_copy(update={"error": error}), "route": "respond"}
+            draft, draft_artifacts = found
+            taken_back = history.notes.get(history.lineage[-1], "the previous change")
+            turn = turn.model_copy(update={"changes": [f"took back: {taken_back}"]})
+        writer(
+            {
+                "agent": "task_management",
+                "message": "plan: " + " | ".join(f"{t.agent}: {t.instruction}" for t in tasks),
+            }
+        )
+        turn = turn.model_copy(update={"tasks": tasks, "revert_last": args_model.revert_last})
+        return {
+            **update,
+            "turn": turn,
+            "plan": tasks,
+            "draft": draft,
+            "draft_artifacts": dict(draft_artifacts),
+            "route": "dispatch",
+        }
+
+    @staticmethod
+    def _parse_planner(response: AIMessage):
+        """((name, validated args, raw args) or None, [(name, args, problem), ...])."""
+        problems = []
+        for bad in response.invalid_tool_calls or []:
+            problems.append(
+                (
+                    bad.get("name") or "?",
+                    {"raw": str(bad.get("args"))[:200]},
+                    f"malformed tool call: {bad.get('error') or 'arguments are not valid JSON'}",
+                )
+            )
+        for call in response.tool_calls or []:
+            schema = PLANNER_SCHEMAS.get(call["name"])
+            if schema is None:
+                problems.append(
+                    (
+                        call["name"],
+                        call.get("args") or {},
+                        f"unknown tool {call['name']!r}; use one of " + ", ".join(PLANNER_SCHEMAS),
+                    )
+                )
+                continue
+            try:
+                return (
+                    call["name"],
+                    schema.model_validate(call.get("args") or {}),
+                    call.get("args") or {},
+                ), problems
+            except ValidationError as error:
+                problems.append(
+                    (call["name"], call.get("args") or {}, validation_message(error, call["name"]))
+                )
+        if not problems and not response.tool_calls:
+            text = _text(response).strip()
+            if text:  # a plain answer is a reply
+                return (
+                    "reply",
+                    PLANNER_SCHEMAS["reply"].model_validate({"text": text[:1000]}),
+                    {"text": text},
+                ), problems
+            problems.append(("(text)", {}, "the answer had neither a tool call nor text"))
+        return None, problems
+
+    # ------------------------------------------------------------------ ask back
+    def clarify(self, state: dict) -> dict:
+        question: Clarify = state["clarify"]
+        answer = interrupt({"question": question.question, "options": question.options})
+        if isinstance(answer, dict):
+            answer = answer.get("answer", "")
+        return {"clarify": question.model_copy(update={"answer": str(answer)})}
+
+    # ------------------------------------------------------------------ undo / redo
+    def _snapshots(self, config) -> dict[int, tuple[Scene, dict]]:
+        if self.graph is None or self.graph.checkpointer is None:
+            return {}
+        thread = {"configurable": {"thread_id": config["configurable"]["thread_id"], "checkpoint_ns": ""}}
+        found: dict[int, tuple[Scene, dict]] = {}
+        for snapshot in list(self.graph.get_state_history(thread)):
+            scene = snapshot.values.get("scene")
+            if isinstance(scene, Scene) and scene.revision not in found:
+                found[scene.revision] = (scene, dict(snapshot.values.get("artifacts") or {}))
+        return found
+
+    def _revision(self, config, revision: int) -> tuple[Scene, dict] | None:
+        return self._snapshots(config).get(revision)
+
+    def history(self, state: dict, config, runtime) -> dict:
+        turn: TurnReport = state["turn"]
+        history: History = state.get("history") or History()
+        verb, steps_text = (turn.history or "undo 1").split()
+        steps = int(steps_text)
+        lineage, redo = list(history.lineage), list(history.redo)
+        if verb == "undo":
+            steps = min(steps, len(lineage) - 1)
+            if steps <= 0:
+                return {"turn": turn.model_copy(update={"notes": ["There is nothing to undo."]})}
+            undone = lineage[-steps:]
+            lineage, redo = lineage[:-steps], redo + undone[::-1]
+            target = lineage[-1]
+            described = [history.notes.get(r, f"revision {r}") for r in undone[::-1]]
+            change = "undid: " + "; ".join(described)
+        else:
+            steps = min(steps, len(redo))
+            if steps <= 0:
+                return {"turn": turn.model_copy(update={"notes": ["There is nothing to redo."]})}
+            again = redo[-steps:][::-1]
+            lineage, redo = lineage + again, redo[:-steps]
+            target = lineage[-1]
+            change = "redid: " + "; ".join(history.notes.get(r, f"revision {r}") for r in again)
+        found = self._revision(config, target)
+        if found is None:
+            error = "undo/redo needs a session store: build the graph with a checkpointer"
+            return {"turn": turn.model_copy(update={"error": error})}
+        scene, artifacts = found
+        runtime.stream_writer({"agent": "task_management", "message": f"{verb}: back to revision {target}"})
+        return {
+            "scene": scene,
+            "artifacts": artifacts,
+            "history": history.model_copy(update={"lineage": lineage, "redo": redo}),
+            "turn": turn.model_copy(update={"changes": [change]}),
+        }
+
+    # ------------------------------------------------------------------ specialists
+    def dispatch(self, state: dict) -> dict:
+        plan = list(state.get("plan") or [])
+        if not plan:
+            return {"current": None}
+        return {"current": plan[0], "plan": plan[1:], "work": CLEAR_WORK, "attempts": 0}
+
+    def specialist(self, agent: str):
+        def run(state: dict, config, runtime) -> dict:
+            ctx = self.env.context(runtime)
+            task: Task = state["current"]
+            runtime.stream_writer({"agent": agent, "message": task.instruction})
+            if task.call is not None:  # a derived step: the calls are known exactly (no LLM)
+                calls = [
+                    {
+                        "name": c["name"],
+                        "args": dict(c["args"]),
+                        "id": f"derived-{uuid.uuid4().hex[:8]}",
+                        "type": "tool_call",
+                    }
+                    for c in task.call["calls"]
+                ]
+                return {"work": [AIMessage(content="", tool_calls=calls)], "route": "tools"}
+            draft: Scene = state.get("draft") or Scene()
+            messages = [
+                SystemMessage(
+                    load_prompt(agent) + "\n\n" + context_block(ctx, draft, state.get("history") or History())
+                ),
+                HumanMessage(task.instruction),
+                *[m for m in state.get("work") or []],
+            ]
+            try:
+                response = self.call_model(agent, ctx, messages, self.tools[agent], config)
+            except ModelError as error:
+                turn: TurnReport = state["turn"]
+                return {"turn": turn.model_copy(update={"error": str(error)}), "route": "respond"}
+            out: list[BaseMessage] = [response]
+            if response.invalid_tool_calls and not response.tool_calls:
+                problems = "; ".join(
+                    f"{bad.get('name') or '?'}: {bad.get('error') or 'arguments are not valid JSON'}"
+                    for bad in response.invalid_tool_calls
+                )
+                out.append(
+                    HumanMessage(f"{FEEDBACK_PREFIX} malformed tool call ({problems}). Call the tool again.")
+                )
+            return {"work": out, "route": "tools" if response.tool_calls else "apply"}
+
+        run.__name__ = agent
+        return run
+
+    def apply(self, state: dict, runtime) -> dict:
+        ctx = self.env.context(runtime)
+        task: Task = state["current"]
+        turn: TurnReport = state["turn"]
+        work = list(state.get("work") or [])
+        start = max(i for i, m in enumerate(work) if isinstance(m, AIMessage))
+        ai: AIMessage = work[start]
+        results = work[start + 1 :]
+        calls = list(turn.calls)
+        errors: list[str] = []
+        by_id = {r.tool_call_id: r for r in results if isinstance(r, ToolMessage)}
+        for call in ai.tool_calls:
+            result = by_id.get(call["id"])
+            ok = result is not None and result.status != "error"
+            problem = None if ok else (_first_line(_text(result)) if result is not None else "no result")
+            args = {k: v for k, v in (call.get("args") or {}).items() if k != "runtime"}
+            calls.append(
+                CallRecord(
+                    agent=task.agent, name=call["name"], args=args, ok=ok, derived=task.derived, error=problem
+                )
+            )
+            if not ok:
+                errors.append(problem)
+        for bad in ai.invalid_tool_calls or []:
+            problem = f"malformed tool call: {bad.get('error') or 'arguments are not valid JSON'}"
+            calls.append(
+                CallRecord(
+                    agent=task.agent,
+                    name=bad.get("name") or "?",
+                    args={"raw": str(bad.get("args"))[:200]},
+                    ok=False,
+                    error=problem,
+                )
+            )
+            errors.append(problem)
+        title = AGENT_TITLES[task.agent]
+        if not ai.tool_calls and not ai.invalid_tool_calls:  # the agent declined in words
+            text = _text(ai).strip() or "it made no tool call"
+            calls.append(
+                CallRecord(agent=task.agent, name="(text)", args={"text": text[:300]}, ok=False, error=text)
+            )
+            previous = next(
+                (c.error for c in reversed(turn.calls) if c.agent == task.agent and not c.ok), None
+            )
+            reason = previous or _first_line(text.removeprefix("I cannot do that:"))
+            return {
+                "turn": turn.model_copy(update={"calls": calls, "error": f"{title}: {reason}"}),
+                "route": "respond",
+                "plan": [],
+            }
+        if errors:
+            attempts = int(state.get("attempts") or 0) + 1
+            if attempts <= ctx.tool_retries and not task.derived:
+                runtime.stream_writer(
+                    {"agent": task.agent, "message": f"tool error, back to its model once: {errors[0]}"}
+                )
+                return {
+                    "turn": turn.model_copy(update={"calls": calls}),
+                    "attempts": attempts,
+                    "route": task.agent,
+                }
+            return {
+                "turn": turn.model_copy(update={"calls": calls, "error": f"{title}: {errors[0]}"}),
+                "route": "respond",
+                "plan": [],
+            }
+        draft: Scene = state.get("draft") or Scene()
+        before = draft
+        draft_artifacts = dict(state.get("draft_artifacts") or {})
+        changes, notes = list(turn.changes), list(turn.notes)
+        for call in ai.tool_calls:
+            result = by_id[call["id"]]
+            payload = result.artifact or {}
+            draft = apply_patch(draft, payload.get("ops", []))
+            draft_artifacts.update(payload.get("artifacts", {}))
+            if not task.derived:  # derived steps are summed up once, in compose
+                changes += [c for c in payload.get("changes", []) if c not in changes]
+            notes += [n for n in payload.get("notes", []) if n not in notes]
+        plan = self._stale_steps(list(state.get("plan") or []), before, draft)
+        return {
+            "turn": turn.model_copy(update={"calls": calls, "changes": changes, "notes": notes}),
+            "draft": draft,
+            "draft_artifacts": draft_artifacts,
+            "plan": plan,
+            "route": "dispatch",
+        }
+
+    @staticmethod
+    def _stale_steps(plan: list[Task], before: Scene, after: Scene) -> list[Task]:
+        """The plan plus the derived steps the last change made necessary (in dependency order)."""
+        added: list[Task] = []
+
+        def covers(task: Task, pid: str) -> bool:
+            ids = {task.partner_id} | {
+                str(c["args"].get("partner_id")) for c in (task.call or {}).get("calls", [])
+            }
+            return bool(ids & {pid, "all"})
+
+        def planned(agent: str, pid: str) -> bool:
+            return any(t.agent == agent and covers(t, pid) for t in plan + added)
+
+        def derive(agent: str, pid: str, name: str, why: str) -> None:
+            """Schedule ``name(partner_id=pid)``; calls of one tool share one step (one AIMessage)."""
+            if planned(agent, pid):
+                return
+            call = {"name": name, "args": {"partner_id": pid}}
+            for index, task in enumerate(added):
+                if task.agent == agent and task.call and task.call["calls"][0]["name"] == name:
+                    calls = [*task.call["calls"], call]
+                    ids = ", ".join(str(c["args"]["partner_id"]) for c in calls)
+                    added[index] = task.model_copy(
+                        update={
+                            "call": {"calls": calls},
+                            "instruction": f"{why.split(' partner')[0]} partners {ids}.",
+                        }
+                    )
+                    return
+            added.append(Task(agent=agent, instruction=why, partner_id=pid, call={"calls": [call]}))
+
+        if after.panorama_key != before.panorama_key and before.panorama_key is not None:
+            for partner in after.partners:  # a new panorama: every measurement on the old one is stale
+                if partner.marked:
+                    derive(
+                        "relative_pose",
+                        partner.id,
+                        "locate_partner",
+                        f"Re-measure partner {partner.id} (new panorama).",
+                    )
+                if partner.boxed:
+                    derive(
+                        "perspective",
+                        partner.id,
+                        "measure_box",
+                        f"Re-box partner {partner.id} (new panorama).",
+                    )
+                if partner.view is not None:
+                    derive(
+                        "view_change",
+                        partner.id,
+                        "compute_view",
+                        f"Re-compute the view of partner {partner.id}.",
+                    )
+        old = {p.id: p for p in before.partners}
+        for partner in after.partners:
+            if partner.source not in ("user", "relative") and not partner.boxed:  # loaded from a file
+                derive(
+                    "perspective",
+                    partner.id,
+                    "measure_box",
+                    f"Box partner {partner.id} (from {partner.source}).",
+                )
+            was = old.get(partner.id)
+            if was is None:
+                continue
+            pose = (was.position, was.heading_deg, was.yaw_deg) != (
+                partner.position,
+                partner.heading_deg,
+                partner.yaw_deg,
+            )
+            if pose and partner.boxed:
+                derive("perspective", partner.id, "measure_box", f"Re-box partner {partner.id} (it moved).")
+            if pose and partner.view is not None:
+                derive(
+                    "view_change", partner.id, "compute_view", f"Re-compute the view of partner {partner.id}."
+                )
+        if renderer_available():
+            for partner in after.partners:
+                if not partner.see_through:
+                    continue
+                was = old.get(partner.id)
+                looks = (
+                    "see_through",
+                    "asset",
+                    "rgb",
+                    "opacity",
+                    "view",
+                    "position",
+                    "heading_deg",
+                    "yaw_deg",
+                    "length_m",
+                    "width_m",
+                    "height_m",
+                )
+                changed = (
+                    was is None
+                    or after.panorama_key != before.panorama_key
+                    or any(getattr(was, name) != getattr(partner, name) for name in looks)
+                )
+                if changed:
+                    derive(
+                        "foreground_rendering", partner.id, "render_partners", f"Render partner {partner.id}."
+                    )
+        return sorted(plan + added, key=lambda t: STAGE[t.agent])
+
+    # ------------------------------------------------------------------ the end of a turn
+    def compose(self, state: dict, runtime) -> dict:
+        turn: TurnReport = state["turn"]
+        scene: Scene = state.get("scene") or Scene()
+        draft: Scene = state.get("draft") or scene
+        history: History = state.get("history") or History()
+        artifacts = dict(state.get("draft_artifacts") or state.get("artifacts") or {})
+        store = self.env.store(runtime)
+        try:
+            path, drawn = compose(store, draft, lambda: self.env.bank(runtime))
+        except Exception as error:  # the scene is not committed: the turn fails as a whole
+            detail = error if isinstance(error, ChatStitchError) else f"{type(error).__name__}: {error}"
+            return {"turn": turn.model_copy(update={"error": f"composing the image failed ({detail})"})}
+        if path is not None:
+            artifacts["composite"] = path
+            if drawn:
+                runtime.stream_writer({"agent": "foreground_rendering", "message": f"composed {path}"})
+        notes = list(turn.notes)
+        touched = {c.agent for c in turn.calls if c.ok} & {
+            "asset_management",
+            "view_change",
+            "foreground_rendering",
+        }
+        if touched and not renderer_available():
+            notes.append(
+                "3D rendering is not available in this build, so the image shows the partners marked and "
+                "boxed; model, colour, view and see-through settings are kept for the renderer"
+            )
+        elif touched:
+            looks = {"asset_management", "foreground_rendering"}
+            changed_ids = {str(c.args.get("partner_id")) for c in turn.calls if c.ok and c.agent in looks}
+            everyone = "all" in changed_ids
+            plain = [p.id for p in draft.partners if (everyone or p.id in changed_ids) and not p.see_through]
+            if plain:
+                notes.append(
+                    f"{_cars(plain)} {'is' if len(plain) == 1 else 'are'} drawn as a box; the 3D model, "
+                    "colour and opacity show when shown through the buildings"
+                )
+        named = {t.partner_id for t in turn.tasks if t.partner_id and t.partner_id != "all"}
+        if len(named) == 1 and draft.partner(next(iter(named))) is not None:
+            draft = draft.model_copy(update={"focus": next(iter(named))})  # "it" is now that partner
+        changes = list(turn.changes) + derived_summary(turn, draft)
+        update: dict[str, Any] = {
+            "artifacts": artifacts,
+            "turn": turn.model_copy(update={"notes": notes, "changes": changes}),
+        }
+        unfocused = {"revision", "focus"}
+        if draft.model_dump(exclude=unfocused) != scene.model_dump(exclude=unfocused) or turn.revert_last:
+            revision = history.next_revision
+            lineage = history.lineage[:-1] if turn.revert_last else list(history.lineage)
+            summary = "; ".join(changes[:2]) or turn.command[:60]
+            update["scene"] = draft.model_copy(update={"revision": revision})
+            update["history"] = history.model_copy(
+                update={
+                    "lineage": [*lineage, revision],
+                    "redo": [],
+                    "next_revision": revision + 1,
+                    "last_tasks": [t for t in turn.tasks if not t.derived],
+                    "notes": {**history.notes, revision: summary},
+                }
+            )
+        elif draft.focus != scene.focus:  # only what "it" means changed: no new revision to undo
+            update["scene"] = scene.model_copy(update={"focus": draft.focus})
+        return update
+
+    def respond(self, state: dict) -> dict:
+        turn: TurnReport = state["turn"]
+        text = answer_text(turn)
+        return {
+            "messages": [AIMessage(content=text, name="chatstitch")],
+            "plan": [],
+            "work": CLEAR_WORK,
+            "current": None,
+            "draft": None,
+            "draft_artifacts": None,
+            "clarify": None,
+            "turn": turn,
+        }
+
+
+DERIVED_VERBS = {
+    "locate_partner": "re-measured",
+    "measure_box": "boxed",
+    "compute_view": "updated the view of",
+    "render_partners": "rendered",
+}
+
+
+def _cars(ids: list[str]) -> str:
+    if len(ids) == 1:
+        return f"car {ids[0]}"
+    return "cars " + ", ".join(ids[:-1]) + f" and {ids[-1]}"
+
+
+def derived_summary(turn: TurnReport, scene: Scene | None = None) -> list[str]:
+    """One phrase per kind of derived step this turn ran ('boxed cars 1, 2 and 3')."""
+    done: dict[str, list[str]] = {}
+    for call in turn.calls:
+        if call.derived and call.ok and call.name in DERIVED_VERBS:
+            ident = str(call.args.get("partner_id"))
+            partner = None if scene is None else scene.partner(ident)
+            if call.name == "render_partners" and partner is not None and not partner.rendered:
+                continue  # its note says why it was not drawn
+            if ident not in done.setdefault(call.name, []):
+                done[call.name].append(ident)
+    return [f"{DERIVED_VERBS[name]} {_cars(ids)}" for name, ids in done.items()]
+
+
+def _sentence(parts: list[str]) -> str:
+    text = "; ".join(p.rstrip(".") for p in parts if p)
+    return (text[:1].upper() + text[1:] + ".") if text else ""
+
+
+def answer_text(turn: TurnReport) -> str:
+    """One or two sentences: what changed (or why nothing did), then the most useful note."""
+    if turn.error:
+        return f"That did not work: {turn.error.rstrip('.')}. Nothing was changed."
+    if turn.changes:
+        shown = turn.changes[:3] + (
+            [f"and {len(turn.changes) - 3} more changes"] if len(turn.changes) > 3 else []
+        )
+        first = _sentence(shown)
+        return first if not turn.notes else f"{first} {_sentence(turn.notes[:1])}"
+    if turn.notes:
+        return _sentence(turn.notes[:2]) if len(turn.notes) > 1 else turn.notes[0]
+    return "Nothing changed: the scene already looks like that."

@@ -1,0 +1,44 @@
+"""Routers: each reads the state and names the next node (a ``Literal``, as LangGraph draws it)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from chatstitch.graph.state import AgentName
+
+AfterPlanning = Literal["clarify", "history", "dispatch", "respond"]
+AfterDispatch = AgentName | Literal["compose"]
+AfterSpecialist = Literal["tools", "apply", "respond"]
+AfterApply = AgentName | Literal["dispatch", "respond"]
+
+
+def route_after_planning(state: dict) -> AfterPlanning:
+    route = state.get("route")
+    if route in ("clarify", "history", "dispatch"):
+        return route  # type: ignore[return-value]
+    return "respond"
+
+
+def route_after_dispatch(state: dict) -> AfterDispatch:
+    current = state.get("current")
+    return "compose" if current is None else current.agent
+
+
+def route_after_specialist(state: dict) -> AfterSpecialist:
+    route = state.get("route")
+    if route == "respond":
+        return "respond"
+    work = state.get("work") or []
+    if work and getattr(work[-1], "tool_calls", None):
+        return "tools"
+    return "apply"
+
+
+def route_after_apply(state: dict) -> AfterApply:
+    route = state.get("route")
+    if route == "dispatch":
+        return "dispatch"
+    current = state.get("current")
+    if route is not None and current is not None and route == current.agent:
+        return current.agent
+    return "respond"

@@ -1,0 +1,866 @@
+"""``RulesChatModel``: an offline, deterministic chat model that understands plain English commands.
+
+It is a real LangChain ``BaseChatModel`` (``bind_tools`` binds OpenAI-format tool schemas, exactly
+as a provider model does) and sees only what any LLM of the graph sees: the system prompt with
+the JSON context block (``<context>...</context>``), the instruction or the user's command, and
+earlier tool results. From the bound tools it knows which agent it is serving:
+
+- as the **Task Management** agent it reads the command with regular expressions (stitch, place
+  a partner by GPS or by offset, load a partners file, box, asset, colour, see-through,
+  transparency, remove, hidden partners, undo/redo, corrections, video) and emits one of
+  ``plan_tasks`` / ``ask_user`` / ``undo`` / ``redo`` / ``reply``, with instructions written in
+  the canonical sentences of the prompts' examples;
+- as a **specialist** it turns one instruction (canonical, or the user's own wording) into the
+  arguments of one of its tools;
+- after a tool error it does not guess: it answers in one sentence without a tool call, so the
+  graph reports the error to the user.
+
+No network, no randomness: the same messages give the same answer.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Sequence
+from typing import Any
+
+from langchain_core.callbacks import CallbackManagerForLLMRun
+from langchain_core.language_models import BaseChatModel
+from langchain_core.messages import AIMessage, BaseMessage, HumanMessage, SystemMessage, ToolMessage
+from langchain_core.outputs import ChatGeneration, ChatResult
+from langchain_core.utils.function_calling import convert_to_openai_tool
+
+CONTEXT_RE = re.compile(r"<context>\s*(\{.*\})\s*</context>", re.S)
+NUM = r"[-+]?\d+(?:\.\d+)?"
+VEHICLE = r"(?:partner|car|vehicle|truck|van|suv|sedan|bus|hatchback|pickup|jeep|lorry|coach|id)"
+_NOT_A_UNIT = r"(?![\d.]*\s*(?:m|metres|meters|metre|meter|km|deg|degrees|°|%)(?![a-z]))(?!\.\d)"
+ID_RE = re.compile(
+    rf"\b{VEHICLE}\s*(?:car\s*|vehicle\s*)?(?:#|no\.?\s*|number\s*)?(\d+)\b{_NOT_A_UNIT}|#(\d+)\b", re.I
+)
+_HEMI_NS = r"\s*°?\s*(?:([NS])(?![a-z]))?"
+_HEMI_EW = r"\s*°?\s*(?:([EW])(?![a-z]))?"
+GPS_DECIMALS_RE = re.compile(rf"({NUM}){_HEMI_NS}\s*(?:,|;|/|\s)\s*({NUM}){_HEMI_EW}", re.I)
+GPS_AT_RE = re.compile(
+    rf"\b(?:at|gps|position|located at|lat(?:itude)?)\s*[:=]?\s*({NUM}){_HEMI_NS}"
+    rf"\s*(?:,|;|/|\s)\s*(?:lon(?:gitude)?\s*[:=]?\s*)?({NUM}){_HEMI_EW}",
+    re.I,
+)
+HEADING_RE = re.compile(
+    rf"\bheading\s*(?:of\s*|is\s*|=\s*|:\s*)?({NUM})|({NUM})\s*(?:deg(?:rees)?|°)\s*heading", re.I
+)
+SIZE3_RE = re.compile(rf"({NUM})\s*(?:m\s*)?(?:by|x|×|\*)\s*({NUM})\s*(?:m\s*)?(?:by|x|×|\*)\s*({NUM})", re.I)
+SIZE_WORD_RE = {
+    "length_m": re.compile(rf"({NUM})\s*(?:m|metres|meters|metre|meter)\s+long", re.I),
+    "width_m": re.compile(rf"({NUM})\s*(?:m|metres|meters|metre|meter)\s+wide", re.I),
+    "height_m": re.compile(rf"({NUM})\s*(?:m|metres|meters|metre|meter)\s+(?:high|tall)", re.I),
+}
+AHEAD_RE = re.compile(
+    rf"({NUM})\s*(?:m|metres|meters|metre|meter)\s+(ahead|in front|forward|behind|back|to the rear)", re.I
+)
+SIDE_RE = re.compile(
+    rf"({NUM})\s*(?:m|metres|meters|metre|meter)\s+(?:to\s+(?:the|our|my)\s+|on\s+the\s+)?(left|right)", re.I
+)
+PATH_RE = re.compile(r"(?<![\w@])((?:~|\.{1,2})?(?:[\w.\-]+)?(?:[/\\][\w.\-]+)+|[\w.\-]+\.json)\b")
+PRONOUN_RE = re.compile(
+    r"\b(it|its|it's|that one|this one|that car|this car|the car|the partner|him|her)\b", re.I
+)
+ALL_RE = re.compile(
+    r"\b(all|every|each)\b\s*(?:the\s+)?(?:partners?|cars?|vehicles?|of them)|\bthem all\b", re.I
+)
+METHODS = ("homography", "identity", "calibrated")
+CATEGORY_WORDS = (
+    "sedan",
+    "hatchback",
+    "suv",
+    "van",
+    "pickup",
+    "truck",
+    "bus",
+    "jeep",
+    "car",
+    "lorry",
+    "coach",
+)
+
+AGENT_BY_TOOL = {
+    "plan_tasks": "task_management",
+    "stitch_surround_view": "background_stitching",
+    "place_partner_gps": "relative_pose",
+    "measure_box": "perspective",
+    "choose_asset": "asset_management",
+    "compute_view": "view_change",
+    "set_render_style": "foreground_rendering",
+}
+
+HELP = (
+    "I can stitch a rig ('stitch the surround view from the sample street'), place partners by GPS "
+    "or by offset ('add a white sedan 30 m ahead and 5 m to the left'), load a partners file, box "
+    "them, choose their 3D model and colour, show them through buildings, remove them, and undo/redo."
+)
+
+
+# ---------------------------------------------------------------------------- small helpers
+
+
+def _num(text: str) -> float:
+    value = float(text)
+    return int(value) if value.is_integer() else value
+
+
+def _fmt(value: float) -> str:
+    """A number as the user wrote it (no rounding): 39.95712 stays 39.95712, 92.0 becomes 92."""
+    number = float(value)
+    return str(int(number)) if number.is_integer() else repr(number)
+
+
+def parse_context(messages: Sequence[BaseMessage]) -> dict:
+    for message in messages:
+        if isinstance(message, SystemMessage):
+            found = CONTEXT_RE.search(str(message.content))
+            if found:
+                try:
+                    return json.loads(found.group(1))
+                except json.JSONDecodeError:
+                    return {}
+    return {}
+
+
+def explicit_ids(text: str) -> list[str]:
+    out: list[str] = []
+    for match in ID_RE.finditer(text):
+        ident = match.group(1) or match.group(2)
+        if ident not in out:
+            out.append(ident)
+    return out
+
+
+def find_colour(text: str) -> str | None:
+    from chatstitch.asset_bank.selection import parse_colour
+
+    named, _ = parse_colour(text)
+    return None if named is None else named.name
+
+
+def last_colour(text: str) -> str | None:
+    """The colour a command asks for: the last one named ("make the silver one white" -> white)."""
+    from chatstitch.asset_bank.selection import parse_colour
+
+    words = re.findall(r"#[0-9a-f]{6}|[a-z]+", text.lower())
+    for j in range(len(words) - 1, -1, -1):
+        named, used = parse_colour(words[j])
+        if named is None:
+            continue
+        if j > 0:
+            pair, used_pair = parse_colour(f"{words[j - 1]} {words[j]}")
+            if (
+                pair is not None
+                and len(used_pair) == 2
+                or (pair is not None and words[j - 1] in ("dark", "light"))
+            ):
+                return pair.name
+        return named.name
+    return None
+
+
+def find_category(text: str) -> str | None:
+    words = re.findall(r"[a-z]+", text.lower())
+    for word in words:
+        if word in CATEGORY_WORDS:
+            return {"lorry": "truck", "coach": "bus"}.get(word, word)
+    return None
+
+
+def gps_from(text: str) -> tuple[float, float] | None:
+    match = GPS_AT_RE.search(text)
+    if match is None:
+        for candidate in GPS_DECIMALS_RE.finditer(text):
+            lat_s, lon_s = candidate.group(1), candidate.group(3)
+            if "." in lat_s and "." in lon_s and len(lat_s.split(".")[1]) >= 3:
+                match = candidate
+                break
+    if match is None:
+        return None
+    lat, lon = _num(match.group(1)), _num(match.group(3))
+    if (match.group(2) or "").upper() == "S":
+        lat = -abs(lat)
+    if (match.group(4) or "").upper() == "W":
+        lon = -abs(lon)
+    return lat, lon
+
+
+def heading_from(text: str) -> float | None:
+    match = HEADING_RE.search(text)
+    return None if match is None else _num(match.group(1) or match.group(2))
+
+
+def size_from(text: str) -> dict[str, float]:
+    match = SIZE3_RE.search(text)
+    if match:
+        return {
+            "length_m": _num(match.group(1)),
+            "width_m": _num(match.group(2)),
+            "height_m": _num(match.group(3)),
+        }
+    out = {}
+    for key, pattern in SIZE_WORD_RE.items():
+        found = pattern.search(text)
+        if found:
+            out[key] = _num(found.group(1))
+    return out
+
+
+def offset_from(text: str) -> tuple[float, float] | None:
+    ahead_m = left_m = None
+    match = AHEAD_RE.search(text)
+    if match:
+        value = float(match.group(1))
+        ahead_m = -value if match.group(2).lower() in ("behind", "back", "to the rear") else value
+    match = SIDE_RE.search(text)
+    if match:
+        value = float(match.group(1))
+        left_m = value if match.group(2).lower() == "left" else -value
+    if ahead_m is None and left_m is None:
+        return None
+    return _num(ahead_m or 0.0), _num(left_m or 0.0)
+
+
+def path_tokens(text: str) -> list[str]:
+    return [m.group(1) for m in PATH_RE.finditer(text) if "/" in m.group(1) or m.group(1).endswith(".json")]
+
+
+def _tool_call(name: str, args: dict, index: int = 0) -> dict:
+    return {"name": name, "args": args, "id": f"rules-{name}-{index}", "type": "tool_call"}
+
+
+def _answer(name: str, args: dict) -> AIMessage:
+    return AIMessage(content="", tool_calls=[_tool_call(name, args)])
+
+
+def _reply(text: str) -> AIMessage:
+    return _answer("reply", {"text": text})
+
+
+# ---------------------------------------------------------------------------- the planner
+
+
+class _Planner:
+    """Reads one command against the context and produces the Task Management tool call."""
+
+    def __init__(self, ctx: dict, forced_target: str | None = None):
+        scene = ctx.get("scene") or {}
+        self.ctx = ctx
+        self.partners: list[dict] = scene.get("partners") or []
+        self.ids = [str(p["id"]) for p in self.partners]
+        self.focus: str | None = scene.get("focus")
+        self.stitched: bool = bool(scene.get("stitched"))
+        self.rig = (scene.get("rig") or {}).get("id")
+        self.files: list[dict] = ctx.get("files") or []
+        self.caps: dict = ctx.get("capabilities") or {}
+        self.forced = forced_target
+        self.tasks: list[dict] = []
+        self.new_ids: list[str] = []
+        self.descriptions: dict[str, str] = {}
+
+    # -- helpers
+    def task(self, agent: str, instruction: str, partner_id: str | None = None) -> None:
+        item = {"agent": agent, "instruction": instruction}
+        if partner_id is not None:
+            item["partner_id"] = partner_id
+        self.tasks.append(item)
+
+    def label(self, partner: dict) -> str:
+        words = " ".join(w for w in (partner.get("color"), partner.get("category")) if w)
+        return f"car {partner['id']} ({words})" if words else f"car {partner['id']}"
+
+    def ask_which(self, candidates: list[dict] | None = None) -> AIMessage:
+        candidates = candidates if candidates is not None else self.partners
+        options = [self.label(p) for p in candidates]
+        return _answer(
+            "ask_user",
+            {"question": "Which partner do you mean: " + ", ".join(options) + "?", "options": options},
+        )
+
+    def file_for(self, text: str, kind: str) -> str | None:
+        """The registry id the command names: a typed path (resolved later, by the tool) or a name."""
+        paths = path_tokens(text)
+        if paths:
+            return paths[0]  # the tool looks it up in the allow-list and refuses anything else
+        lowered = text.lower()
+        of_kind = [f for f in self.files if f.get("kind") == kind]
+        for entry in of_kind:
+            if re.search(rf"(?<![\w-]){re.escape(entry['id'].lower())}(?![\w-])", lowered):
+                return entry["id"]
+        for entry in of_kind:
+            stem = entry["id"].removesuffix("-partners").lower()
+            if stem and re.search(rf"\b{re.escape(stem)}\b", lowered):
+                return entry["id"]
+        if kind == "partners" and self.rig and any(f["id"] == f"{self.rig}-partners" for f in of_kind):
+            if "sample" in lowered or re.search(r"\bthe partners\b|\bpartners file\b", lowered):
+                return f"{self.rig}-partners"
+        if "sample" in lowered and of_kind:
+            return of_kind[0]["id"]
+        return None
+
+    def resolve(self, text: str, *, allow_all: bool = True, describe: bool = True) -> list[str] | AIMessage:
+        """Partner ids the command is about, or an ask_user message when it is ambiguous."""
+        if self.forced:
+            return [self.forced]
+        ids = explicit_ids(text)
+        if ids:
+            return ids
+        if self.new_ids:
+            return list(self.new_ids)
+        if allow_all and ALL_RE.search(text):
+            return ["all"]
+        if not self.partners:
+            return []
+        known = {p["id"]: p for p in self.partners}
+        described = self.described(text) if describe else None
+        if described is not None:
+            if len(described) == 1:
+                return [described[0]["id"]]
+            if len(described) > 1:
+                return self.ask_which(described)
+        if self.focus in known:
+            return [self.focus]
+        if len(self.partners) == 1:
+            return [self.partners[0]["id"]]
+        return self.ask_which()
+
+    def described(self, text: str) -> list[dict] | None:
+        """Partners matching 'the red one' / 'the truck' (None when the text describes none)."""
+        lowered = text.lower()
+        match = re.search(r"\bthe\s+([a-z]+)\s+(one|car|vehicle|partner)\b|\bthe\s+([a-z]+)\b", lowered)
+        if not match:
+            return None
+        word = match.group(1) or match.group(3)
+        colour = find_colour(word) if word else None
+        category = find_category(word) if word else None
+        if colour is None and category in (None, "car"):
+            return None
+        return [
+            p
+            for p in self.partners
+            if (colour is None or p.get("color") == colour)
+            and (category in (None, "car") or p.get("category") == category)
+        ]
+
+    # -- the intents
+    def plan(self, text: str) -> AIMessage:
+        stripped = text.strip()
+        lowered = stripped.lower()
+        if not stripped:
+            return _reply("Please type a command. " + HELP)
+        history = re.match(r"^\s*(?:please\s+)?(undo|redo|go back|revert)\b(?:\D*(\d+))?", lowered)
+        if history:
+            steps = (
+                int(history.group(2)) if history.group(2) else (2 if re.search(r"\btwo\b", lowered) else 1)
+            )
+            return _answer("redo" if history.group(1) == "redo" else "undo", {"steps": steps})
+        if re.match(r"^\s*(help|\?|what can you do)", lowered):
+            return _reply(HELP)
+        if re.match(r"^\s*(hi|hello|hey|thanks|thank you)\b", lowered) and len(lowered.split()) <= 3:
+            return _reply("Hello! " + HELP)
+        if re.search(r"\b(video|movie|clip|animation)\b", lowered):
+            if self.caps.get("video"):
+                fps = re.search(rf"({NUM})\s*(?:fps|frames per second)", lowered)
+                instruction = "Make a video of the sequence" + (f" at {fps.group(1)} fps." if fps else ".")
+                return _answer(
+                    "plan_tasks", {"tasks": [{"agent": "foreground_rendering", "instruction": instruction}]}
+                )
+            return _reply(
+                "Video is not available yet in this build (there is no video writer); I can show the "
+                "current frame with its partners marked and boxed."
+            )
+        correction = re.match(r"^\s*(no|nope|not that|wrong|not this)\b", lowered)
+        if correction and (re.search(r"\b(other|another|different)\b", lowered) or explicit_ids(lowered)):
+            return self.correct(lowered)
+        return self.command(stripped, lowered)
+
+    def correct(self, lowered: str) -> AIMessage:
+        last = self.ctx.get("last_tasks") or []
+        previous = sorted({t["partner_id"] for t in last if t.get("partner_id")})
+        if not last or not previous:
+            return _reply("There is no previous change about a partner to correct.")
+        wanted = [i for i in explicit_ids(lowered) if i not in previous]
+        if self.forced:
+            wanted = [self.forced]
+        if not wanted:
+            others = [p for p in self.partners if p["id"] not in previous]
+            if not others:
+                return _reply("There is no other partner in the scene.")
+            if len(others) > 1:
+                return self.ask_which(others)
+            wanted = [others[0]["id"]]
+        old, new = previous[0], wanted[0]
+        tasks = []
+        for item in last:
+            pid = item.get("partner_id")
+            instruction = re.sub(rf"\bpartner {re.escape(old)}\b", f"partner {new}", item["instruction"])
+            tasks.append({**item, "instruction": instruction, "partner_id": new if pid == old else pid})
+        return _answer("plan_tasks", {"tasks": tasks, "revert_last": True})
+
+    def command(self, text: str, lowered: str) -> AIMessage:
+        handled: set[str] = set()
+        # Background stitching ------------------------------------------------------------
+        if re.search(r"\bstitch\w*\b|\bsurround[- ]view from\b|\bpanorama from\b", lowered):
+            rig = self.file_for(text, "rig")
+            if rig is None and self.rig:
+                rig = self.rig
+            rigs = [f["id"] for f in self.files if f.get("kind") == "rig"]
+            if rig is None and len(rigs) == 1:  # the only rig this session may use
+                rig = rigs[0]
+            if rig is None:
+                choices = ", ".join(f["id"] for f in self.files if f.get("kind") == "rig") or "none"
+                return _reply(f"Which rig should I stitch? Allowed rigs: {choices}.")
+            method = next((m for m in METHODS if re.search(rf"\b{m}\b", lowered)), "auto")
+            self.task(
+                "background_stitching", f"Stitch the surround view from rig '{rig}' with method {method}."
+            )
+            handled.add("stitch")
+        # Load partners -------------------------------------------------------------------
+        if re.search(r"\b(load|read|import|open)\b.*\bpartners?\b|\bpartners\s+(?:from|in)\b", lowered):
+            source = self.file_for(text, "partners")
+            if source is None:
+                choices = ", ".join(f["id"] for f in self.files if f.get("kind") == "partners") or "none"
+                return _reply(f"Which partners file? Allowed partners files: {choices}.")
+            self.task("relative_pose", f"Load partners from file '{source}'.")
+            handled.add("load")
+        # A partner defined by GPS ------------------------------------------------------------
+        gps = gps_from(text)
+        defined = re.search(
+            rf"\b{VEHICLE}\s*(?:car\s*|vehicle\s*)?#?\s*(\d+)\s+(?:is|as)\s+(?:an?\s+|the\s+)?(.*?)\s+(?:at|located|positioned|on)\b",
+            text,
+            re.I,
+        )
+        if gps is not None:
+            ids = [defined.group(1)] if defined else explicit_ids(text)
+            ident = ids[0] if ids else self.next_id()
+            description = defined.group(2).strip() if defined else ""
+            self.define(ident, description, text, lowered)
+            self.task(
+                "relative_pose",
+                f"Place partner {ident}{self.tags(description)} at GPS {_fmt(gps[0])}, {_fmt(gps[1])}"
+                + (f" with heading {_fmt(h)} degrees." if (h := heading_from(text)) is not None else "."),
+                ident,
+            )
+            handled.add("define")
+        # A partner added by its offset from the ego -----------------------------------------
+        offset = offset_from(text)
+        if (
+            offset is not None
+            and "define" not in handled
+            and re.search(r"\b(add|there is|put|place|new)\b", lowered)
+        ):
+            ids = explicit_ids(text)
+            ident = ids[0] if ids else self.next_id()
+            added = re.search(
+                rf"\b(?:add|put|place|there is|there's|new)\s+(?:an?\s+|the\s+)?(.*?)"
+                rf"\s+{NUM}\s*(?:m|metres|meters)\b",
+                text,
+                re.I,
+            )
+            description = re.sub(r"\s+", " ", added.group(1)).strip() if added else ""
+            description = re.sub(rf"\b(?:as\s+)?{VEHICLE}\s*#?\d+\b", "", description, flags=re.I).strip()
+            self.define(ident, description, text, lowered)
+            ahead, left = offset
+            where = []
+            where.append(f"{_fmt(abs(ahead))} m {'ahead' if ahead >= 0 else 'behind'}")
+            where.append(f"{_fmt(abs(left))} m to the {'left' if left >= 0 else 'right'}")
+            self.task(
+                "relative_pose",
+                f"Place partner {ident}{self.tags(description)} {' and '.join(where)} of the ego.",
+                ident,
+            )
+            handled.add("define")
+        if "define" in handled:
+            sizes = size_from(text)
+            ident = self.new_ids[-1]
+            if sizes:
+                dims = " by ".join(_fmt(sizes[k]) for k in ("length_m", "width_m", "height_m") if k in sizes)
+                if len(sizes) == 3:
+                    self.task("perspective", f"Box partner {ident} with size {dims} m.", ident)
+                else:
+                    parts = ", ".join(f"{k.split('_')[0]} {_fmt(v)} m" for k, v in sizes.items())
+                    self.task("perspective", f"Box partner {ident} with {parts}.", ident)
+            else:  # a new partner is always boxed (with its category's typical size)
+                self.task("perspective", f"Box partner {ident}.", ident)
+            description = self.descriptions.get(ident, "")
+            if description:
+                self.task(
+                    "asset_management",
+                    f"Choose the 3D asset for partner {ident} matching '{description}'.",
+                    ident,
+                )
+        # Remove --------------------------------------------------------------------------
+        if re.search(r"\b(remove|delete|drop|forget|get rid of)\b", lowered):
+            targets = self.resolve(lowered, allow_all=False)
+            if isinstance(targets, AIMessage):
+                return targets
+            if not targets:
+                return _reply("There are no partners to remove.")
+            for ident in targets:
+                self.task("relative_pose", f"Remove partner {ident}.", ident)
+            handled.add("remove")
+        # Every hidden partner -----------------------------------------------------------------
+        if re.search(r"\bhidden\b|\boccluded\b", lowered) and re.search(r"\b(every|all|each|any)\b", lowered):
+            hidden = self.ctx.get("hidden") or {}
+            ids = [str(i) for i in hidden.get("ids") or []]
+            if not ids:
+                return _reply(f"No partner counts as hidden: {hidden.get('definition', 'no partners yet')}.")
+            for ident in ids:
+                self.task("view_change", f"Compute the render view of partner {ident}.", ident)
+                self.task("foreground_rendering", f"Show partner {ident} through occluders.", ident)
+            handled.add("see_through")
+        # See-through -------------------------------------------------------------------------
+        elif re.search(
+            r"through\s+(?:the\s+|a\s+)?(?:buildings?|walls?|occluders?|obstacles?|houses?)"
+            r"|see[- ]?through|x-?ray"
+            r"|behind\s+(?:the\s+)?buildings?",
+            lowered,
+        ):
+            targets = self.resolve(lowered)
+            if isinstance(targets, AIMessage):
+                return targets
+            if not targets:
+                return _reply("There are no partners to show yet; place one first.")
+            for ident in targets:
+                self.task("view_change", f"Compute the render view of partner {ident}.", ident)
+                self.task("foreground_rendering", f"Show partner {ident} through occluders.", ident)
+            handled.add("see_through")
+        # Asset model -------------------------------------------------------------------------
+        model = re.search(
+            r"\b(?:use|try|pick|choose|take)\s+(?:the\s+|a\s+|an\s+)?(.+?)\s+(?:model|asset|mesh)\b"
+            r"|\b(?:make (?:it|him|her|them|car \d+)|turn (?:it|car \d+) into"
+            r"|replace (?:it|car \d+) with|swap (?:it )?for)"
+            r"\s+(?:a|an|the)\s+([a-z][a-z ]*?)(?:\s+model)?\s*[.!]*$",
+            lowered,
+        )
+        if model and "define" not in handled:
+            description = (model.group(1) or model.group(2)).strip()
+            targets = self.resolve(lowered, allow_all=False, describe=False)
+            if isinstance(targets, AIMessage):
+                return targets
+            if not targets:
+                return _reply("There are no partners yet to give a model to.")
+            for ident in targets:
+                self.task("asset_management", f"Use the '{description}' model for partner {ident}.", ident)
+            handled.add("asset")
+        # Colour --------------------------------------------------------------------------
+        if (
+            "define" not in handled
+            and "asset" not in handled
+            and re.search(r"\b(make|paint|colou?r|turn|change|set|recolou?r|should be)\b", lowered)
+        ):
+            colour = last_colour(lowered)
+            if colour is not None:
+                targets = self.resolve(lowered)
+                if isinstance(targets, AIMessage):
+                    return targets
+                if not targets:
+                    return _reply("There are no partners yet to paint.")
+                for ident in targets:
+                    self.task("asset_management", f"Paint partner {ident} {colour}.", ident)
+                handled.add("colour")
+        # Transparency ------------------------------------------------------------------------
+        amount = None
+        absolute = re.search(
+            rf"\b(opacity|transparency)\b.*?(?:\bto\b|=|:|\bat\b)\s*({NUM})\s*(%)?", lowered
+        ) or re.search(rf"\b(opacity|transparency)\s+({NUM})\s*(%)?", lowered)
+        if absolute:
+            value = float(absolute.group(2)) / (
+                100 if absolute.group(3) or float(absolute.group(2)) > 1 else 1
+            )
+            opacity = value if absolute.group(1) == "opacity" else 1 - value
+        elif re.search(
+            r"\b(more|less)\s+(transparent|see[- ]through|opaque|solid|faded)\b|\bfade\b", lowered
+        ):
+            more = re.search(
+                r"\bmore\s+(transparent|see[- ]through|faded)\b|\bless\s+(opaque|solid)\b|\bfade\b", lowered
+            )
+            amount = (
+                0.1
+                if re.search(r"\b(a bit|a little|slightly|a touch)\b", lowered)
+                else (0.3 if re.search(r"\b(much|a lot|far)\b", lowered) else 0.2)
+            )
+            amount = -amount if more else amount
+        if absolute or amount is not None:
+            targets = self.resolve(lowered)
+            if isinstance(targets, AIMessage):
+                return targets
+            if not targets:
+                return _reply("There are no partners yet.")
+            for ident in targets:
+                if absolute:
+                    self.task(
+                        "foreground_rendering",
+                        f"Set the opacity of partner {ident} to {_fmt(round(opacity, 3))}.",
+                        ident,
+                    )
+                else:
+                    word = "more transparent" if amount < 0 else "more opaque"
+                    self.task(
+                        "foreground_rendering", f"Make partner {ident} {word} by {_fmt(abs(amount))}.", ident
+                    )
+            handled.add("opacity")
+        # Box alone ----------------------------------------------------------------------------
+        if not handled & {"define", "load"} and re.search(r"\bbox(?:es)?\b", lowered):
+            targets = self.resolve(lowered)
+            if isinstance(targets, AIMessage):
+                return targets
+            if not targets:
+                return _reply("There are no partners to box yet.")
+            sizes = size_from(text)
+            for ident in targets:
+                if ident == "all":
+                    self.task("perspective", "Box all partners.", "all")
+                elif len(sizes) == 3:
+                    dims = " by ".join(_fmt(sizes[k]) for k in ("length_m", "width_m", "height_m"))
+                    self.task("perspective", f"Box partner {ident} with size {dims} m.", ident)
+                else:
+                    self.task("perspective", f"Box partner {ident}.", ident)
+            handled.add("box")
+        # Render view alone ---------------------------------------------------------------------
+        if not handled and re.search(r"\b(view ?point|render view|viewing angle)\b", lowered):
+            targets = self.resolve(lowered)
+            if isinstance(targets, AIMessage):
+                return targets
+            for ident in targets:
+                self.task("view_change", f"Compute the render view of partner {ident}.", ident)
+            handled.add("view")
+        # Mark / show alone ----------------------------------------------------------------------
+        if not handled and re.search(r"\b(mark|show|locate|find|where is|highlight)\b", lowered):
+            targets = self.resolve(lowered)
+            if isinstance(targets, AIMessage):
+                return targets
+            if not targets:
+                return _reply("There are no partners yet; tell me where one is (GPS or metres ahead/left).")
+            for ident in targets:
+                self.task("relative_pose", f"Re-measure partner {ident} on the panorama.", ident)
+            handled.add("mark")
+        if not self.tasks:
+            return _reply(f"I did not understand {text[:80]!r}. {HELP}")
+        return _answer("plan_tasks", {"tasks": self.tasks})
+
+    def define(self, ident: str, description: str, text: str, lowered: str) -> None:
+        self.new_ids.append(ident)
+        self.descriptions[ident] = description
+
+    def tags(self, description: str) -> str:
+        category = find_category(description) if description else None
+        colour = find_colour(description) if description else None
+        words = [w for w in (category, colour) if w]
+        return f" ({', '.join(words)})" if words else ""
+
+    def next_id(self) -> str:
+        numbers = [int(i) for i in self.ids + self.new_ids if i.isdigit()]
+        return str(max(numbers, default=0) + 1)
+
+
+def resolve_answer(answer: str, ctx: dict) -> str | None:
+    """The partner id a user's answer to 'which partner?' names ('3', 'car 3', 'the truck')."""
+    planner = _Planner(ctx)
+    text = answer.strip().lower()
+    bare = re.fullmatch(r"#?\s*(\w+)[.!]?", text)
+    if bare and bare.group(1) in planner.ids:
+        return bare.group(1)
+    ids = [i for i in explicit_ids(text) if i in planner.ids]
+    if ids:
+        return ids[0]
+    described = planner.described(text if text.startswith("the ") else f"the {text}")
+    if described and len(described) == 1:
+        return described[0]["id"]
+    return None
+
+
+# ---------------------------------------------------------------------------- the specialists
+
+
+def _partner_id(text: str) -> str | None:
+    match = re.search(r"\bpartners?\s+(all|[\w-]+)\b", text, re.I)
+    if match and match.group(1).lower() not in ("from", "with", "on", "to", "by", "matching"):
+        return match.group(1)
+    if ALL_RE.search(text):
+        return "all"
+    ids = explicit_ids(text)
+    return ids[0] if ids else None
+
+
+def _tags(text: str) -> dict:
+    match = re.search(r"\(([^)]*)\)", text)
+    out: dict[str, str] = {}
+    if match:
+        for word in (w.strip() for w in match.group(1).split(",")):
+            if not word:
+                continue
+            if find_colour(word):
+                out["colour"] = word
+            else:
+                out["category"] = word
+    else:
+        category, colour = find_category(text), find_colour(text)
+        if category and category != "car":
+            out["category"] = category
+        if colour:
+            out["colour"] = colour
+    return out
+
+
+def specialist_call(agent: str, instruction: str, ctx: dict) -> tuple[str, dict] | None:
+    """The tool call one instruction asks of a specialist (None when it asks for nothing it can do)."""
+    text = instruction.strip()
+    lowered = text.lower()
+    pid = _partner_id(text)
+    if agent == "background_stitching":
+        quoted = re.search(r"\brig\s+'([^']+)'", text)
+        rig = quoted.group(1) if quoted else None
+        if rig is None:
+            paths = path_tokens(text)
+            rig = paths[0] if paths else None
+        if rig is None:
+            ids = [f["id"] for f in ctx.get("files") or [] if f.get("kind") == "rig"]
+            rig = next((i for i in ids if re.search(rf"\b{re.escape(i)}\b", lowered)), None)
+        if rig is None:
+            return None
+        method = next((m for m in (*METHODS, "auto") if re.search(rf"\b{m}\b", lowered)), "auto")
+        return "stitch_surround_view", {"rig": rig, "method": method}
+    if agent == "relative_pose":
+        if re.search(r"\b(load|read|import)\b", lowered):
+            quoted = re.search(r"'([^']+)'", text)
+            paths = path_tokens(text)
+            source = quoted.group(1) if quoted else (paths[0] if paths else None)
+            return None if source is None else ("load_partners_file", {"file": source})
+        if pid is None:
+            return None
+        if re.search(r"\b(remove|delete|drop)\b", lowered):
+            return "remove_partner", {"partner_id": pid}
+        gps = gps_from(text)
+        if gps is not None:
+            args = {"partner_id": pid, "lat": gps[0], "lon": gps[1]}
+            heading = heading_from(text)
+            if heading is not None:
+                args["heading_deg"] = heading
+            return "place_partner_gps", {**args, **_tags(text)}
+        offset = offset_from(text)
+        if offset is not None:
+            return "place_partner_relative", {
+                "partner_id": pid,
+                "ahead_m": offset[0],
+                "left_m": offset[1],
+                **_tags(text),
+            }
+        return "locate_partner", {"partner_id": pid}
+    if agent == "perspective":
+        if pid is None:
+            return None
+        return "measure_box", {"partner_id": pid, **size_from(text)}
+    if agent == "asset_management":
+        if pid is None:
+            return None
+        quoted = re.search(r"'([^']+)'", text)
+        if quoted:
+            return "choose_asset", {"partner_id": pid, "description": quoted.group(1)}
+        if re.search(r"\b(paint|colou?r|recolou?r|make)\b", lowered) and find_colour(
+            lowered.replace("partner", "")
+        ):
+            return "set_colour", {"partner_id": pid, "colour": find_colour(lowered.replace("partner", ""))}
+        model = re.search(r"\b(?:use|choose)\s+(?:the\s+|a\s+|an\s+)?(.+?)\s+(?:model|asset)\b", lowered)
+        if model:
+            return "choose_asset", {"partner_id": pid, "description": model.group(1)}
+        return None
+    if agent == "view_change":
+        return None if pid is None else ("compute_view", {"partner_id": pid})
+    if agent == "foreground_rendering":
+        if re.search(r"\b(video|movie|clip|animation)\b", lowered):
+            fps = re.search(rf"({NUM})\s*(?:fps|frames per second)", lowered)
+            return "make_video", ({"fps": _num(fps.group(1))} if fps else {})
+        if pid is None:
+            return None
+        if re.search(r"^\s*render\b", lowered):
+            return "render_partners", {"partner_id": pid}
+        absolute = re.search(rf"\bopacity\b.*?\bto\s+({NUM})", lowered)
+        if absolute:
+            return "set_render_style", {"partner_id": pid, "opacity": _num(absolute.group(1))}
+        change = re.search(rf"\bmore\s+(transparent|opaque)\b(?:\s+by\s+({NUM}))?", lowered)
+        if change:
+            amount = float(change.group(2) or 0.2)
+            args = {
+                "partner_id": pid,
+                "opacity_change": _num(-amount if change.group(1) == "transparent" else amount),
+            }
+            return "set_render_style", args
+        if re.search(r"through|see[- ]?through", lowered):
+            return "set_render_style", {
+                "partner_id": pid,
+                "see_through": not re.search(r"\b(no longer|stop|don't|do not)\b", lowered),
+            }
+        return None
+    return None
+
+
+# ---------------------------------------------------------------------------- the model
+
+
+def _conversation(messages: Sequence[BaseMessage]) -> list[BaseMessage]:
+    return [m for m in messages if not isinstance(m, SystemMessage)]
+
+
+class RulesChatModel(BaseChatModel):
+    """Deterministic offline tool-calling chat model (see the module docstring)."""
+
+    @property
+    def _llm_type(self) -> str:
+        return "chatstitch-rules"
+
+    @property
+    def _identifying_params(self) -> dict[str, Any]:
+        return {"model": "rules"}
+
+    def bind_tools(self, tools: Sequence[Any], **kwargs: Any):
+        return self.bind(tools=[convert_to_openai_tool(t) for t in tools], **kwargs)
+
+    def _generate(
+        self,
+        messages: list[BaseMessage],
+        stop: list[str] | None = None,
+        run_manager: CallbackManagerForLLMRun | None = None,
+        **kwargs: Any,
+    ) -> ChatResult:
+        tools = kwargs.get("tools") or []
+        names = {t.get("function", {}).get("name") for t in tools}
+        message = self.respond(messages, names)
+        return ChatResult(generations=[ChatGeneration(message=message)])
+
+    def respond(self, messages: Sequence[BaseMessage], names: set[str]) -> AIMessage:
+        ctx = parse_context(messages)
+        conversation = _conversation(messages)
+        if conversation and isinstance(conversation[-1], ToolMessage):
+            last = conversation[-1]
+            if getattr(last, "status", "success") == "error":
+                return AIMessage(content=f"I cannot do that: {str(last.content).splitlines()[0]}")
+            return AIMessage(content="Done.")
+        agent = next((AGENT_BY_TOOL[n] for n in names if n in AGENT_BY_TOOL), None)
+        humans = [m for m in conversation if isinstance(m, HumanMessage)]
+        if not humans:
+            return AIMessage(content="Nothing to do.")
+        if agent == "task_management":
+            forced = None
+            command = str(humans[0].content)
+            if len(humans) > 1:  # [command, question, answer]: the answer names the partner
+                answer = str(humans[-1].content)
+                forced = resolve_answer(answer, ctx)
+                if forced is None:
+                    return _reply(
+                        f"I still do not know which partner you mean by {answer!r}; nothing was changed."
+                    )
+            return _Planner(ctx, forced).plan(command)
+        if agent is None:
+            return AIMessage(content="I have no tool for that.")
+        call = specialist_call(agent, str(humans[-1].content), ctx)
+        if call is None:
+            return AIMessage(content=f"I cannot turn {str(humans[-1].content)!r} into a tool call.")
+        name, args = call
+        if name not in names:
+            return AIMessage(content=f"I would need the tool {name}, which I do not have.")
+        return _answer(name, args)

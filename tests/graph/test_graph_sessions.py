@@ -1,0 +1,231 @@
+"""Sessions and state hygiene: no arrays in checkpoints, a strict checkpoint serializer, separate
+threads, progress events on the custom stream, colour changes that re-run nothing else, the store,
+and the ``chat`` command."""
+
+from __future__ import annotations
+
+import logging
+import pickle
+
+import numpy as np
+import pytest
+import typer
+from langgraph.checkpoint.memory import InMemorySaver
+from typer.testing import CliRunner
+
+from chatstitch.graph.context import Context
+from chatstitch.graph.graph import build_graph, sqlite_checkpointer
+from chatstitch.graph.scene import Scene
+from chatstitch.graph.store import ArtifactStore
+
+DEFINE = (
+    "Partner car 7 is a red SUV at 39.95712, 116.31071, heading 92 degrees, 4.7 by 1.9 by 1.7 metres: "
+    "mark it and box it"
+)
+
+
+@pytest.fixture
+def graph(artifact_dir, stitched_store):
+    return build_graph("rules", checkpointer=InMemorySaver(), context=Context(artifact_dir=artifact_dir))
+
+
+def _say(graph, text, thread="t"):
+    return graph.invoke({"messages": [("user", text)]}, {"configurable": {"thread_id": thread}})
+
+
+def _walk(value, seen=None):
+    """Every leaf object in a (deserialized) state value."""
+    seen = seen if seen is not None else set()
+    if id(value) in seen:
+        return
+    seen.add(id(value))
+    yield value
+    if isinstance(value, dict):
+        for item in value.values():
+            yield from _walk(item, seen)
+    elif isinstance(value, list | tuple):
+        for item in value:
+            yield from _walk(item, seen)
+    elif hasattr(value, "model_dump") and not isinstance(value, type):
+        yield from _walk(dict(value), seen)
+
+
+def test_checkpoints_hold_no_arrays_and_stay_small(graph):
+    for text in ["Stitch the surround view from the sample street", DEFINE, "load the sample partners"]:
+        out = _say(graph, text)
+        assert out["turn"].error is None, out["turn"].error
+    for snapshot in graph.get_state_history({"configurable": {"thread_id": "t"}}):
+        assert not any(isinstance(leaf, np.ndarray | bytes) for leaf in _walk(snapshot.values))
+    size = len(pickle.dumps(graph.get_state({"configurable": {"thread_id": "t"}}).values))
+    assert size < 100_000, size  # the panorama alone is ~6 MB on disk; the state only names it
+    assert out["artifacts"]["panorama"].endswith("panorama.png")
+
+
+def test_strict_serializer_round_trips_the_scene(tmp_path, artifact_dir, stitched_store, caplog):
+    saver = sqlite_checkpointer(tmp_path / "s.sqlite")
+    g = build_graph("rules", checkpointer=saver, context=Context(artifact_dir=artifact_dir))
+    with caplog.at_level(logging.WARNING):
+        _say(g, "Stitch the surround view from the sample street")
+        _say(g, DEFINE)
+        scene = g.get_state({"configurable": {"thread_id": "t"}}).values["scene"]
+    assert isinstance(scene, Scene) and scene.partner("7").color == "red"
+    assert not [r for r in caplog.records if "unregistered type" in r.getMessage()]
+    saver.conn.close()
+
+
+def test_threads_are_separate(graph):
+    _say(graph, "Stitch the surround view from the sample street", thread="a")
+    _say(graph, DEFINE, thread="a")
+    out = _say(graph, "make it blue", thread="b")
+    assert "no partners" in out["messages"][-1].content.lower()
+    assert graph.get_state({"configurable": {"thread_id": "a"}}).values["scene"].partner("7").color == "red"
+
+
+def test_progress_events_on_the_custom_stream(graph):
+    config = {"configurable": {"thread_id": "s"}}
+    events = [
+        chunk
+        for chunk in graph.stream(
+            {"messages": [("user", "Stitch the surround view from the sample street")]},
+            config,
+            stream_mode="custom",
+        )
+    ]
+    agents = [e["agent"] for e in events]
+    assert agents[0] == "task_management" and "background_stitching" in agents
+    assert all(isinstance(e.get("message"), str) for e in events)
+
+
+def test_colour_change_runs_no_stitch_and_no_measurement(graph, monkeypatch):
+    from chatstitch.tools import agent_perspective, agent_pose, agent_stitching
+
+    counts = {"stitch": 0, "project_box": 0, "locate": 0}
+    real_stitch, real_box, real_locate = (
+        agent_stitching.stitch,
+        agent_perspective.project_box,
+        agent_pose.locate,
+    )
+
+    def counting(name, real):
+        def wrapper(*args, **kwargs):
+            counts[name] += 1
+            return real(*args, **kwargs)
+
+        return wrapper
+
+    monkeypatch.setattr(agent_stitching, "stitch", counting("stitch", real_stitch))
+    monkeypatch.setattr(agent_perspective, "project_box", counting("project_box", real_box))
+    monkeypatch.setattr(agent_pose, "locate", counting("locate", real_locate))
+    _say(graph, "Stitch the surround view from the sample street")  # a store hit: no stitch() call
+    _say(graph, DEFINE)
+    assert counts == {"stitch": 0, "project_box": 1, "locate": 1}
+    out = _say(graph, "make it blue")
+    assert counts == {"stitch": 0, "project_box": 1, "locate": 1}
+    assert out["turn"].tool_names() == ["set_colour"]
+    assert out["scene"].partner("7").color == "blue"
+
+
+def test_store_is_content_addressed(tmp_path):
+    store = ArtifactStore(tmp_path)
+    first = store.put_bytes(b"abc", ".bin")
+    assert store.put_bytes(b"abc", ".bin") == first and first.read_bytes() == b"abc"
+    assert store.put_bytes(b"abd", ".bin") != first
+    image = np.zeros((4, 6, 3), np.uint8)
+    assert store.put_image(image) == store.put_image(image.copy())
+
+
+def test_failed_turn_keeps_scene_and_artifacts(graph):
+    _say(graph, "Stitch the surround view from the sample street")
+    before = _say(graph, DEFINE)
+    out = _say(
+        graph, "Car 8 is a white sedan at 39.95712, 116.31071, heading 92 degrees, 47 by 1.9 by 1.7 metres"
+    )
+    assert out["turn"].error and "length_m" in out["turn"].error
+    assert out["scene"] == before["scene"] and out["artifacts"] == before["artifacts"]
+    assert "Nothing was changed" in out["messages"][-1].content
+
+
+def test_chat_command(tmp_path, artifact_dir, stitched_store):
+    from chatstitch.graph.cli import chat
+
+    app = typer.Typer()
+    app.command("chat")(chat)
+    app.command("other")(lambda: None)
+    runner = CliRunner()
+    db = tmp_path / "chat.sqlite"
+    common = ["chat", "--db", str(db), "--artifacts", str(artifact_dir), "--thread", "cli"]
+    first = runner.invoke(
+        app,
+        [
+            *common,
+            "-m",
+            "Stitch the surround view from the sample street",
+            "-m",
+            DEFINE,
+            "-m",
+            "load the sample partners",
+            "-m",
+            "make it green",
+        ],
+    )
+    assert first.exit_code == 0, first.output
+    assert "chatstitch> Stitched the street surround view" in first.stdout
+    assert "Which partner do you mean" in first.stdout
+    assert "[background stitching]" in first.stderr
+    second = runner.invoke(app, [*common, "-m", "car 7", "-q"])
+    assert second.exit_code == 0, second.output
+    assert "resumed thread 'cli'" in second.stderr
+    assert "Car 7 is now green" in second.stdout
+    bad = runner.invoke(app, ["chat", "--db", str(db), "--model", "nope:model", "-m", "hi"])
+    assert bad.exit_code == 2 and bad.stderr.startswith("error:") and "Traceback" not in bad.output
+
+
+def test_hidden_means_ground_truth_or_in_view():
+    from chatstitch.graph.nodes import hidden_partners
+    from chatstitch.graph.scene import PartnerState, RigRef
+
+    partners = [
+        PartnerState(id="1", position={"ego": [10, 0]}, visible=True, hidden=False),
+        PartnerState(id="2", position={"ego": [20, 5]}, visible=True, hidden=True),
+        PartnerState(id="3", position={"ego": [-5, 50]}, visible=False),
+    ]
+    synthetic = RigRef(id="s", name="s", path="/x/rig.json", cameras=6, ground_truth="/x/scene.json")
+    real = RigRef(id="r", name="r", path="/y/rig.json", cameras=6)
+    assert hidden_partners(Scene(rig=synthetic, partners=partners))["ids"] == ["2"]
+    real_rig = hidden_partners(Scene(rig=real, partners=partners))
+    assert real_rig["ids"] == ["1", "2"] and "no depth" in real_rig["definition"]
+
+
+@pytest.mark.slow
+def test_video_over_a_synthetic_sequence(tmp_path, artifact_dir):
+    """A rig with a time sequence (from the synthetic world), passed as an allowed file: a real MP4."""
+    import json
+
+    import cv2
+
+    from chatstitch.rendering.synthetic_world import SynthConfig, generate
+    from chatstitch.tools.agent_render import video_available
+
+    if not video_available():
+        pytest.skip("no video writer in this build")
+    world = generate(
+        SynthConfig(n_cameras=4, fov_deg=100, width=320, height=180, n_frames=3, seed=3),
+        tmp_path / "w",
+        progress=False,
+    )
+    car = next(c for c in json.loads(world.scene.read_text())["cars"] if c["id"] == 1)
+    graph = build_graph(
+        "rules", checkpointer=InMemorySaver(), context=Context(artifact_dir=artifact_dir), files=[world.rig]
+    )
+    for text in [
+        f"stitch the surround view from {world.rig}",
+        f"car 1 is a {car['colour']} {car['category']} at {car['lat']}, {car['lon']}, "
+        f"heading {car['heading_deg']}",
+        "make a video of the sequence",
+    ]:
+        out = _say(graph, text, thread="video")
+        assert out["turn"].error is None, (text, out["turn"].error)
+    assert "make_video" in out["turn"].tool_names()
+    capture = cv2.VideoCapture(out["artifacts"]["video"])
+    assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 3
+    capture.release()

@@ -1,0 +1,309 @@
+"""The offline rules model: plain English (and similar wordings) into the agents' tool calls."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from dialogue_runner import matches
+from langchain_core.messages import HumanMessage, SystemMessage, ToolMessage
+
+from chatstitch.graph.rules_model import RulesChatModel, specialist_call
+from chatstitch.tools.agent_tasks import planner_tools
+
+FILES = [
+    {"id": "street", "kind": "rig", "label": "bundled sample rig 'street'"},
+    {"id": "street-partners", "kind": "partners", "label": "bundled sample partners of 'street'"},
+]
+TWO = [
+    {"id": "7", "category": "suv", "color": "red"},
+    {"id": "12", "category": "van", "color": "black"},
+]
+
+
+def _context(partners=(), focus=None, stitched=True, last_tasks=(), hidden=None, video=False) -> str:
+    data = {
+        "scene": {
+            "rig": {"id": "street"} if stitched else None,
+            "stitched": stitched,
+            "focus": focus,
+            "partners": list(partners),
+        },
+        "files": FILES,
+        "capabilities": {"renderer": True, "video": video},
+        "hidden": hidden or {"ids": [], "definition": "none"},
+        "last_tasks": list(last_tasks),
+    }
+    return "<context>\n" + json.dumps(data) + "\n</context>"
+
+
+def plan(text, **context):
+    model = RulesChatModel().bind_tools(planner_tools())
+    message = model.invoke([SystemMessage("prompt\n" + _context(**context)), HumanMessage(text)])
+    assert len(message.tool_calls) == 1, message
+    return message.tool_calls[0]["name"], message.tool_calls[0]["args"]
+
+
+PLANS = [
+    (
+        "Stitch the surround view from the sample street",
+        {},
+        "plan_tasks",
+        {"tasks": [{"agent": "background_stitching", "instruction": "~rig 'street'"}]},
+    ),
+    (
+        "please stitch samples/street/rig.json with homography",
+        {},
+        "plan_tasks",
+        {"tasks": [{"agent": "background_stitching", "instruction": "~method homography"}]},
+    ),
+    (
+        "car 7 is a red SUV at 39.9571 N 116.3107 E, heading 90",
+        {},
+        "plan_tasks",
+        {
+            "tasks": [
+                {
+                    "agent": "relative_pose",
+                    "partner_id": "7",
+                    "instruction": "~GPS 39.9571, 116.3107 with heading 90",
+                },
+                {"agent": "perspective"},
+                {"agent": "asset_management", "instruction": "~'red SUV'"},
+            ]
+        },
+    ),
+    (
+        "vehicle #4 is a truck located at 33.8688 S, 151.2093 E",
+        {},
+        "plan_tasks",
+        {"tasks": [{"agent": "relative_pose", "instruction": "~GPS -33.8688, 151.2093"}, {}, {}]},
+    ),
+    (
+        "Partner car 7 is a red SUV at 39.95712, 116.31071, heading 92 degrees, 4.7 m long",
+        {},
+        "plan_tasks",
+        {"tasks": [{}, {"agent": "perspective", "instruction": "~length 4.7 m"}, {}]},
+    ),
+    (
+        "there is a blue van 12 m behind us and 3 m to the right",
+        {"partners": TWO},
+        "plan_tasks",
+        {
+            "tasks": [
+                {
+                    "agent": "relative_pose",
+                    "partner_id": "13",
+                    "instruction": "~12 m behind and 3 m to the right",
+                },
+                {},
+                {"agent": "asset_management", "instruction": "~'blue van'"},
+            ]
+        },
+    ),
+    (
+        "read the partners from the sample",
+        {},
+        "plan_tasks",
+        {"tasks": [{"agent": "relative_pose", "instruction": "~'street-partners'"}]},
+    ),
+    (
+        "paint it green",
+        {"partners": TWO, "focus": "12"},
+        "plan_tasks",
+        {"tasks": [{"agent": "asset_management", "partner_id": "12", "instruction": "~green"}]},
+    ),
+    (
+        "colour car 7 #ff8800",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"agent": "asset_management", "partner_id": "7", "instruction": "~#ff8800"}]},
+    ),
+    (
+        "make the red one white",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"agent": "asset_management", "partner_id": "7", "instruction": "~white"}]},
+    ),
+    ("make it green", {"partners": TWO}, "ask_user", {"options": ["car 7 (red suv)", "car 12 (black van)"]}),
+    ("make it green", {"partners": TWO[:1]}, "plan_tasks", {"tasks": [{"partner_id": "7"}]}),
+    (
+        "delete partner 12",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"agent": "relative_pose", "instruction": "Remove partner 12."}]},
+    ),
+    (
+        "show car 12 through the wall",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"agent": "view_change", "partner_id": "12"}, {"agent": "foreground_rendering"}]},
+    ),
+    (
+        "x-ray the van",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "12"}, {"partner_id": "12"}]},
+    ),
+    (
+        "much more transparent",
+        {"partners": TWO, "focus": "7"},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Make partner 7 more transparent by 0.3."}]},
+    ),
+    (
+        "less transparent please",
+        {"partners": TWO, "focus": "7"},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Make partner 7 more opaque by 0.2."}]},
+    ),
+    (
+        "set the opacity of car 12 to 40%",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Set the opacity of partner 12 to 0.4."}]},
+    ),
+    (
+        "use the jeep model for car 12",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"agent": "asset_management", "partner_id": "12", "instruction": "~'jeep'"}]},
+    ),
+    ("box all partners", {"partners": TWO}, "plan_tasks", {"tasks": [{"instruction": "Box all partners."}]}),
+    (
+        "let me see every partner hidden behind buildings",
+        {"partners": TWO, "hidden": {"ids": ["12"], "definition": "x"}},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"agent": "view_change", "partner_id": "12"},
+                {"agent": "foreground_rendering", "partner_id": "12"},
+            ]
+        },
+    ),
+    (
+        "show me all hidden cars",
+        {"partners": TWO, "hidden": {"ids": [], "definition": "nothing is hidden"}},
+        "reply",
+        {"text": "~nothing is hidden"},
+    ),
+    ("undo", {}, "undo", {"steps": 1}),
+    ("undo the last 3 changes", {}, "undo", {"steps": 3}),
+    ("redo", {}, "redo", {"steps": 1}),
+    (
+        "no, the other car",
+        {
+            "partners": TWO,
+            "last_tasks": [
+                {"agent": "asset_management", "instruction": "Paint partner 7 green.", "partner_id": "7"}
+            ],
+        },
+        "plan_tasks",
+        {"revert_last": True, "tasks": [{"partner_id": "12", "instruction": "Paint partner 12 green."}]},
+    ),
+    ("make a video of the sequence", {}, "reply", {"text": "~not available"}),
+    ("make a video at 5 fps", {"video": True}, "plan_tasks", {"tasks": [{"instruction": "~at 5 fps"}]}),
+    ("gibberish words here", {}, "reply", {"text": "~did not understand"}),
+    ("stitch it", {"stitched": False}, "plan_tasks", {"tasks": [{"instruction": "~rig 'street'"}]}),
+]
+
+
+@pytest.mark.parametrize(("text", "context", "tool", "args"), PLANS, ids=[p[0][:40] for p in PLANS])
+def test_planner_understands(text, context, tool, args):
+    name, actual = plan(text, **context)
+    assert name == tool, (name, actual)
+    problems = matches(args, actual)
+    assert not problems, (problems, actual)
+
+
+SPECIALISTS = [
+    (
+        "relative_pose",
+        "Place partner 7 (suv, red) at GPS 39.95712, 116.31071 with heading 92 degrees.",
+        "place_partner_gps",
+        {"partner_id": "7", "lat": 39.95712, "lon": 116.31071, "heading_deg": 92, "colour": "red"},
+    ),
+    (
+        "relative_pose",
+        "put car 3 at latitude 39.9573, longitude 116.3101",
+        "place_partner_gps",
+        {"partner_id": "3", "lat": 39.9573, "lon": 116.3101},
+    ),
+    (
+        "relative_pose",
+        "Place partner 8 (sedan, white) 30 m ahead and 5 m to the left of the ego.",
+        "place_partner_relative",
+        {"partner_id": "8", "ahead_m": 30, "left_m": 5, "category": "sedan"},
+    ),
+    (
+        "relative_pose",
+        "Load partners from file 'street-partners'.",
+        "load_partners_file",
+        {"file": "street-partners"},
+    ),
+    ("relative_pose", "Remove partner 12.", "remove_partner", {"partner_id": "12"}),
+    (
+        "perspective",
+        "Box partner 7 with size 4.7 by 1.9 by 1.7 m.",
+        "measure_box",
+        {"partner_id": "7", "length_m": 4.7, "width_m": 1.9, "height_m": 1.7},
+    ),
+    ("perspective", "Box all partners.", "measure_box", {"partner_id": "all"}),
+    (
+        "asset_management",
+        "Use the 'milk truck' model for partner 7.",
+        "choose_asset",
+        {"partner_id": "7", "description": "milk truck"},
+    ),
+    ("asset_management", "Paint partner 7 blue.", "set_colour", {"partner_id": "7", "colour": "blue"}),
+    ("view_change", "Compute the render view of partner 7.", "compute_view", {"partner_id": "7"}),
+    (
+        "foreground_rendering",
+        "Make partner 7 more transparent by 0.2.",
+        "set_render_style",
+        {"partner_id": "7", "opacity_change": -0.2},
+    ),
+    (
+        "foreground_rendering",
+        "Show partner 5 through occluders.",
+        "set_render_style",
+        {"partner_id": "5", "see_through": True},
+    ),
+    (
+        "background_stitching",
+        "Stitch the surround view from rig 'street' with method identity.",
+        "stitch_surround_view",
+        {"rig": "street", "method": "identity"},
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("agent", "instruction", "tool", "args"), SPECIALISTS, ids=[s[1][:40] for s in SPECIALISTS]
+)
+def test_specialists_turn_one_instruction_into_arguments(agent, instruction, tool, args):
+    name, actual = specialist_call(agent, instruction, {"files": FILES})
+    assert name == tool
+    assert not matches(args, actual), actual
+
+
+def test_after_a_tool_error_it_answers_in_words():
+    model = RulesChatModel()
+    message = model.invoke(
+        [
+            HumanMessage("Remove partner 12."),
+            ToolMessage("Error: no partner 12", tool_call_id="x", status="error"),
+        ]
+    )
+    assert not message.tool_calls and "no partner 12" in message.content
+
+
+def test_deterministic():
+    first = plan("add a white sedan 30 m ahead and 5 m to the left")
+    assert all(plan("add a white sedan 30 m ahead and 5 m to the left") == first for _ in range(3))
+
+
+def test_bind_tools_passes_openai_schemas():
+    bound = RulesChatModel().bind_tools(planner_tools())
+    names = [t["function"]["name"] for t in bound.kwargs["tools"]]
+    assert names == ["plan_tasks", "ask_user", "undo", "redo", "reply"]

@@ -1,0 +1,91 @@
+"""3D Asset Management agent's tools: pick a partner's model from the asset bank, change its colour."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import Field
+
+from chatstitch.errors import InputError
+from chatstitch.tools.agent_common import (
+    AgentArgs,
+    Env,
+    focus_op,
+    make_tool,
+    patch,
+    put_partner,
+    targets,
+    updated,
+)
+from chatstitch.tools.agent_pose import colour_fields
+
+AGENT = "asset_management"
+
+
+class ChooseAssetArgs(AgentArgs):
+    partner_id: str = Field(min_length=1, max_length=40, description="partner id")
+    description: str = Field(
+        min_length=1, max_length=200, description="what the model should be, e.g. 'red SUV', 'milk truck'"
+    )
+    asset_id: str | None = Field(default=None, max_length=60, description="an exact asset id, if known")
+
+
+class ColourArgs(AgentArgs):
+    partner_id: str = Field(min_length=1, max_length=40, description="partner id, or 'all'")
+    colour: str = Field(min_length=1, max_length=40, description="a colour name or #rrggbb")
+
+
+def make_tools(env: Env) -> list:
+    def choose_asset(
+        partner_id: str, description: str, asset_id: str | None = None, runtime: Any = None
+    ) -> tuple[str, dict]:
+        from chatstitch.asset_bank import select_asset, validate_asset_id
+
+        bank = env.bank(runtime)
+        scene = env.draft(runtime)
+        (partner,) = targets(scene, partner_id)
+        selection = select_asset(bank, description)
+        chosen = validate_asset_id(bank, asset_id) if asset_id else selection.asset_id
+        if chosen is None:
+            raise InputError(selection.reason)
+        entry = bank.get(chosen)
+        fields: dict[str, Any] = {
+            "asset": chosen,
+            "asset_reason": selection.reason if not asset_id else None,
+            "category": entry.category,
+        }
+        notes = []
+        if selection.colour is not None:
+            fields.update(color=selection.colour.name, rgb=tuple(selection.colour.rgb))
+            if selection.colour_applies is False:
+                notes.append(f"the {chosen} model cannot be repainted; it keeps its own colours")
+        new = updated(partner, **fields)
+        change = f"{partner.label()} now uses the {entry.name} model"
+        return f"partner {partner.id}: asset {chosen} ({selection.reason})", patch(
+            put_partner(new), focus_op(partner.id), changes=[change], notes=notes
+        )
+
+    def set_colour(partner_id: str, colour: str, runtime: Any = None) -> tuple[str, dict]:
+        scene = env.draft(runtime)
+        fields = colour_fields(colour)
+        ops, changes, notes = [], [], []
+        for partner in targets(scene, partner_id):
+            if partner.asset is not None:
+                entry = env.bank(runtime).get(partner.asset)
+                if not entry.recolourable:
+                    notes.append(f"the {entry.name} model of car {partner.id} cannot be repainted")
+            ops.append(put_partner(updated(partner, **fields)))
+            changes.append(f"car {partner.id} is now {fields['color']}")
+        chosen = targets(scene, partner_id)
+        focus = [focus_op(chosen[0].id)] if len(chosen) == 1 else []
+        return "; ".join(changes), patch(*ops, *focus, changes=changes, notes=notes)
+
+    return [
+        make_tool(
+            choose_asset,
+            "choose_asset",
+            ChooseAssetArgs,
+            "Choose the 3D model of a partner from the asset bank by a description (and its colour).",
+        ),
+        make_tool(set_colour, "set_colour", ColourArgs, "Change the colour of a partner's 3D model."),
+    ]

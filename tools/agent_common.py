@@ -1,0 +1,206 @@
+"""What every agent's tools share: the argument base class, the environment, scene patches.
+
+A tool never edits the state. It reads the turn's draft scene (``runtime.state['draft']``),
+computes, and returns ``(summary, patch)``: ``summary`` is the text its agent's LLM reads back,
+``patch`` a list of operations on the scene that the graph's ``apply`` node merges into the draft
+(see :func:`apply_patch`). A tool that cannot do its job raises ``InputError`` with one line
+saying why; the ToolNode turns that into an error ToolMessage the LLM may react to.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Annotated, Any
+
+from langchain_core.tools import InjectedToolArg, StructuredTool
+from pydantic import BaseModel, ConfigDict
+
+from chatstitch.errors import InputError
+from chatstitch.graph.context import Context
+from chatstitch.graph.scene import PartnerState, RigRef, Scene
+from chatstitch.graph.store import ArtifactStore
+
+_BANKS: dict[str, Any] = {}
+
+
+class AgentArgs(BaseModel):
+    """Base of every tool's argument schema: unknown fields and NaN/inf are refused."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, arbitrary_types_allowed=True)
+
+    runtime: Annotated[Any, InjectedToolArg] = None  # the ToolRuntime, injected by the ToolNode
+
+
+@dataclass
+class Env:
+    """Where tools find their context, artifact store, asset bank and progress stream."""
+
+    default: Context
+    _stores: dict[str, ArtifactStore] = field(default_factory=dict)
+
+    def context(self, runtime: Any) -> Context:
+        ctx = getattr(runtime, "context", None)
+        return ctx if isinstance(ctx, Context) else self.default
+
+    def store(self, runtime: Any) -> ArtifactStore:
+        root = str(self.context(runtime).artifact_dir)
+        if root not in self._stores:
+            self._stores[root] = ArtifactStore(root)
+        return self._stores[root]
+
+    def bank(self, runtime: Any):
+        ctx = self.context(runtime)
+        if ctx.bank is not None:
+            return ctx.bank
+        if "default" not in _BANKS:
+            from chatstitch.asset_bank import AssetBank
+
+            _BANKS["default"] = AssetBank.default()
+        return _BANKS["default"]
+
+    def draft(self, runtime: Any) -> Scene:
+        state = getattr(runtime, "state", None) or {}
+        scene = state.get("draft") or state.get("scene")
+        return scene if isinstance(scene, Scene) else Scene()
+
+    def emit(self, runtime: Any, agent: str, message: str, **extra: Any) -> None:
+        writer = getattr(runtime, "stream_writer", None)
+        if writer is not None:
+            writer({"agent": agent, "message": message, **extra})
+
+
+def make_tool(
+    func: Callable[..., tuple[str, dict]], name: str, schema: type[AgentArgs], description: str
+) -> StructuredTool:
+    return StructuredTool.from_function(
+        func, name=name, description=description, args_schema=schema, response_format="content_and_artifact"
+    )
+
+
+def patch(
+    *ops: dict, changes: list[str] | None = None, notes: list[str] | None = None, **artifacts: str
+) -> dict:
+    return {"ops": list(ops), "changes": changes or [], "notes": notes or [], "artifacts": artifacts}
+
+
+def put_partner(partner: PartnerState) -> dict:
+    return {"op": "put_partner", "partner": partner.model_dump(mode="json")}
+
+
+def remove_partner_op(partner_id: str) -> dict:
+    return {"op": "remove_partner", "id": partner_id}
+
+
+def focus_op(partner_id: str | None) -> dict:
+    return {"op": "focus", "id": partner_id}
+
+
+def set_rig_op(rig: RigRef, panorama_key: str, method: str, ego: dict | None) -> dict:
+    return {
+        "op": "set_rig",
+        "rig": rig.model_dump(),
+        "panorama_key": panorama_key,
+        "method": method,
+        "ego": ego,
+    }
+
+
+def apply_patch(scene: Scene, ops: list[dict]) -> Scene:
+    """The scene after the operations (a new object; ``scene`` is not changed)."""
+    partners = list(scene.partners)
+    update: dict[str, Any] = {}
+    for op in ops:
+        kind = op["op"]
+        if kind == "put_partner":
+            new = PartnerState.model_validate(op["partner"])
+            index = next((i for i, p in enumerate(partners) if p.id == new.id), None)
+            if index is None:
+                partners.append(new)
+            else:
+                partners[index] = new
+        elif kind == "remove_partner":
+            partners = [p for p in partners if p.id != op["id"]]
+            if (update.get("focus", scene.focus)) == op["id"]:
+                update["focus"] = None
+        elif kind == "focus":
+            update["focus"] = op["id"]
+        elif kind == "set_rig":
+            update.update(
+                rig=RigRef.model_validate(op["rig"]),
+                panorama_key=op["panorama_key"],
+                method=op["method"],
+                ego=op["ego"],
+            )
+        else:  # pragma: no cover - a programming error, not a user one
+            raise ValueError(f"unknown scene operation {kind!r}")
+    data = scene.model_dump()
+    data.update({k: (v.model_dump() if isinstance(v, BaseModel) else v) for k, v in update.items()})
+    data["partners"] = [p.model_dump() for p in partners]
+    return Scene.model_validate(data)
+
+
+# ---------------------------------------------------------------------- shared partner helpers
+
+
+def normalise_id(partner_id: object) -> str:
+    text = str(partner_id).strip().lstrip("#")
+    for prefix in ("car ", "partner ", "vehicle "):
+        if text.lower().startswith(prefix):
+            text = text[len(prefix) :].strip()
+    if not text:
+        raise InputError("partner id is empty")
+    return text
+
+
+def find_partner(scene: Scene, partner_id: object) -> PartnerState:
+    ident = normalise_id(partner_id)
+    partner = scene.partner(ident)
+    if partner is None:
+        known = ", ".join(scene.partner_ids()) or "none yet"
+        raise InputError(f"there is no partner {ident} in the scene (partners: {known})")
+    return partner
+
+
+def targets(scene: Scene, partner_id: object) -> list[PartnerState]:
+    """``'all'`` -> every partner; otherwise the one partner (InputError if unknown)."""
+    if str(partner_id).strip().lower() in ("all", "*", "every", "everyone"):
+        if not scene.partners:
+            raise InputError("there are no partners in the scene yet")
+        return list(scene.partners)
+    return [find_partner(scene, partner_id)]
+
+
+def require_panorama(env: Env, runtime: Any, scene: Scene):
+    """The stitched panorama of the draft scene, or an InputError asking to stitch first."""
+    if scene.panorama_key is None:
+        raise InputError(
+            "there is no surround view yet: stitch one first (e.g. 'stitch the surround view from the "
+            "sample street')"
+        )
+    return env.store(runtime).load_panorama(scene.panorama_key)
+
+
+def as_partner(state: PartnerState):
+    """The :class:`chatstitch.tools.partners.Partner` for a scene partner."""
+    from chatstitch.tools.partners import Partner
+
+    ident: int | str = int(state.id) if state.id.isdigit() else state.id
+    return Partner(
+        id=ident,
+        category=state.category,
+        position=state.position,
+        heading_deg=state.heading_deg,
+        yaw_deg=state.yaw_deg,
+        length_m=state.length_m,
+        width_m=state.width_m,
+        height_m=state.height_m,
+        colour=state.color,
+    )
+
+
+def updated(partner: PartnerState, **fields: Any) -> PartnerState:
+    """A validated copy of ``partner`` with ``fields`` changed."""
+    data = partner.model_dump()
+    data.update(fields)
+    return PartnerState.model_validate(data)

@@ -1,0 +1,274 @@
+"""Relative Pose Measurement agent's tools: where partners are, in the ego frame and on the panorama.
+
+A partner's GPS (or its offset from the ego) and heading go through ``tools.pose`` into the ego
+frame; the centre of its box goes through ``Panorama.project`` to a pixel, which marks it.
+Partners files come from the file registry (allow-list) by id.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+from typing import Any
+
+import numpy as np
+from pydantic import Field
+
+from chatstitch.errors import InputError
+from chatstitch.graph.scene import PartnerState, Scene
+from chatstitch.tools.agent_common import (
+    AgentArgs,
+    Env,
+    as_partner,
+    find_partner,
+    focus_op,
+    make_tool,
+    normalise_id,
+    patch,
+    put_partner,
+    remove_partner_op,
+    require_panorama,
+    targets,
+    updated,
+)
+from chatstitch.tools.partners import load_partners
+from chatstitch.tools.pose import PartnerPosition, partner_to_ego
+
+AGENT = "relative_pose"
+GROUND_TRUTH_MATCH_M = 2.0
+"""A partner is matched to a ground-truth car whose centre is this close (horizontally)."""
+
+
+class PartnerRef(AgentArgs):
+    partner_id: str = Field(min_length=1, max_length=40, description="partner id, e.g. '7'")
+
+
+class PlaceGpsArgs(PartnerRef):
+    lat: float = Field(ge=-90, le=90, description="latitude, degrees (WGS84)")
+    lon: float = Field(ge=-180, le=180, description="longitude, degrees (WGS84)")
+    heading_deg: float | None = Field(default=None, ge=-360, le=720, description="clockwise from north")
+    alt: float | None = Field(default=None, ge=-500, le=9000, description="metres; None: the ego's altitude")
+    category: str | None = Field(default=None, min_length=1, max_length=40, description="e.g. 'suv'")
+    colour: str | None = Field(default=None, min_length=1, max_length=40, description="e.g. 'red'")
+
+
+class PlaceRelativeArgs(PartnerRef):
+    ahead_m: float = Field(ge=-1000, le=1000, description="metres in front of the ego (negative: behind)")
+    left_m: float = Field(ge=-1000, le=1000, description="metres to the ego's left (negative: right)")
+    yaw_deg: float = Field(default=0.0, ge=-360, le=360, description="CCW from the ego's heading")
+    category: str | None = Field(default=None, min_length=1, max_length=40)
+    colour: str | None = Field(default=None, min_length=1, max_length=40)
+
+
+class LoadPartnersArgs(AgentArgs):
+    file: str = Field(min_length=1, max_length=200, description="file registry id of a partners file")
+
+
+class LocateArgs(AgentArgs):
+    partner_id: str = Field(min_length=1, max_length=40, description="partner id, or 'all'")
+
+
+@functools.lru_cache(maxsize=8)
+def _ground_truth_cars(path: str) -> tuple[tuple[float, float, bool], ...]:
+    data = json.loads(open(path, encoding="utf-8").read())
+    return tuple(
+        (float(c["centre_ego"][0]), float(c["centre_ego"][1]), bool(c.get("hidden_behind_building")))
+        for c in data.get("cars", [])
+        if "centre_ego" in c
+    )
+
+
+def hidden_truth(scene: Scene, xyz: tuple[float, float, float]) -> bool | None:
+    """Whether the synthetic ground truth has a car hidden behind a building at this place."""
+    if scene.rig is None or scene.rig.ground_truth is None:
+        return None
+    best = None
+    for x, y, hidden in _ground_truth_cars(scene.rig.ground_truth):
+        distance = math.hypot(x - xyz[0], y - xyz[1])
+        if distance <= GROUND_TRUTH_MATCH_M and (best is None or distance < best[0]):
+            best = (distance, hidden)
+    return None if best is None else best[1]
+
+
+def colour_fields(colour: str | None) -> dict:
+    if colour is None:
+        return {}
+    from chatstitch.asset_bank.selection import parse_colour
+
+    named, _ = parse_colour(colour)
+    if named is None:
+        raise InputError(f"{colour!r} is not a colour I know (try red, blue, white, silver or #rrggbb)")
+    return {"color": named.name, "rgb": tuple(named.rgb)}
+
+
+def typical_size(env: Env, runtime: Any, category: str) -> dict:
+    """Length, width and height of the bank's asset for a category (the Partner defaults if none)."""
+    from chatstitch.asset_bank import select_asset
+
+    bank = env.bank(runtime)
+    chosen = select_asset(bank, category).asset_id
+    if chosen is None:
+        return {}
+    entry = bank.get(chosen)
+    return {"length_m": entry.length_m, "width_m": entry.width_m, "height_m": entry.height_m}
+
+
+def locate(env: Env, runtime: Any, scene: Scene, partner: PartnerState) -> PartnerState:
+    """Ego position, pixel, camera and visibility of a partner on the draft scene's panorama."""
+    panorama = require_panorama(env, runtime, scene)
+    ego = scene.ego
+    x, y, z = partner_to_ego(ego, partner.position)
+    box = as_partner(partner).box(ego)
+    result = panorama.project(np.asarray([box.center], dtype=np.float64))
+    visible = bool(result.visible[0])
+    pixel = tuple(float(v) for v in result.pixels[0]) if visible else None
+    camera = int(result.camera[0])
+    return updated(
+        partner,
+        ego_xyz=(x, y, z),
+        distance_m=round(math.hypot(x, y), 3),
+        pixel=pixel,
+        camera=panorama.names[camera] if visible and camera >= 0 else None,
+        visible=visible,
+        approximate=bool(result.approximate),
+        marked=True,
+        hidden=hidden_truth(scene, (x, y, z)),
+    )
+
+
+def _where(partner: PartnerState) -> str:
+    if partner.pixel is None:
+        return "not in any camera's view"
+    return f"at pixel ({partner.pixel[0]:.0f}, {partner.pixel[1]:.0f}) in camera {partner.camera}"
+
+
+def make_tools(env: Env) -> list:
+    def _place(runtime: Any, ident: str, position: dict, orientation: dict, category, colour, source: str):
+        scene = env.draft(runtime)
+        require_panorama(env, runtime, scene)
+        existing = scene.partner(ident)
+        fields: dict[str, Any] = {
+            "position": PartnerPosition.parse(position),
+            **orientation,
+            **colour_fields(colour),
+        }
+        if category:
+            fields["category"] = category.strip().lower()
+        if existing is None:
+            base = {
+                "id": ident,
+                "source": source,
+                **typical_size(env, runtime, fields.get("category", "car")),
+            }
+            partner = PartnerState.model_validate({**base, **fields})
+        else:
+            partner = updated(existing, source=source, **fields)
+        partner = locate(env, runtime, scene, partner)
+        verb = "placed" if existing is None else "moved"
+        summary = f"{verb} partner {ident} {partner.distance_m:.1f} m from the ego, {_where(partner)}"
+        return summary, patch(
+            put_partner(partner),
+            focus_op(ident),
+            changes=[
+                f"{verb} and marked {partner.label()} {partner.distance_m:.0f} m away, {_where(partner)}"
+            ],
+        )
+
+    def place_partner_gps(
+        partner_id: str,
+        lat: float,
+        lon: float,
+        heading_deg: float | None = None,
+        alt: float | None = None,
+        category: str | None = None,
+        colour: str | None = None,
+        runtime: Any = None,
+    ) -> tuple[str, dict]:
+        gps = {"lat": lat, "lon": lon, **({} if alt is None else {"alt": alt})}
+        orientation = {"heading_deg": heading_deg, "yaw_deg": None}
+        return _place(runtime, normalise_id(partner_id), {"gps": gps}, orientation, category, colour, "user")
+
+    def place_partner_relative(
+        partner_id: str,
+        ahead_m: float,
+        left_m: float,
+        yaw_deg: float = 0.0,
+        category: str | None = None,
+        colour: str | None = None,
+        runtime: Any = None,
+    ) -> tuple[str, dict]:
+        orientation = {"yaw_deg": yaw_deg, "heading_deg": None}
+        position = {"ego": [ahead_m, left_m, 0.0]}
+        return _place(runtime, normalise_id(partner_id), position, orientation, category, colour, "relative")
+
+    def load_partners_file(file: str, runtime: Any = None) -> tuple[str, dict]:
+        ctx = env.context(runtime)
+        entry = ctx.files.get(file, "partners")
+        scene = env.draft(runtime)
+        require_panorama(env, runtime, scene)
+        ops, seen = [], []
+        for item in load_partners(entry.path):
+            state = PartnerState(
+                id=str(item.id),
+                category=item.category,
+                position=item.position,
+                heading_deg=item.heading_deg,
+                yaw_deg=item.yaw_deg,
+                length_m=item.length_m,
+                width_m=item.width_m,
+                height_m=item.height_m,
+                source=entry.id,
+                **colour_fields(item.colour),
+            )
+            located = locate(env, runtime, scene, state)
+            ops.append(put_partner(located))
+            seen.append(located)
+        visible = sum(p.visible for p in seen)
+        ids = ", ".join(p.id for p in seen)
+        return f"loaded {len(seen)} partners ({ids}) from {entry.id}; {visible} in view", patch(
+            *ops,
+            focus_op(None),
+            changes=[f"loaded {len(seen)} partners from {entry.id} ({visible} in view)"],
+        )
+
+    def remove_partner(partner_id: str, runtime: Any = None) -> tuple[str, dict]:
+        scene = env.draft(runtime)
+        partner = find_partner(scene, partner_id)
+        return f"removed partner {partner.id}", patch(
+            remove_partner_op(partner.id), changes=[f"removed {partner.label()}"]
+        )
+
+    def locate_partner(partner_id: str, runtime: Any = None) -> tuple[str, dict]:
+        scene = env.draft(runtime)
+        moved = [locate(env, runtime, scene, p) for p in targets(scene, partner_id)]
+        text = "; ".join(f"partner {p.id} {_where(p)}" for p in moved)
+        return f"re-measured {text}", patch(*[put_partner(p) for p in moved])
+
+    return [
+        make_tool(
+            place_partner_gps,
+            "place_partner_gps",
+            PlaceGpsArgs,
+            "Place (or move) a partner from its GPS position and heading, and mark it on the panorama.",
+        ),
+        make_tool(
+            place_partner_relative,
+            "place_partner_relative",
+            PlaceRelativeArgs,
+            "Place (or move) a partner by its offset from the ego (metres ahead, metres to the left).",
+        ),
+        make_tool(
+            load_partners_file,
+            "load_partners_file",
+            LoadPartnersArgs,
+            "Load the partners of an allow-listed partners file and mark them all.",
+        ),
+        make_tool(remove_partner, "remove_partner", PartnerRef, "Remove a partner from the scene."),
+        make_tool(
+            locate_partner,
+            "locate_partner",
+            LocateArgs,
+            "Re-measure where an existing partner (or 'all') appears on the current panorama.",
+        ),
+    ]

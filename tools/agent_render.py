@@ -1,0 +1,381 @@
+"""Foreground Rendering agent's tools: how partners are drawn over the background.
+
+- ``set_render_style`` records a partner's see-through switch and opacity.
+- ``render_partners`` renders partners shown see-through with their 3D asset (mesh renderer +
+  see-through compositing, ``chatstitch.rendering.composite.composite_scene``) on the current
+  panorama and reports, per partner, whether it was drawn or why not. The graph schedules it
+  itself (a derived step) after anything that changes how a see-through partner looks: its
+  style, asset, colour, view or pose, or a new panorama.
+- ``make_video`` writes an MP4 over the rig's time sequence (``chatstitch.rendering.video``).
+
+The rendering tools exist only where the rendering modules do (:func:`renderer_available`,
+:func:`video_available`); without them the final image is the panorama with the partners
+marked and boxed, and the answer says so. The final compose step draws the same renders again
+for the whole scene (:func:`render_scene`); meshes are cached by the renderer, so that is cheap.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import json
+import threading
+from collections import OrderedDict
+from typing import Any
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from chatstitch.errors import InputError
+from chatstitch.graph.scene import PartnerState, Scene
+from chatstitch.tools.agent_common import (
+    AgentArgs,
+    Env,
+    as_partner,
+    make_tool,
+    patch,
+    put_partner,
+    require_panorama,
+    targets,
+    updated,
+)
+
+AGENT = "foreground_rendering"
+RENDER_MODULES = ("chatstitch.rendering.mesh_renderer", "chatstitch.rendering.composite")
+VIDEO_MODULE = "chatstitch.rendering.video"
+MIN_OPACITY = 0.05
+_RENDER_LOCK = threading.Lock()
+
+
+def _exists(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(name) is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def renderer_available() -> bool:
+    """Whether the mesh renderer and see-through compositing are installed (without importing them)."""
+    return all(_exists(name) for name in RENDER_MODULES)
+
+
+def video_available() -> bool:
+    return renderer_available() and _exists(VIDEO_MODULE)
+
+
+class RenderStyleArgs(AgentArgs):
+    partner_id: str = Field(min_length=1, max_length=40, description="partner id, or 'all'")
+    see_through: bool | None = Field(default=None, description="draw it through what occludes it")
+    opacity: float | None = Field(default=None, ge=MIN_OPACITY, le=1.0, description="absolute opacity")
+    opacity_change: float | None = Field(
+        default=None, ge=-1.0, le=1.0, description="add to the opacity (negative: more transparent)"
+    )
+
+    @model_validator(mode="after")
+    def _something(self) -> RenderStyleArgs:
+        if self.see_through is None and self.opacity is None and self.opacity_change is None:
+            raise ValueError("give see_through, opacity or opacity_change")
+        if self.opacity is not None and self.opacity_change is not None:
+            raise ValueError("give opacity or opacity_change, not both")
+        return self
+
+
+class RenderArgs(AgentArgs):
+    partner_id: str = Field(min_length=1, max_length=40, description="partner id, or 'all'")
+
+
+class VideoArgs(AgentArgs):
+    fps: float | None = Field(default=None, gt=0, le=120, description="frame rate; None: the sequence's own")
+
+
+# ---------------------------------------------------------------------- rendering
+
+
+def _asset_and_colour(bank, partner: PartnerState) -> tuple[str, Any]:
+    from chatstitch.asset_bank import select_asset
+
+    asset = partner.asset or select_asset(bank, partner.category).asset_id or "sedan"
+    entry = bank.get(asset)
+    colour = partner.rgb if (partner.rgb is not None and entry.recolourable) else None
+    return asset, colour
+
+
+def _release_gl_context() -> None:
+    """Leave no GL context current in this thread, so the next render may run in another one.
+
+    The renderer keeps one EGL context for the process, and pyrender's EGL ``make_uncurrent`` is a
+    no-op: a context stays bound to the last thread that rendered, and any other thread then fails
+    with EGL_BAD_ACCESS. LangGraph runs nodes on pool threads, so every render here ends with this.
+    """
+    with contextlib.suppress(Exception):
+        from chatstitch.rendering import offscreen
+
+        platform = getattr(offscreen._renderer, "_platform", None)  # noqa: SLF001
+        display = getattr(platform, "_egl_display", None)
+        if display is not None:
+            from OpenGL import EGL
+
+            EGL.eglMakeCurrent(display, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE, EGL.EGL_NO_CONTEXT)
+
+
+_LAYERS: OrderedDict[str, tuple[np.ndarray, dict]] = OrderedDict()
+LAYER_CACHE = 4
+
+
+def layer_key(scene: Scene, bank) -> str:
+    """Digest of everything the rendered layer depends on (panorama + each see-through partner's look)."""
+    from chatstitch.graph.store import digest
+
+    looks = []
+    for partner in scene.partners:
+        if not partner.see_through:
+            continue
+        asset, colour = _asset_and_colour(bank, partner)
+        looks.append(
+            {
+                **partner.model_dump(
+                    mode="json",
+                    include={
+                        "id",
+                        "category",
+                        "position",
+                        "heading_deg",
+                        "yaw_deg",
+                        "length_m",
+                        "width_m",
+                        "height_m",
+                        "opacity",
+                    },
+                ),
+                "asset": asset,
+                "colour": None if colour is None else list(colour),
+            }
+        )
+    return digest("render-layer/1", scene.panorama_key or "", json.dumps(looks, sort_keys=True))
+
+
+def scene_layer(panorama, scene: Scene, bank) -> tuple[np.ndarray, dict]:
+    """The panorama with every see-through partner rendered; cached per :func:`layer_key`.
+
+    The render tool and the final compose both ask for it, so a turn renders once.
+    """
+    key = layer_key(scene, bank)
+    if key in _LAYERS:
+        _LAYERS.move_to_end(key)
+        return _LAYERS[key]
+    partners = [p for p in scene.partners if p.see_through]
+    result = render_scene(panorama, scene, bank, partners) if partners else (panorama.image, {})
+    _LAYERS[key] = result
+    while len(_LAYERS) > LAYER_CACHE:
+        _LAYERS.popitem(last=False)
+    return result
+
+
+def render_scene(panorama, scene: Scene, bank, partners: list[PartnerState], image: np.ndarray | None = None):
+    """The panorama (or ``image``) with ``partners`` rendered see-through; (image, {id: reason or None}).
+
+    Renders one at a time (a lock) and releases the GL context afterwards (:func:`_release_gl_context`).
+    """
+    return guarded_render(lambda: _render_scene(panorama, scene, bank, partners, image))
+
+
+def guarded_render(work):
+    """Run ``work()`` (anything that renders) one at a time, on a GL context this thread may use.
+
+    Retried once on a fresh context when another thread still holds the old one; the context is
+    released afterwards either way.
+    """
+    with _RENDER_LOCK:
+        try:
+            return work()
+        except Exception as error:
+            if "egl" not in f"{type(error).__name__} {error!r}".lower() or not _fresh_gl_context():
+                raise
+            return work()  # once, on a context of this thread
+        finally:
+            _release_gl_context()
+
+
+def _fresh_gl_context() -> bool:
+    """Start a new renderer (and mesh stage) when another thread still holds the process's context.
+
+    Code that rendered on another thread without releasing the context (pyrender never does)
+    leaves it bound there; the old context and its meshes are abandoned, not deleted (deleting
+    would terminate the EGL display that every context shares).
+    """
+    try:
+        from chatstitch.rendering import mesh_renderer, offscreen
+    except ImportError:
+        return False
+    offscreen._renderer = None  # noqa: SLF001
+    mesh_renderer._stage = None  # noqa: SLF001 - its meshes live in the abandoned context
+    return True
+
+
+def _render_scene(panorama, scene: Scene, bank, partners: list[PartnerState], image: np.ndarray | None):
+    from chatstitch.rendering.composite import PartnerAsset, SeeThrough, composite_scene
+
+    canvas = panorama.image if image is None else image
+    outcomes: dict[str, str | None] = {}
+    by_opacity: dict[float, list[PartnerState]] = {}
+    for partner in partners:
+        by_opacity.setdefault(round(partner.opacity, 3), []).append(partner)
+    for opacity, group in sorted(by_opacity.items()):
+        items = []
+        for partner in group:
+            asset, colour = _asset_and_colour(bank, partner)
+            items.append(PartnerAsset.from_partner(as_partner(partner), scene.ego, asset, colour=colour))
+        result = composite_scene(
+            panorama,
+            items,
+            bank=bank,
+            image=canvas,
+            ego=scene.ego,
+            style=SeeThrough(opacity=opacity),
+            marks=False,
+            labels=False,
+        )
+        canvas = result.image
+        for outcome in result.partners:
+            outcomes[str(outcome.id)] = None if outcome.drawn else (outcome.reason or "not drawn")
+    return canvas, outcomes
+
+
+def make_tools(env: Env) -> list:
+    def set_render_style(
+        partner_id: str,
+        see_through: bool | None = None,
+        opacity: float | None = None,
+        opacity_change: float | None = None,
+        runtime: Any = None,
+    ) -> tuple[str, dict]:
+        scene = env.draft(runtime)
+        chosen = targets(scene, partner_id)
+        ops, changes, notes = [], [], []
+        for partner in chosen:
+            fields: dict[str, Any] = {}
+            if see_through is not None:
+                fields["see_through"] = see_through
+            if opacity is not None:
+                fields["opacity"] = opacity
+            if opacity_change is not None:
+                new = round(partner.opacity + opacity_change, 3)
+                if (new < MIN_OPACITY and partner.opacity <= MIN_OPACITY + 1e-9) or (
+                    new > 1.0 and partner.opacity >= 1.0 - 1e-9
+                ):
+                    limit = "transparent" if new < MIN_OPACITY else "opaque"
+                    raise InputError(
+                        f"car {partner.id} is already at opacity {partner.opacity:.2f}, as {limit} as it gets"
+                    )
+                fields["opacity"] = min(1.0, max(MIN_OPACITY, new))
+            after = updated(partner, **fields)
+            if after == partner:
+                notes.append(f"{partner.label()} already looks that way")
+                continue
+            ops.append(put_partner(after))
+            words = []
+            if after.see_through != partner.see_through:
+                words.append(
+                    "shown through occluders" if after.see_through else "no longer shown through occluders"
+                )
+            if after.opacity != partner.opacity:
+                words.append(f"opacity {partner.opacity:.2f} -> {after.opacity:.2f}")
+            changes.append(f"{partner.label()}: {', '.join(words)}")
+        if len(changes) > 3:
+            changes = [f"{len(changes)} partners: " + changes[0].split(": ", 1)[1]]
+        return "; ".join(changes + notes) or "no change", patch(*ops, changes=changes, notes=notes)
+
+    def render_partners(partner_id: str, runtime: Any = None) -> tuple[str, dict]:
+        scene = env.draft(runtime)
+        panorama = require_panorama(env, runtime, scene)
+        chosen = [p for p in targets(scene, partner_id) if p.see_through]
+        if not chosen:
+            raise InputError(
+                f"partner {partner_id} is not shown see-through; ask to see it through the buildings first"
+            )
+        try:
+            _, outcomes = scene_layer(panorama, scene, env.bank(runtime))
+        except InputError:
+            raise
+        except Exception as error:  # no OpenGL here, a broken driver: say so, keep the scene's settings
+            detail = (str(error).strip().splitlines() or [""])[0][:120]
+            note = (
+                f"3D rendering failed on this machine ({type(error).__name__}: {detail}); "
+                "partners are shown boxed"
+            )
+            ops = [put_partner(updated(p, rendered=False, render_note=note[:200])) for p in chosen]
+            return note, patch(*ops, notes=[note])
+        ops, lines, notes = [], [], []
+        for partner in chosen:
+            reason = outcomes.get(partner.id, "not drawn")
+            ops.append(put_partner(updated(partner, rendered=reason is None, render_note=reason)))
+            if reason is None:
+                lines.append(f"rendered car {partner.id} see-through at opacity {partner.opacity:.2f}")
+            else:
+                lines.append(f"car {partner.id} could not be rendered: {reason}")
+                notes.append(f"car {partner.id} could not be rendered ({reason}); it is shown boxed")
+        return "; ".join(lines), patch(*ops, notes=notes)
+
+    def make_video(fps: float | None = None, runtime: Any = None) -> tuple[str, dict]:
+        from chatstitch.rendering.video import find_sequence_file, write_video
+
+        scene = env.draft(runtime)
+        panorama = require_panorama(env, runtime, scene)
+        from pathlib import Path
+
+        rig_folder = Path(scene.rig.path).parent
+        try:
+            sequence = find_sequence_file(rig_folder)
+        except InputError:
+            raise InputError(
+                f"rig {scene.rig.id} has no time sequence (no sequence/sequence.json beside its rig.json), "
+                "so there is nothing to make a video of"
+            ) from None
+        wanted = [p for p in scene.partners]
+        if not wanted:
+            raise InputError("there are no partners to show in a video; place or load some first")
+        bank = env.bank(runtime)
+        assets = {p.id: _asset_and_colour(bank, p) for p in wanted}
+        store = env.store(runtime)
+        out = store.keyed_path("videos", f"{scene.panorama_key[:16]}-{len(wanted)}-{scene.revision}", ".mp4")
+        env.emit(runtime, AGENT, f"writing a video over {sequence}")
+        report = guarded_render(
+            lambda: write_video(
+                sequence.parent,
+                out,
+                assets,
+                panorama,
+                fps=fps,
+                progress=False,
+                partners=[as_partner(p) for p in wanted],
+                bank=bank,
+            )
+        )
+        return report.summary(), patch(
+            changes=[f"wrote a {report.frames}-frame video ({report.fps:g} fps)"],
+            notes=report.notes[:1],
+            video=report.out,
+        )
+
+    tools = [
+        make_tool(
+            set_render_style,
+            "set_render_style",
+            RenderStyleArgs,
+            "Set how a partner is rendered: see-through (visible behind buildings) and opacity.",
+        )
+    ]
+    if renderer_available():
+        tools.append(
+            make_tool(
+                render_partners,
+                "render_partners",
+                RenderArgs,
+                "Render see-through partners with their 3D asset at their true place on the panorama.",
+            )
+        )
+    if video_available():
+        tools.append(
+            make_tool(make_video, "make_video", VideoArgs, "Make an MP4 video over the rig's time sequence.")
+        )
+    return tools
