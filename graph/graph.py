@@ -157,7 +157,7 @@ def _models(model: Any, context: Context) -> tuple[Context, dict[str, BaseChatMo
 
 def build_graph(
     model: str | BaseChatModel | Mapping[str, str | BaseChatModel] = "rules",
-    checkpointer: Any = None,
+    checkpointer: Any = "memory",
     context: Context | None = None,
     *,
     artifact_dir: str | Path | None = None,
@@ -168,7 +168,9 @@ def build_graph(
 
     ``model``: ``"rules"`` (offline default), an ``init_chat_model`` string, a chat model object,
     or a mapping agent -> either (``"*"`` for the rest). ``checkpointer``: a LangGraph saver
-    (``InMemorySaver()``, ``SqliteSaver``); without one there is no multi-turn memory and no undo.
+    (``SqliteSaver`` for sessions on disk); the default ``"memory"`` keeps each thread in this
+    process (``InMemorySaver``); ``None`` compiles without one, for a host that brings its own
+    (LangGraph Server), and then there is no multi-turn memory and no undo.
     ``context``: the default :class:`Context` (a run may pass its own with ``context=``);
     ``artifact_dir`` / ``files`` are shortcuts for its artifact folder and extra allow-listed files.
     ``durability``: when LangGraph writes checkpoints; ``"exit"`` (default) writes one per turn
@@ -176,6 +178,10 @@ def build_graph(
     when a turn completes. ``"async"``/``"sync"`` checkpoint every step (about 5x slower on SQLite).
     A run may still pass ``durability=`` to ``invoke``.
     """
+    if isinstance(checkpointer, str) and checkpointer == "memory":
+        from langgraph.checkpoint.memory import InMemorySaver
+
+        checkpointer = InMemorySaver()
     if durability not in ("exit", "async", "sync"):
         raise InputError(f"durability must be 'exit', 'async' or 'sync', not {durability!r}")
     context = context or Context()
@@ -243,4 +249,4 @@ def build_graph(
 def make_graph(config: Mapping[str, Any] | None = None):
     """Factory for ``langgraph.json`` / LangGraph Server: the rules model, the server's own saver."""
     configurable = dict((config or {}).get("configurable") or {})
-    return build_graph(model=str(configurable.get("model", "rules")))
+    return build_graph(model=str(configurable.get("model", "rules")), checkpointer=None)
