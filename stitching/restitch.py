@@ -18,6 +18,8 @@ NO_SAMPLE = -10.0  # atlas coordinates far outside every tile: black, like a NaN
 
 TILE_PAD = 2  # black rows/columns around each atlas tile: what remap's constant border would sample
 FULL_WEIGHT = 0.999
+MAX_REMAP_SIDE = 32000  # cv2.remap refuses images and maps with a side of SHRT_MAX (32767) or more
+BAND_COLUMNS = 1024  # band pixels are sampled as a (rows, BAND_COLUMNS) map for the same reason
 
 
 @dataclass
@@ -30,18 +32,22 @@ class Restitcher:
     atlas_shape: tuple[int, int]
     band_rows: np.ndarray  # (B,) canvas rows of the blended pixels
     band_cols: np.ndarray
-    band_maps: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  # per camera: (B, 1) x, y and (B,) weight
+    band_maps: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  # per camera: (R, C) x, y and (B,) weight
 
     @classmethod
     def build(
         cls, maps: list[tuple[np.ndarray, np.ndarray]], weights: np.ndarray, sizes: list[tuple[int, int]]
     ) -> Restitcher:
         """maps: per camera (H, W) float32 with NaN holes; weights: (N, H, W); sizes: (h, w) per camera."""
-        origins, row = [], 0
-        for height, _ in sizes:
-            origins.append((row + TILE_PAD, TILE_PAD))
+        origins, row, column, column_width, rows_used = [], 0, 0, 0, 0
+        for height, width in sizes:
+            if row + height + 2 * TILE_PAD > MAX_REMAP_SIDE:  # start a new column of tiles
+                row, column, column_width = 0, column + column_width, 0
+            origins.append((row + TILE_PAD, column + TILE_PAD))
             row += height + 2 * TILE_PAD
-        atlas_shape = (row, max(w for _, w in sizes) + 2 * TILE_PAD)
+            rows_used = max(rows_used, row)
+            column_width = max(column_width, width + 2 * TILE_PAD)
+        atlas_shape = (rows_used, column + column_width)
         owner = np.argmax(weights, axis=0)
         covered = weights.max(axis=0) > 0
         map_x = np.full(owner.shape, NO_SAMPLE, np.float32)
@@ -54,9 +60,9 @@ class Restitcher:
         rows, cols = np.nonzero(band)
         band_maps = []
         for index, ((mx, my), (top, left)) in enumerate(zip(maps, origins)):
-            x = np.nan_to_num(mx[rows, cols] + left, nan=NO_SAMPLE).astype(np.float32)[:, None]
-            y = np.nan_to_num(my[rows, cols] + top, nan=NO_SAMPLE).astype(np.float32)[:, None]
-            band_maps.append((x, y, weights[index, rows, cols].astype(np.float32)))
+            x = np.nan_to_num(mx[rows, cols] + left, nan=NO_SAMPLE).astype(np.float32)
+            y = np.nan_to_num(my[rows, cols] + top, nan=NO_SAMPLE).astype(np.float32)
+            band_maps.append((_as_block(x), _as_block(y), weights[index, rows, cols].astype(np.float32)))
         return cls(map_x, map_y, origins, atlas_shape, rows, cols, band_maps)
 
     def __call__(self, images: list[np.ndarray]) -> np.ndarray:
@@ -66,12 +72,20 @@ class Restitcher:
             atlas[top : top + image.shape[0], left : left + image.shape[1]] = image
         out = cv2.remap(atlas, self.map_x, self.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
         if self.band_rows.size:
-            blended = np.zeros((self.band_rows.size, 3), np.float32)
+            count = self.band_rows.size
+            blended = np.zeros((count, 3), np.float32)
             for x, y, weight in self.band_maps:
-                used = weight > 0
-                if not used.any():
+                if not (weight > 0).any():
                     continue
-                samples = cv2.remap(atlas, x[used], y[used], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-                blended[used] += samples[:, 0].astype(np.float32) * weight[used, None]
+                samples = cv2.remap(atlas, x, y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+                blended += samples.reshape(-1, 3)[:count].astype(np.float32) * weight[:, None]
             out[self.band_rows, self.band_cols] = np.clip(blended + 0.5, 0, 255).astype(np.uint8)
         return out
+
+
+def _as_block(values: np.ndarray) -> np.ndarray:
+    """(B,) float32 coordinates -> (ceil(B / BAND_COLUMNS), BAND_COLUMNS), padded with NO_SAMPLE."""
+    rows = -(-values.size // BAND_COLUMNS)
+    block = np.full(rows * BAND_COLUMNS, NO_SAMPLE, np.float32)
+    block[: values.size] = values
+    return block.reshape(rows, BAND_COLUMNS)

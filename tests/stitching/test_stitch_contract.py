@@ -166,3 +166,18 @@ def test_fast_restitch_equals_remap_and_blend(synth_rig, method):
     gained = [apply_gain(f, g) for f, g in zip(frames, panorama.exposure_gains)]
     expected = blend([remap(f, mx, my) for f, (mx, my) in zip(gained, panorama.maps)], panorama.weights)
     assert np.abs(panorama.restitch(frames).astype(int) - expected.astype(int)).max() <= 1
+
+
+def test_restitch_handles_wide_bands_and_tall_atlases(monkeypatch, synth_rig):
+    """Many band pixels and tiles beyond remap's side limit: laid out in blocks and columns."""
+    from chatstitch.stitching import restitch
+    from chatstitch.stitching.composition import apply_gain
+
+    monkeypatch.setattr(restitch, "BAND_COLUMNS", 7)  # odd block width: padding exercised
+    monkeypatch.setattr(restitch, "MAX_REMAP_SIDE", 600)  # forces a second column of tiles
+    images, _ = load_images(synth_rig)
+    panorama = stitch(synth_rig, images, "calibrated")
+    fresh = restitch.Restitcher.build(panorama.maps, panorama.weights, panorama.source_sizes)
+    assert fresh.atlas_shape[1] > max(im.shape[1] for im in images) + 2 * restitch.TILE_PAD
+    gained = [apply_gain(im, g) for im, g in zip(images, panorama.exposure_gains)]
+    assert np.abs(fresh(gained).astype(int) - panorama.image.astype(int)).max() <= 1
