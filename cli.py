@@ -29,6 +29,7 @@ app = typer.Typer(
 def _register_sub_apps() -> None:
     from chatstitch.asset_bank.cli import assets_app
     from chatstitch.graph.cli import chat
+    from chatstitch.graph.demo import demo_command
     from chatstitch.rendering.cli import composite_command, render_command, video_command
 
     app.add_typer(assets_app, name="assets", help="The 3D asset bank: list, show, add vehicle models.")
@@ -36,6 +37,7 @@ def _register_sub_apps() -> None:
     app.command("video")(video_command)
     app.command("render")(render_command)
     app.command("chat")(chat)
+    app.command("demo")(demo_command)
 
 
 def _warn(message: str) -> None:

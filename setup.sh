@@ -10,7 +10,7 @@
 set -euo pipefail
 cd "$(dirname "$0")"
 
-APT_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libglib2.0-0)
+APT_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libglib2.0-0 chromium)
 TORCH_PIN="torch==2.13.0"   # the CPU wheel; a bare `torch` would pull a multi-GB CUDA build
 PYTHON="${PYTHON:-python3}"
 VENV=.venv

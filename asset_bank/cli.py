@@ -13,7 +13,6 @@ from typing import Annotated
 import typer
 
 from chatstitch.cli_errors import user_errors
-from chatstitch.errors import ChatStitchError
 
 assets_app = typer.Typer(
     help="The 3D asset bank: list, show and add vehicle models (GLB/OBJ/PLY).",
@@ -110,10 +109,38 @@ def add(
 
 @assets_app.command("build-field")
 @user_errors
-def build_field(asset_id: Annotated[str, typer.Argument(help="asset id")], bank: BankOption = None) -> None:
-    """Train a radiance field for an asset (not available yet)."""
-    _bank(bank).get(asset_id)
-    raise ChatStitchError(
-        f"cannot build a radiance field for {asset_id!r}: the radiance-field renderer has not landed yet "
-        "(use the mesh renderer)"
+def build_field(
+    asset_id: Annotated[str, typer.Argument(help="asset id")],
+    bank: BankOption = None,
+    steps: Annotated[int, typer.Option("--steps", help="training steps")] = 2000,
+    threads: Annotated[int, typer.Option("--threads", help="CPU threads for torch")] = 1,
+    out: Annotated[Path | None, typer.Option("--out", help="field file (default: user bank fields/)")] = None,
+) -> None:
+    """Train an instant-NGP-style radiance field of an asset from mesh renders with known poses."""
+    from chatstitch.asset_bank.bank import default_user_dir
+    from chatstitch.rendering.radiance_field import (
+        FieldConfig,
+        box_aabb,
+        evaluate_field,
+        mesh_render_fn,
+        train_field,
+        views_around,
+    )
+
+    the_bank = _bank(bank)
+    entry = the_bank.get(asset_id)
+    aabb = box_aabb((entry.length_m, entry.width_m, entry.height_m), entry.frame)
+    render = mesh_render_fn(the_bank, asset_id, (128, 128))
+    train = views_around(render, 48, seed=0, aabb=aabb)
+    held_out = views_around(render, 8, seed=1000, aabb=aabb)
+    field = train_field(train, aabb, FieldConfig(steps=steps, num_threads=threads), progress=True)
+    metrics = evaluate_field(field, held_out)
+    path = out or default_user_dir() / "fields" / f"{entry.id}.pt"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    field.save(path)
+    report = field.train_report
+    typer.echo(
+        f"wrote {path}: {report.steps} steps in {report.seconds:.0f} s; held-out 128x128 PSNR "
+        f"{metrics.psnr_db:.2f} dB (flat-colour baseline {metrics.baseline_psnr_db:.2f}), alpha IoU "
+        f"{metrics.alpha_iou:.3f}"
     )

@@ -450,11 +450,15 @@ def test_cli_add(tmp_path):
     )
 
 
-def test_cli_build_field_is_not_faked():
-    result = runner.invoke(assets_app, ["build-field", "sedan"])
-    assert result.exit_code == 1
-    assert "radiance-field renderer has not landed yet" in result.stderr
-    assert result.stderr.count("\n") == 1
+def test_cli_build_field_trains_and_saves_a_field(tmp_path):
+    from chatstitch.rendering.radiance_field import RadianceField
+
+    out = tmp_path / "sedan.pt"
+    result = runner.invoke(assets_app, ["build-field", "sedan", "--steps", "30", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "held-out 128x128 PSNR" in result.stdout and out.is_file()
+    field = RadianceField.load(out)
+    assert field.train_report is None or field.train_report.steps == 30
     unknown = runner.invoke(assets_app, ["build-field", "nope"])
     assert unknown.exit_code == 2
 
