@@ -5,11 +5,13 @@
 #   3. chatstitch itself (editable) with the benchmark peers and the dev tools.
 # Safe to run again: each step is skipped when already done.
 #   ./setup.sh          set up only
-#   ./setup.sh demo     set up, then stitch the bundled sample street and mark its partners (out/street)
+#   ./setup.sh demo     set up, then open the chat demo on the bundled sample street (http://127.0.0.1:7860)
+#   ./setup.sh sample   set up, then stitch the sample street and mark its partners (out/street, no server)
 #   ./setup.sh test     set up, then run the test suite
 set -euo pipefail
 cd "$(dirname "$0")"
 
+# chromium: the browser test of the demo drives Debian's Chromium (Playwright cannot download one here).
 APT_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libglib2.0-0 chromium)
 TORCH_PIN="torch==2.13.0"   # the CPU wheel; a bare `torch` would pull a multi-GB CUDA build
 PYTHON="${PYTHON:-python3}"
@@ -50,6 +52,10 @@ say "ready: $VENV/bin/chatstitch --help"
 case "${1:-}" in
     "") ;;
     demo)
+        shift
+        exec "$VENV/bin/chatstitch" demo "$@"
+        ;;
+    sample)
         "$VENV/bin/chatstitch" stitch --rig samples/street/rig.json --out out/street
         "$VENV/bin/chatstitch" mark --result out/street --partners samples/street/partners.json \
             --out out/street/marked.png
@@ -59,7 +65,7 @@ case "${1:-}" in
         exec "$VENV/bin/pytest" -q -p no:cacheprovider "$@"
         ;;
     *)
-        echo "usage: ./setup.sh [demo | test [PYTEST ARGS]]" >&2
+        echo "usage: ./setup.sh [demo [DEMO ARGS] | sample | test [PYTEST ARGS]]" >&2
         exit 2
         ;;
 esac
