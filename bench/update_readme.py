@@ -22,6 +22,7 @@ def section(markdown: str, title: str) -> str:
 
 
 def real_table(rows: list[dict]) -> str:
+    """Real sets as columns: PSNR / SSIM per method."""
     real = [r for r in rows if r["group"].startswith("real")]
     sets = list(dict.fromkeys(r["set"] for r in real))
     methods = list(dict.fromkeys(r["method"] for r in real))
@@ -43,20 +44,30 @@ def real_table(rows: list[dict]) -> str:
 
 
 def fill(readme: str, name: str, body: str) -> str:
-    pattern = re.compile(rf"(<!-- bench:{name} -->\n).*?(\n<!-- /bench:{name} -->)", re.S)
+    pattern = re.compile(rf"(<!-- bench:{name} -->\n)(?:.*?\n)?(<!-- /bench:{name} -->)", re.S)
     if not pattern.search(readme):
         raise SystemExit(f"README.md has no <!-- bench:{name} --> markers")
-    return pattern.sub(lambda m: m.group(1) + body + m.group(2), readme)
+    return pattern.sub(lambda m: m.group(1) + body + "\n" + m.group(2), readme)
 
 
 def main() -> None:
-    table = (RESULTS / "table.md").read_text()
-    rows = json.loads((RESULTS / "results.json").read_text())
     readme = README.read_text()
-    readme = fill(readme, "synthetic", section(table, "synthetic (all N)"))
-    readme = fill(readme, "per-n", section(table, "synthetic, by camera count"))
-    readme = fill(readme, "real", real_table(rows))
-    readme = fill(readme, "geometry", (RESULTS / "geometry.md").read_text().strip())
+    for prefix, folder in (("", RESULTS), ("mesh-", RESULTS / "mesh")):
+        if not (folder / "table.md").is_file():
+            continue
+        table = (folder / "table.md").read_text()
+        rows = json.loads((folder / "results.json").read_text())
+        readme = fill(
+            readme, prefix + "synthetic" if prefix == "" else "mesh", section(table, "synthetic (all N)")
+        )
+        readme = fill(readme, prefix + "per-n", section(table, "synthetic, by camera count"))
+        readme = fill(readme, prefix + "real", real_table(rows))
+    ablation = RESULTS / "ablation" / "table.md"
+    if ablation.is_file():
+        readme = fill(readme, "ablation", section(ablation.read_text(), "synthetic (all N)"))
+    for name in ("geometry", "speed"):
+        if (RESULTS / f"{name}.md").is_file():
+            readme = fill(readme, name, (RESULTS / f"{name}.md").read_text().strip())
     README.write_text(readme)
     print("README.md tables updated from bench/results")
 
