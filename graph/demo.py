@@ -13,6 +13,8 @@ progress (LangGraph ``custom`` stream events) shows as step cards while the grap
 import atexit
 import os
 import shutil
+import signal
+import sys
 import tempfile
 import threading
 import time
@@ -425,6 +427,9 @@ def demo_command(
     """Chat with the surround view in a browser: step cards, the image, partners, undo/redo, uploads."""
     os.environ.setdefault("GRADIO_ANALYTICS_ENABLED", "False")
     demo = make_demo(model=model, db=db, host=host)
+    # A service manager stops us with SIGTERM: turn it into a normal exit so the sessions' upload
+    # folders are removed (the `finally` below and the atexit hook), as on Ctrl-C.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     try:
         launch(demo, host, port)
     finally:
