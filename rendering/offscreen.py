@@ -26,6 +26,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import os
+import threading
 from types import ModuleType
 
 import numpy as np
@@ -60,10 +61,41 @@ def get_renderer(width: int, height: int) -> pyrender.OffscreenRenderer:
     if key[0] <= 0 or key[1] <= 0:
         raise ValueError(f"render size must be positive, got {key[0]}x{key[1]}")
     global _renderer
-    if _renderer is None:
-        _renderer = pyrender.OffscreenRenderer(viewport_width=key[0], viewport_height=key[1])
-    _renderer.viewport_width, _renderer.viewport_height = key
-    return _renderer
+    with _RENDER_LOCK:
+        if _renderer is None:
+            fresh = pyrender.OffscreenRenderer(viewport_width=key[0], viewport_height=key[1])
+            _renderer = _thread_safe(fresh)
+        _renderer.viewport_width, _renderer.viewport_height = key
+        return _renderer
+
+
+_RENDER_LOCK = threading.RLock()
+
+
+def _thread_safe(renderer: pyrender.OffscreenRenderer) -> pyrender.OffscreenRenderer:
+    """One render at a time, and the EGL context released after each, so any thread may render next.
+
+    pyrender's EGL ``make_uncurrent`` is a no-op: the context would stay bound to the last thread
+    that rendered, and a render from another thread (LangGraph runs nodes on pool threads, Gradio
+    serves requests on workers) would fail with EGL_BAD_ACCESS.
+    """
+    platform = renderer._platform  # noqa: SLF001 - pyrender exposes no hook for this
+    display = getattr(platform, "_egl_display", None)
+    if display is not None:
+        from OpenGL import EGL
+
+        def release() -> None:
+            EGL.eglMakeCurrent(display, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE, EGL.EGL_NO_CONTEXT)
+
+        platform.make_uncurrent = release
+    render = renderer.render
+
+    def locked_render(*args, **kwargs):
+        with _RENDER_LOCK:
+            return render(*args, **kwargs)
+
+    renderer.render = locked_render
+    return renderer
 
 
 def release_renderers() -> None:

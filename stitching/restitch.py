@@ -9,7 +9,8 @@ then blended from per-camera samples. The cost is one remap to the output size p
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import threading
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -32,7 +33,10 @@ class Restitcher:
     atlas_shape: tuple[int, int]
     band_rows: np.ndarray  # (B,) canvas rows of the blended pixels
     band_cols: np.ndarray
-    band_maps: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  # per camera: (R, C) x, y and (B,) weight
+    band_maps: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]  # per camera: band indices,
+    # (R, C) x and y of those band pixels, and their (b,) weights; only pixels the camera weighs
+    _atlas: np.ndarray | None = None
+    _lock: threading.Lock = field(default_factory=threading.Lock)
 
     @classmethod
     def build(
@@ -60,26 +64,32 @@ class Restitcher:
         rows, cols = np.nonzero(band)
         band_maps = []
         for index, ((mx, my), (top, left)) in enumerate(zip(maps, origins)):
-            x = np.nan_to_num(mx[rows, cols] + left, nan=NO_SAMPLE).astype(np.float32)
-            y = np.nan_to_num(my[rows, cols] + top, nan=NO_SAMPLE).astype(np.float32)
-            band_maps.append((_as_block(x), _as_block(y), weights[index, rows, cols].astype(np.float32)))
+            weight = weights[index, rows, cols]
+            used = np.nonzero(weight > 0)[0]
+            x = np.nan_to_num(mx[rows[used], cols[used]] + left, nan=NO_SAMPLE).astype(np.float32)
+            y = np.nan_to_num(my[rows[used], cols[used]] + top, nan=NO_SAMPLE).astype(np.float32)
+            band_maps.append((used, _as_block(x), _as_block(y), weight[used].astype(np.float32)))
+        # Float maps, not cv2.convertMaps' fixed point: that would be faster but moves edges by up
+        # to 1/32 pixel, and the restitched frame must equal the stitched composite.
         return cls(map_x, map_y, origins, atlas_shape, rows, cols, band_maps)
 
     def __call__(self, images: list[np.ndarray]) -> np.ndarray:
         """(h, w, 3) uint8 frames, one per camera -> (H, W, 3) uint8 panorama."""
-        atlas = np.zeros((*self.atlas_shape, 3), np.uint8)
-        for image, (top, left) in zip(images, self.tile_origins):
-            atlas[top : top + image.shape[0], left : left + image.shape[1]] = image
-        out = cv2.remap(atlas, self.map_x, self.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-        if self.band_rows.size:
-            count = self.band_rows.size
-            blended = np.zeros((count, 3), np.float32)
-            for x, y, weight in self.band_maps:
-                if not (weight > 0).any():
-                    continue
-                samples = cv2.remap(atlas, x, y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-                blended += samples.reshape(-1, 3)[:count].astype(np.float32) * weight[:, None]
-            out[self.band_rows, self.band_cols] = np.clip(blended + 0.5, 0, 255).astype(np.uint8)
+        with self._lock:  # one atlas buffer, reused: its black padding never changes
+            if self._atlas is None:
+                self._atlas = np.zeros((*self.atlas_shape, 3), np.uint8)
+            atlas = self._atlas
+            for image, (top, left) in zip(images, self.tile_origins):
+                atlas[top : top + image.shape[0], left : left + image.shape[1]] = image
+            out = cv2.remap(atlas, self.map_x, self.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+            if self.band_rows.size:
+                blended = np.zeros((self.band_rows.size, 3), np.float32)
+                for used, x, y, weight in self.band_maps:
+                    if used.size == 0:
+                        continue
+                    samples = cv2.remap(atlas, x, y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+                    blended[used] += samples.reshape(-1, 3)[: used.size].astype(np.float32) * weight[:, None]
+                out[self.band_rows, self.band_cols] = np.clip(blended + 0.5, 0, 255).astype(np.uint8)
         return out
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import cv2
@@ -28,13 +27,6 @@ def weir_small(tmp_path_factory, shared_data) -> Path:
         scale = 480 / image.shape[1]
         cv2.imwrite(str(folder / (path.stem + ".png")), cv2.resize(image, None, fx=scale, fy=scale))
     return folder
-
-
-def write_rig(folder: Path, cameras: list[dict], **extra) -> Path:
-    """Write a rig.json (and nothing else) into folder; returns its path."""
-    path = folder / "rig.json"
-    path.write_text(json.dumps({"name": "test", "cameras": cameras, **extra}))
-    return path
 
 
 @pytest.fixture

@@ -16,7 +16,6 @@ for the whole scene (:func:`render_scene`); meshes are cached by the renderer, s
 
 from __future__ import annotations
 
-import contextlib
 import importlib.util
 import json
 import threading
@@ -100,24 +99,6 @@ def _asset_and_colour(bank, partner: PartnerState) -> tuple[str, Any]:
     return asset, colour
 
 
-def _release_gl_context() -> None:
-    """Leave no GL context current in this thread, so the next render may run in another one.
-
-    The renderer keeps one EGL context for the process, and pyrender's EGL ``make_uncurrent`` is a
-    no-op: a context stays bound to the last thread that rendered, and any other thread then fails
-    with EGL_BAD_ACCESS. LangGraph runs nodes on pool threads, so every render here ends with this.
-    """
-    with contextlib.suppress(Exception):
-        from chatstitch.rendering import offscreen
-
-        platform = getattr(offscreen._renderer, "_platform", None)  # noqa: SLF001
-        display = getattr(platform, "_egl_display", None)
-        if display is not None:
-            from OpenGL import EGL
-
-            EGL.eglMakeCurrent(display, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE, EGL.EGL_NO_CONTEXT)
-
-
 _LAYERS: OrderedDict[str, tuple[np.ndarray, dict]] = OrderedDict()
 LAYER_CACHE = 4
 
@@ -174,42 +155,19 @@ def scene_layer(panorama, scene: Scene, bank) -> tuple[np.ndarray, dict]:
 def render_scene(panorama, scene: Scene, bank, partners: list[PartnerState], image: np.ndarray | None = None):
     """The panorama (or ``image``) with ``partners`` rendered see-through; (image, {id: reason or None}).
 
-    Renders one at a time (a lock) and releases the GL context afterwards (:func:`_release_gl_context`).
+    Renders one job at a time (:func:`guarded_render`).
     """
     return guarded_render(lambda: _render_scene(panorama, scene, bank, partners, image))
 
 
 def guarded_render(work):
-    """Run ``work()`` (anything that renders) one at a time, on a GL context this thread may use.
+    """Run ``work()`` (anything that renders) one render job at a time.
 
-    Retried once on a fresh context when another thread still holds the old one; the context is
-    released afterwards either way.
+    The shared renderer itself is thread-safe (``rendering.offscreen``); the lock keeps one turn's
+    partners from interleaving with another session's.
     """
     with _RENDER_LOCK:
-        try:
-            return work()
-        except Exception as error:
-            if "egl" not in f"{type(error).__name__} {error!r}".lower() or not _fresh_gl_context():
-                raise
-            return work()  # once, on a context of this thread
-        finally:
-            _release_gl_context()
-
-
-def _fresh_gl_context() -> bool:
-    """Start a new renderer (and mesh stage) when another thread still holds the process's context.
-
-    Code that rendered on another thread without releasing the context (pyrender never does)
-    leaves it bound there; the old context and its meshes are abandoned, not deleted (deleting
-    would terminate the EGL display that every context shares).
-    """
-    try:
-        from chatstitch.rendering import mesh_renderer, offscreen
-    except ImportError:
-        return False
-    offscreen._renderer = None  # noqa: SLF001
-    mesh_renderer._stage = None  # noqa: SLF001 - its meshes live in the abandoned context
-    return True
+        return work()
 
 
 def _render_scene(panorama, scene: Scene, bank, partners: list[PartnerState], image: np.ndarray | None):

@@ -7,7 +7,7 @@ import math
 import cv2
 import numpy as np
 import pytest
-from conftest import write_rig
+from rig_files import write_rig
 
 from chatstitch.errors import InputError
 from chatstitch.stitching.rig import intrinsics_from_fov, load_images, load_rig, rig_from_folder
