@@ -65,7 +65,7 @@ def main() -> None:
     ablation = RESULTS / "ablation" / "table.md"
     if ablation.is_file():
         readme = fill(readme, "ablation", section(ablation.read_text(), "synthetic (all N)"))
-    for name in ("geometry", "speed"):
+    for name in ("geometry", "speed", "graph"):
         if (RESULTS / f"{name}.md").is_file():
             readme = fill(readme, name, (RESULTS / f"{name}.md").read_text().strip())
     README.write_text(readme)
