@@ -66,16 +66,7 @@ class ArtifactStore:
         path = self.blob_path(hashlib.sha256(data).hexdigest(), suffix)
         if path.is_file():
             return path
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as handle:
-                handle.write(data)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return _write_atomic(path, data)
 
     def put_image(self, image: np.ndarray, suffix: str = ".png") -> Path:
         """Encode an (H, W, 3) uint8 BGR image and store it."""
@@ -96,16 +87,7 @@ class ArtifactStore:
         path = self.keyed_path(kind, key, suffix)
         if path.is_file():
             return path
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as handle:
-                handle.write(data)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return _write_atomic(path, data)
 
     # ------------------------------------------------------------------ panoramas
     def panorama_dir(self, key: str) -> Path:
@@ -151,3 +133,17 @@ def forget_cached_panoramas() -> None:
     """Empty the per-process panorama cache (tests use it to prove a restart reads from disk)."""
     with _cache_lock:
         _cache.clear()
+
+
+def _write_atomic(path: Path, data: bytes) -> Path:
+    """Write through a temporary file in the same folder, then rename: no half-written artifact."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
