@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 
-from chatstitch.graph.scene import PartnerState, Scene
+from chatstitch.graph.scene import PLACEMENT_FIELDS, PartnerState, Scene
 from chatstitch.graph.store import ArtifactStore, digest
 from chatstitch.tools.agent_common import as_partner
 
@@ -23,22 +23,7 @@ COMPOSITE_VERSION = "composite/2"
 
 
 def _geometry(partner: PartnerState) -> dict:
-    return partner.model_dump(
-        mode="json",
-        include={
-            "id",
-            "category",
-            "position",
-            "heading_deg",
-            "yaw_deg",
-            "length_m",
-            "width_m",
-            "height_m",
-            "pixel",
-            "marked",
-            "boxed",
-        },
-    )
+    return partner.model_dump(mode="json", include=PLACEMENT_FIELDS | {"pixel", "marked", "boxed"})
 
 
 def _rendered(partner: PartnerState) -> dict:

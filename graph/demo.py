@@ -27,6 +27,7 @@ import typer
 
 from chatstitch.cli_errors import user_errors
 from chatstitch.errors import ChatStitchError
+from chatstitch.graph.titles import AGENT_TITLES
 
 EXAMPLES = [
     "Stitch the surround view from the sample street",
@@ -46,15 +47,6 @@ PROVIDER_MODELS = [
     ("GOOGLE_API_KEY", "google_genai:gemini-2.5-flash"),
     ("MISTRAL_API_KEY", "mistralai:mistral-large-latest"),
 ]
-AGENT_TITLES = {
-    "task_management": "Task Management",
-    "background_stitching": "Background Stitching",
-    "relative_pose": "Relative Pose Measurement",
-    "perspective": "Perspective Measurement",
-    "asset_management": "3D Asset Management",
-    "view_change": "3D Asset View Change",
-    "foreground_rendering": "Foreground Rendering",
-}
 CSS = "#cs-image img {object-fit: contain;} .cs-examples button {font-size: 0.85em;}"
 
 

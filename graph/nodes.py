@@ -47,7 +47,6 @@ from chatstitch.graph.compose import compose
 from chatstitch.graph.context import Context
 from chatstitch.graph.scene import Scene
 from chatstitch.graph.state import (
-    AGENT_TITLES,
     STAGE,
     CallRecord,
     Clarify,
@@ -55,6 +54,7 @@ from chatstitch.graph.state import (
     Task,
     TurnReport,
 )
+from chatstitch.graph.titles import AGENT_TITLES
 from chatstitch.tools.agent_common import Env, apply_patch
 from chatstitch.tools.agent_render import renderer_available, video_available
 from chatstitch.tools.agent_tasks import PLANNER_SCHEMAS, PlanArgs, planner_tools

@@ -132,3 +132,10 @@ class Scene(BaseModel):
                 for p in self.partners
             ],
         }
+
+
+# What a partner's place and size in the panorama depend on: the digests of composites and
+# render layers are built from these fields (plus what each layer adds).
+PLACEMENT_FIELDS = frozenset(
+    {"id", "category", "position", "heading_deg", "yaw_deg", "length_m", "width_m", "height_m"}
+)

@@ -33,16 +33,6 @@ AGENTS: tuple[str, ...] = AgentName.__args__  # type: ignore[attr-defined]
 ALL_AGENTS: tuple[str, ...] = ("task_management", *AGENTS)
 STAGE = {name: rank for rank, name in enumerate(AGENTS)}
 
-AGENT_TITLES = {
-    "task_management": "Task Management",
-    "background_stitching": "Background Stitching",
-    "relative_pose": "Relative Pose Measurement",
-    "perspective": "Perspective Measurement",
-    "asset_management": "3D Asset Management",
-    "view_change": "3D Asset View Change",
-    "foreground_rendering": "Foreground Rendering",
-}
-
 
 class Task(BaseModel):
     """One sub-task of a command, for one specialist.

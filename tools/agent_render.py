@@ -26,7 +26,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from chatstitch.errors import InputError
-from chatstitch.graph.scene import PartnerState, Scene
+from chatstitch.graph.scene import PLACEMENT_FIELDS, PartnerState, Scene
 from chatstitch.tools.agent_common import (
     AgentArgs,
     Env,
@@ -114,20 +114,7 @@ def layer_key(scene: Scene, bank) -> str:
         asset, colour = _asset_and_colour(bank, partner)
         looks.append(
             {
-                **partner.model_dump(
-                    mode="json",
-                    include={
-                        "id",
-                        "category",
-                        "position",
-                        "heading_deg",
-                        "yaw_deg",
-                        "length_m",
-                        "width_m",
-                        "height_m",
-                        "opacity",
-                    },
-                ),
+                **partner.model_dump(mode="json", include=PLACEMENT_FIELDS | {"opacity"}),
                 "asset": asset,
                 "colour": None if colour is None else list(colour),
             }
