@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from chatstitch.errors import StitchingError
@@ -17,6 +18,9 @@ from chatstitch.stitching.warps import Warp, border_points
 
 # The benchmark's sanity rule: a canvas more than this many times the inputs' total area has failed.
 MAX_CANVAS_FACTOR = 3.0
+# Maps are sampled in row chunks of about this many pixels: the float64 temporaries of a warp then
+# stay in cache instead of costing page faults and memory traffic at full block size.
+CHUNK_PX = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -28,10 +32,38 @@ class Canvas:
     period: float | None = None
 
     def grid(self, rows: slice, cols: slice) -> tuple[np.ndarray, np.ndarray]:
-        """Panorama coordinates (u, v) of a block of canvas pixels, each (rows, cols) float64."""
+        """Panorama coordinates of a block of canvas pixels: u (1, cols) and v (rows, 1), float64.
+
+        They broadcast to the block; warps keep them apart as long as they can (see ``Warp``).
+        """
         u = np.arange(cols.start, cols.stop, dtype=np.float64) + self.origin_u
         v = np.arange(rows.start, rows.stop, dtype=np.float64) + self.origin_v
-        return np.meshgrid(u, v)
+        return u[None, :], v[:, None]
+
+
+Box = tuple[slice, slice]  # rows, columns of a block of the canvas
+
+
+def mask_box(mask: np.ndarray, margin: int = 0) -> Box | None:
+    """Smallest block holding every non-zero pixel of an (H, W) bool or uint8 mask, grown by
+    ``margin`` pixels and clipped to the mask; None when the mask is empty.
+
+    Most per-camera work touches only such a block: a camera covers a fraction of the canvas.
+    """
+    x, y, width, height = cv2.boundingRect(mask.view(np.uint8))
+    if width == 0:
+        return None
+    rows = slice(max(0, y - margin), min(mask.shape[0], y + height + margin))
+    return rows, slice(max(0, x - margin), min(mask.shape[1], x + width + margin))
+
+
+def box_overlap(a: Box | None, b: Box | None) -> Box | None:
+    """The block two blocks share; None when they are disjoint (or either is None)."""
+    if a is None or b is None:
+        return None
+    rows = slice(max(a[0].start, b[0].start), min(a[0].stop, b[0].stop))
+    cols = slice(max(a[1].start, b[1].start), min(a[1].stop, b[1].stop))
+    return (rows, cols) if rows.start < rows.stop and cols.start < cols.stop else None
 
 
 def footprint(warp: Warp, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -92,11 +124,12 @@ def build_maps(
         map_x = np.full((canvas.height, canvas.width), np.nan, np.float32)
         map_y = np.full_like(map_x, np.nan)
         rows, cols = camera_block(canvas, warp, (height, width))
-        x, y = warp.backward(*canvas.grid(rows, cols))
-        outside = ~inside_image(x, y, width, height)
-        x[outside] = np.nan
-        y[outside] = np.nan
-        map_x[rows, cols] = x
-        map_y[rows, cols] = y
+        step = max(1, CHUNK_PX // max(1, cols.stop - cols.start))
+        for top in range(rows.start, rows.stop, step):
+            chunk = slice(top, min(top + step, rows.stop))
+            x, y = warp.backward(*canvas.grid(chunk, cols))
+            inside = inside_image(x, y, width, height)
+            np.copyto(map_x[chunk, cols], x, casting="same_kind", where=inside)
+            np.copyto(map_y[chunk, cols], y, casting="same_kind", where=inside)
         maps.append((map_x, map_y))
     return maps

@@ -12,29 +12,51 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
+from chatstitch.stitching.canvas import box_overlap, mask_box
+
 FEATHER_PX = 31
+OWNER_FLOOR = np.float32(1e-3)  # the least weight an owner keeps on its own pixels
 
 
 def ownership_masks(warp_masks: Sequence[np.ndarray]) -> list[np.ndarray]:
     """(H, W) bool warp masks -> (H, W) uint8 composition masks (255 where the camera is used)."""
-    depth = np.stack([cv2.distanceTransform(m.astype(np.uint8), cv2.DIST_L2, 3) for m in warp_masks])
-    owner = np.argmax(depth, axis=0)
-    covered = depth.max(axis=0) > 0
-    return [((owner == i) & covered).astype(np.uint8) * 255 for i in range(len(warp_masks))]
+    shape = warp_masks[0].shape
+    deepest = np.zeros(shape, np.float32)
+    # The first camera of the deepest wins a tie (argmax's rule); cameras <= 255 fit uint8 owners.
+    owner = np.full(shape, len(warp_masks), np.uint16 if len(warp_masks) > 254 else np.uint8)
+    for index, mask in enumerate(warp_masks):
+        # One black pixel around the mask's block keeps every distance what it is on the whole canvas.
+        box = mask_box(mask, margin=1)
+        if box is None:
+            continue
+        depth = cv2.distanceTransform(mask[box].astype(np.uint8), cv2.DIST_L2, 3)
+        deeper = depth > deepest[box]
+        owner[box][deeper] = index
+        np.maximum(deepest[box], depth, out=deepest[box])
+    return [cv2.compare(owner, index, cv2.CMP_EQ) for index in range(len(warp_masks))]
 
 
 def blend_weights(composition_masks: Sequence[np.ndarray], warp_masks: Sequence[np.ndarray]) -> np.ndarray:
     """(N, H, W) float32 weights summing to 1 wherever any camera has data."""
-    weights = np.stack(
-        [
-            cv2.blur(owned.astype(np.float32) / 255.0, (FEATHER_PX, FEATHER_PX)) * valid
-            for owned, valid in zip(composition_masks, warp_masks)
-        ]
-    )
-    # A pixel that one camera sees only outside every feather band still needs its owner's weight.
-    weights = np.maximum(weights, np.stack([m > 0 for m in composition_masks]).astype(np.float32) * 1e-3)
-    total = weights.sum(axis=0, keepdims=True)
-    return np.divide(weights, total, out=np.zeros_like(weights), where=total > 0)
+    weights = np.zeros((len(composition_masks), *composition_masks[0].shape), np.float32)
+    total = np.zeros(composition_masks[0].shape, np.float32)
+    boxes = []
+    for weight, owned, valid in zip(weights, composition_masks, warp_masks):
+        # The feather reaches FEATHER_PX // 2 beyond the owned block; one more pixel of margin and
+        # the blur's reflected border sees only zeros: the block gives what the whole canvas would.
+        box = mask_box(owned, margin=FEATHER_PX // 2 + 1)
+        boxes.append(box)
+        if box is None:
+            continue
+        mine = owned[box] > 0
+        feathered = cv2.blur(mine.astype(np.float32), (FEATHER_PX, FEATHER_PX)) * valid[box]
+        # A pixel that one camera sees only outside every feather band still needs its owner's weight.
+        weight[box] = np.maximum(feathered, mine * OWNER_FLOOR)
+        total[box] += weight[box]
+    for weight, box in zip(weights, boxes):
+        if box is not None:
+            np.divide(weight[box], total[box], out=weight[box], where=total[box] > 0)
+    return weights
 
 
 def blend(warped: Sequence[np.ndarray], weights: np.ndarray) -> np.ndarray:
@@ -58,11 +80,15 @@ def exposure_gains(
     count = len(warped)
     gains = np.ones((count, 3))
     stats = []
+    boxes = [mask_box(mask) for mask in warp_masks]
     for i, j in pairs:
-        overlap = warp_masks[i] & warp_masks[j]
-        pixels = int(overlap.sum())
+        box = box_overlap(boxes[i], boxes[j])
+        if box is None:
+            continue
+        overlap = warp_masks[i][box] & warp_masks[j][box]
+        pixels = int(np.count_nonzero(overlap))
         if pixels:
-            stats.append((i, j, pixels, warped[i][overlap].mean(0), warped[j][overlap].mean(0)))
+            stats.append((i, j, pixels, warped[i][box][overlap].mean(0), warped[j][box][overlap].mean(0)))
     if not stats:
         return gains
     for channel in range(3):
@@ -83,8 +109,12 @@ def exposure_gains(
     return gains
 
 
+def gain_table(gain: np.ndarray) -> np.ndarray:
+    """(256, 1, 3) uint8 lookup table of a (3,) per-channel gain: each level times it, rounded, clipped."""
+    levels = np.arange(256, dtype=np.float64)[:, None] * np.asarray(gain)[None, :]
+    return np.clip(levels + 0.5, 0, 255).astype(np.uint8).reshape(256, 1, 3)
+
+
 def apply_gain(image: np.ndarray, gain: np.ndarray) -> np.ndarray:
     """(h, w, 3) uint8 image times a (3,) per-channel gain, rounded and clipped, via a lookup table."""
-    levels = np.arange(256, dtype=np.float64)[:, None] * np.asarray(gain)[None, :]
-    table = np.clip(levels + 0.5, 0, 255).astype(np.uint8).reshape(256, 1, 3)
-    return cv2.LUT(image, table)
+    return cv2.LUT(image, gain_table(gain))

@@ -9,6 +9,8 @@ coordinates follow OpenCV's convention (integer values are pixel centres).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 
@@ -31,12 +33,17 @@ def cylinder_to_source(u: np.ndarray, v: np.ndarray, K: np.ndarray) -> tuple[np.
     """Backward projection: cylinder image pixels -> source pixels; NaN for rays behind the camera."""
     f, cx, cy = _focal_and_centre(K)
     longitude = (u - cx) / f
-    rays = np.stack([np.sin(longitude), (v - cy) / f, np.cos(longitude)], axis=0)
-    return project_rays(rays, K)
+    return project_rays((np.sin(longitude), (v - cy) / f, np.cos(longitude)), K)
 
 
-def project_rays(rays: np.ndarray, K: np.ndarray, min_depth: float = 1e-3) -> tuple[np.ndarray, np.ndarray]:
-    """(3, ...) camera-frame rays -> pixel (x, y) through K; NaN where the ray points backwards."""
+def project_rays(
+    rays: np.ndarray | Sequence[np.ndarray], K: np.ndarray, min_depth: float = 1e-3
+) -> tuple[np.ndarray, np.ndarray]:
+    """Camera-frame rays -> pixel (x, y) through K; NaN where the ray points backwards.
+
+    ``rays`` is a (3, ...) array or three arrays of broadcastable shapes (X, Y, Z): the canvas
+    passes a column and a row vector where a component is separable, to skip full-size temporaries.
+    """
     depth = rays[2]
     with np.errstate(divide="ignore", invalid="ignore"):
         safe = np.where(depth > min_depth, depth, np.nan)

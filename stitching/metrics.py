@@ -22,6 +22,8 @@ import cv2
 import numpy as np
 from skimage.metrics import structural_similarity
 
+from chatstitch.stitching.canvas import box_overlap, mask_box
+
 MSE_FLOOR = 1e-10
 PSNR_CAP_DB = 10 * math.log10(255.0**2 / MSE_FLOOR)
 MIN_OVERLAP_PX = 100
@@ -77,10 +79,19 @@ class SetScore:
         }
 
 
+def mean_squared_error(a: np.ndarray, b: np.ndarray) -> float:
+    """Mean squared difference of two equally shaped arrays, over all their elements."""
+    if np.issubdtype(a.dtype, np.integer) and np.issubdtype(b.dtype, np.integer):
+        # Integer pixels: an exact integer sum, which is also what float64 sums to (every partial
+        # sum stays far below 2**53), at a fraction of the float temporaries' cost.
+        diff = a.astype(np.int64) - b.astype(np.int64)
+        return float(np.square(diff).sum()) / diff.size
+    return float(np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2))
+
+
 def psnr(a: np.ndarray, b: np.ndarray) -> float:
     """PSNR in dB of two equally shaped arrays of 0..255 values (capped at ``PSNR_CAP_DB``)."""
-    mse = float(np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2))
-    return 10 * math.log10(255.0**2 / max(mse, MSE_FLOOR))
+    return 10 * math.log10(255.0**2 / max(mean_squared_error(a, b), MSE_FLOOR))
 
 
 def gain_normalised_psnr(a: np.ndarray, b: np.ndarray) -> float:
@@ -107,11 +118,14 @@ def seam_score(
     img_a: np.ndarray, mask_a: np.ndarray, img_b: np.ndarray, mask_b: np.ndarray, pair: tuple[int, int]
 ) -> SeamScore:
     """Scores of one seam. img_*: (H, W, 3) uint8 in panorama coordinates; mask_*: (H, W) bool."""
-    overlap = mask_a & mask_b
-    count = int(overlap.sum())
-    fraction = count / max(1, min(int(mask_a.sum()), int(mask_b.sum())))
+    # Every score reads only the overlap, so only the block where both masks lie is looked at.
+    box = box_overlap(mask_box(mask_a), mask_box(mask_b))
+    overlap = mask_a[box] & mask_b[box] if box is not None else np.zeros((0, 0), bool)
+    count = int(np.count_nonzero(overlap))
+    fraction = count / max(1, min(int(np.count_nonzero(mask_a)), int(np.count_nonzero(mask_b))))
     if count < MIN_OVERLAP_PX:
         return SeamScore(pair, count, fraction, None, None, None)
+    img_a, img_b = img_a[box], img_b[box]
     a, b = img_a[overlap], img_b[overlap]
     return SeamScore(
         pair, count, fraction, psnr(a, b), gain_normalised_psnr(a, b), overlap_ssim(img_a, img_b, overlap)

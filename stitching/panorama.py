@@ -26,7 +26,8 @@ import cv2
 import numpy as np
 
 from chatstitch.errors import InputError
-from chatstitch.stitching.composition import apply_gain, blend_weights
+from chatstitch.stitching.canvas import mask_box
+from chatstitch.stitching.composition import blend_weights
 from chatstitch.stitching.ego_projection import MapInverse, Projection, project_points
 from chatstitch.stitching.restitch import Restitcher
 from chatstitch.stitching.rig import Rig, load_rig
@@ -34,15 +35,26 @@ from chatstitch.stitching.rig import Rig, load_rig
 NO_SAMPLE = -10.0  # where a map is NaN, cv2.remap is sent far outside the image (black)
 
 
-def remap(image: np.ndarray, map_x: np.ndarray, map_y: np.ndarray) -> np.ndarray:
-    """Sample an (h, w, 3) image through (H, W) maps with NaN holes -> (H, W, 3), black in holes."""
-    return cv2.remap(
-        image,
-        np.nan_to_num(map_x, nan=NO_SAMPLE),
-        np.nan_to_num(map_y, nan=NO_SAMPLE),
-        cv2.INTER_LINEAR,
-        borderMode=cv2.BORDER_CONSTANT,
-    )
+def remap(
+    image: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, interpolation: int = cv2.INTER_LINEAR
+) -> np.ndarray:
+    """Sample an (h, w[, c]) image through (H, W) maps with NaN holes -> (H, W[, c]), zero in holes.
+
+    Only the block where the maps are defined is sampled (a camera covers a fraction of the
+    canvas); the rest is what remap's constant border would give there anyway: zero.
+    """
+    out = np.zeros(map_x.shape + image.shape[2:], image.dtype)
+    box = mask_box(np.isfinite(map_x))
+    if box is None:
+        return out
+    map_x, map_y = (np.nan_to_num(m[box], nan=NO_SAMPLE) for m in (map_x, map_y))
+    if image.ndim == 3 and image.shape[2] == 3:
+        # OpenCV's vectorised remap is about three times faster on four channels, with the same values.
+        sampled = cv2.remap(cv2.cvtColor(image, cv2.COLOR_BGR2BGRA), map_x, map_y, interpolation)
+        cv2.cvtColor(sampled, cv2.COLOR_BGRA2BGR, dst=out[box])
+    else:
+        cv2.remap(image, map_x, map_y, interpolation, dst=out[box], borderMode=cv2.BORDER_CONSTANT)
+    return out
 
 
 @dataclass
@@ -132,13 +144,7 @@ class Panorama:
         """
         out = np.zeros(self.size, labels[0].dtype)
         for (map_x, map_y), owned, image in zip(self.maps, self.masks, labels):
-            warped = cv2.remap(
-                image,
-                np.nan_to_num(map_x, nan=NO_SAMPLE),
-                np.nan_to_num(map_y, nan=NO_SAMPLE),
-                cv2.INTER_NEAREST,
-                borderMode=cv2.BORDER_CONSTANT,
-            )
+            warped = remap(image, map_x, map_y, cv2.INTER_NEAREST)
             out[owned > 0] = warped[owned > 0]
         return out
 
@@ -154,7 +160,7 @@ class Panorama:
                 )
         if self._restitcher is None:
             self._restitcher = Restitcher.build(self.maps, self.weights, self.source_sizes)
-        return self._restitcher([apply_gain(im, g) for im, g in zip(images, self.exposure_gains)])
+        return self._restitcher(images, self.exposure_gains)
 
     def save(self, out_dir: str | Path) -> Path:
         out_dir = Path(out_dir).resolve()

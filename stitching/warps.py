@@ -28,7 +28,11 @@ class Warp(Protocol):
         """Source pixels -> panorama coordinates (any matching shapes)."""
 
     def backward(self, u: np.ndarray, v: np.ndarray) -> Coords:
-        """Panorama coordinates -> source pixels; NaN where the camera has no sample."""
+        """Panorama coordinates -> source pixels; NaN where the camera has no sample.
+
+        u and v may be any broadcastable shapes (the canvas passes a (1, C) row of u and a (R, 1)
+        column of v); the results broadcast to their common shape.
+        """
 
 
 @dataclass(frozen=True)
@@ -70,8 +74,10 @@ class GlobalCylinderWarp:
 
     def backward(self, u: np.ndarray, v: np.ndarray) -> Coords:
         azimuth = self.azimuth_left - u / self.focal
-        ego = np.stack([np.cos(azimuth), np.sin(azimuth), -v / self.focal])
-        cam = np.tensordot(self.cam2ego[:3, :3].T, ego, axes=1)
+        # The ego ray (cos, sin, height) is separable in u and v: rotate its parts one by one, so
+        # the trigonometry runs once per column and only the sums are full size.
+        ego = (np.cos(azimuth), np.sin(azimuth), -v / self.focal)
+        cam = [row[0] * ego[0] + row[1] * ego[1] + row[2] * ego[2] for row in self.cam2ego[:3, :3].T]
         return project_rays(cam, self.K)
 
 

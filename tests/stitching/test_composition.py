@@ -43,3 +43,34 @@ def test_ownership_partitions_covered_pixels_and_splits_the_overlap():
     assert np.array_equal(((owners[0] > 0).astype(int) + (owners[1] > 0)), np.ones((40, 120), int))
     columns = np.nonzero((owners[0] > 0).all(axis=0))[0]
     assert 55 <= columns.max() <= 65  # the seam falls in the middle of the 40..80 overlap
+
+
+def test_block_wise_composition_equals_the_whole_canvas_formula():
+    """Ownership and weights are computed on each camera's block; the whole canvas must give the same."""
+    import cv2
+
+    from chatstitch.stitching.composition import FEATHER_PX, blend_weights
+
+    height, width = 90, 400
+    rng = np.random.default_rng(2)
+    warp_masks = []
+    for left in (0, 110, 230):  # interior blocks, the canvas edges, and ragged borders all occur
+        mask = np.zeros((height, width), bool)
+        mask[5 + rng.integers(0, 4) : height - rng.integers(0, 4), left : left + 170] = True
+        mask[rng.integers(0, height, 40), rng.integers(left, left + 170, 40)] = False
+        warp_masks.append(mask)
+    depth = np.stack([cv2.distanceTransform(m.astype(np.uint8), cv2.DIST_L2, 3) for m in warp_masks])
+    owner, covered = np.argmax(depth, axis=0), depth.max(axis=0) > 0
+    expected_masks = [((owner == i) & covered).astype(np.uint8) * 255 for i in range(len(warp_masks))]
+    masks = ownership_masks(warp_masks)
+    assert all(np.array_equal(a, b) for a, b in zip(masks, expected_masks))
+    weights = np.stack(
+        [
+            cv2.blur(owned.astype(np.float32) / 255.0, (FEATHER_PX, FEATHER_PX)) * valid
+            for owned, valid in zip(masks, warp_masks)
+        ]
+    )
+    weights = np.maximum(weights, np.stack([m > 0 for m in masks]).astype(np.float32) * 1e-3)
+    total = weights.sum(axis=0, keepdims=True)
+    expected = np.divide(weights, total, out=np.zeros_like(weights), where=total > 0)
+    assert np.array_equal(blend_weights(masks, warp_masks), expected)
