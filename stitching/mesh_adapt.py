@@ -27,6 +27,7 @@ import torch.nn.functional as F
 from chatstitch.stitching.mesh_losses import fold_loss, regular_mesh, shape_loss, size_loss, smoothness_loss
 
 Maps = list[tuple[np.ndarray, np.ndarray]]
+Window = tuple[slice, slice]
 
 
 @dataclass(frozen=True)
@@ -119,14 +120,17 @@ class _Camera:
         return self.r1 - self.r0, self.c1 - self.c0
 
     def warp(
-        self, source: torch.Tensor, displacement: torch.Tensor
+        self, source: torch.Tensor, displacement: torch.Tensor, window: Window | None = None
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Warped source, hard validity and soft coverage, each (1, 1, h, w), for a (1, h, w, 2) displacement.
 
         The soft coverage is differentiable in the displacement: it lets the loss see a camera
         pulling away from its neighbour (which would shrink the overlap instead of aligning it).
+        ``window`` (rows, cols of the block) limits the work to where the loss can look.
         """
         at = self.base + displacement
+        if window is not None:
+            at = at[:, window[0], window[1]]
         coords = _sample(self.map, at).permute(0, 2, 3, 1)
         coverage = _sample(self.valid, at)
         return _sample(source, coords), (coverage > 0.999).float(), coverage
@@ -217,6 +221,24 @@ def adapt_maps(
 Reference = tuple[torch.Tensor, torch.Tensor]
 
 
+def _loss_window(references: list[Reference], margin: int) -> Window:
+    """Rows and columns of the block that hold every reference's mask, plus a margin.
+
+    The alignment and overlap terms are zero wherever no neighbour is placed, so the warp is only
+    evaluated there (a camera's overlaps are narrow strips of its block).
+    """
+    union = sum(mask for _, mask in references)[0, 0] > 0
+    rows = torch.nonzero(union.any(dim=1))
+    cols = torch.nonzero(union.any(dim=0))
+    if rows.numel() == 0:
+        return slice(0, 0), slice(0, 0)
+    height, width = union.shape
+    return (
+        slice(max(0, int(rows.min()) - margin), min(height, int(rows.max()) + 1 + margin)),
+        slice(max(0, int(cols.min()) - margin), min(width, int(cols.max()) + 1 + margin)),
+    )
+
+
 def _block(placed: tuple[torch.Tensor, torch.Tensor], cam: _Camera) -> Reference:
     """A neighbour's placed image and mask cut to this camera's block."""
     image, mask = placed
@@ -246,11 +268,13 @@ def _fit_level(
         _, _, coverage = cam.warp(source, _displacement(grid, cam.size))
         start_overlap = [float((coverage * mask).sum()) for _, mask in references]
     best, best_grid, since_best, steps = float("inf"), grid.detach().clone(), 0, 0
+    window = _loss_window(references, margin=2)
+    cut = [(image[..., window[0], window[1]], mask[..., window[0], window[1]]) for image, mask in references]
     for _ in range(config.steps):
-        warped, valid, coverage = cam.warp(source, _displacement(grid, cam.size))
+        warped, valid, coverage = cam.warp(source, _displacement(grid, cam.size), window)
         alignment = torch.zeros(())
         kept = torch.zeros(())
-        for (image, mask), area in zip(references, start_overlap):
+        for (image, mask), area in zip(cut, start_overlap):
             overlap = valid * mask
             alignment = alignment + ((warped - image).abs() * overlap).sum() / overlap.sum().clamp(min=1.0)
             kept = kept + torch.relu(area - (coverage * mask).sum()) / max(area, 1.0)
