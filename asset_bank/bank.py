@@ -424,11 +424,24 @@ class AssetBank:
         return resolve_inside(self._roots[asset_id], entry.mesh, f"asset {asset_id!r}: mesh")
 
     def field_path(self, asset_id: str) -> Path | None:
-        """The resolved radiance-field checkpoint of ``asset_id``, or None when it has none."""
+        """The radiance-field checkpoint of ``asset_id``, or None when it has none.
+
+        The manifest's ``field`` (resolved inside its bank folder) comes first; else the file
+        ``chatstitch assets build-field`` writes into this bank's user folder (:meth:`built_field_path`).
+        """
         entry = self.get(asset_id)
-        if entry.field is None:
-            return None
-        return resolve_inside(self._roots[asset_id], entry.field, f"asset {asset_id!r}: field")
+        if entry.field is not None:
+            return resolve_inside(self._roots[asset_id], entry.field, f"asset {asset_id!r}: field")
+        if self.user_dir is None:
+            return None  # a bank loaded without a user folder sees only its manifests
+        built = self.built_field_path(asset_id)
+        return built if built.is_file() else None
+
+    def built_field_path(self, asset_id: str) -> Path:
+        """Where ``chatstitch assets build-field`` puts a field: ``fields/<id>.pt`` of the user bank."""
+        self.get(asset_id)  # an id, never a path
+        user = self.user_dir if self.user_dir is not None else default_user_dir()
+        return user / "fields" / f"{asset_id}.pt"
 
     def mesh(self, asset_id: str, colour: Sequence[int] | NamedColour | str | None = None) -> trimesh.Scene:
         """The asset's mesh as a ``trimesh.Scene`` (parsed once, then cached).

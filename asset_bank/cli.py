@@ -112,35 +112,22 @@ def add(
 def build_field(
     asset_id: Annotated[str, typer.Argument(help="asset id")],
     bank: BankOption = None,
-    steps: Annotated[int, typer.Option("--steps", help="training steps")] = 2000,
+    steps: Annotated[int, typer.Option("--steps", help="most training steps (it stops at 29 dB)")] = 2000,
     threads: Annotated[int, typer.Option("--threads", help="CPU threads for torch")] = 1,
     out: Annotated[Path | None, typer.Option("--out", help="field file (default: user bank fields/)")] = None,
 ) -> None:
     """Train an instant-NGP-style radiance field of an asset from mesh renders with known poses."""
-    from chatstitch.asset_bank.bank import default_user_dir
-    from chatstitch.rendering.radiance_field import (
-        FieldConfig,
-        box_aabb,
-        evaluate_field,
-        mesh_render_fn,
-        train_field,
-        views_around,
-    )
+    from chatstitch.rendering.radiance_field import build_asset_field
 
     the_bank = _bank(bank)
     entry = the_bank.get(asset_id)
-    aabb = box_aabb((entry.length_m, entry.width_m, entry.height_m), entry.frame)
-    render = mesh_render_fn(the_bank, asset_id, (128, 128))
-    train = views_around(render, 48, seed=0, aabb=aabb)
-    held_out = views_around(render, 8, seed=1000, aabb=aabb)
-    field = train_field(train, aabb, FieldConfig(steps=steps, num_threads=threads), progress=True)
-    metrics = evaluate_field(field, held_out)
-    path = out or default_user_dir() / "fields" / f"{entry.id}.pt"
+    field, metrics, seconds = build_asset_field(the_bank, entry.id, steps, threads)
+    path = out or the_bank.built_field_path(entry.id)
     path.parent.mkdir(parents=True, exist_ok=True)
     field.save(path)
     report = field.train_report
     typer.echo(
-        f"wrote {path}: {report.steps} steps in {report.seconds:.0f} s; held-out 128x128 PSNR "
-        f"{metrics.psnr_db:.2f} dB (flat-colour baseline {metrics.baseline_psnr_db:.2f}), alpha IoU "
-        f"{metrics.alpha_iou:.3f}"
+        f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB): {report.steps} steps, {seconds:.0f} s "
+        f"({report.cpu_seconds:.0f} s CPU in training); held-out 128x128 PSNR {metrics.psnr_db:.2f} dB "
+        f"(flat-colour baseline {metrics.baseline_psnr_db:.2f}), alpha IoU {metrics.alpha_iou:.3f}"
     )

@@ -35,6 +35,13 @@ OutlineOption = Annotated[bool, typer.Option("--outline/--no-outline", help="out
 XrayOption = Annotated[bool, typer.Option("--xray/--no-xray", help="x-ray edges (the car's inner lines)")]
 LabelsOption = Annotated[bool, typer.Option("--labels/--no-labels", help="#id, category, distance")]
 MarksOption = Annotated[bool, typer.Option("--marks", help="also draw 3D boxes, 2D boxes and centres")]
+RendererOption = Annotated[
+    str,
+    typer.Option(
+        "--renderer",
+        help="mesh (fast default) or field (the asset's radiance field: `chatstitch assets build-field ID`)",
+    ),
+]
 
 
 def parse_asset_specs(specs: list[str] | None, bank: Any) -> dict[str, tuple[str, Any]]:
@@ -122,6 +129,7 @@ def composite_command(
         Path | None,
         typer.Option("--depth", help="folder of per-camera depth .npy (default: depth/ beside the images)"),
     ] = None,
+    renderer: RendererOption = "mesh",
 ) -> None:
     """Render each partner's 3D asset at its true place on the panorama, visible through what hides it."""
     from chatstitch.asset_bank.bank import AssetBank
@@ -132,9 +140,11 @@ def composite_command(
         load_depths,
         panorama_points,
     )
+    from chatstitch.rendering.field_renderer import check_renderer
     from chatstitch.stitching.panorama import Panorama
     from chatstitch.tools.partners import load_partners
 
+    renderer = check_renderer(renderer)
     if depth is not None and not occlusion:
         raise InputError("--depth is used with --occlusion only")
     panorama = Panorama.load(result)
@@ -157,11 +167,21 @@ def composite_command(
             if asset_id is None:
                 skipped.append(f"partner {partner.id}: not rendered, no asset fits ({reason}); use --asset")
                 continue
+            if renderer == "field" and colour is not None:
+                skipped.append(f"partner {partner.id}: drawn in {asset_id}'s own colours (the field's)")
+                colour = None  # chosen here, not by the user: the field cannot repaint
         items.append(PartnerAsset.from_partner(partner, ego, asset_id, colour))
     occ = panorama_points(panorama, load_depths(panorama, depth)) if occlusion else None
     style = SeeThrough(opacity=opacity, outline=outline, xray_edges=xray)
     scene = composite_scene(
-        panorama, items, bank=bank, style=style, occlusion=occ, marks=marks, labels=labels
+        panorama,
+        items,
+        bank=bank,
+        style=style,
+        occlusion=occ,
+        marks=marks,
+        labels=labels,
+        renderer=renderer,
     )
     _write_png(out, scene.image)
     for line in skipped:
@@ -202,12 +222,15 @@ def video_command(
     labels: LabelsOption = True,
     marks: MarksOption = False,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="progress bar")] = True,
+    renderer: RendererOption = "mesh",
 ) -> None:
     """Composite the partners into every frame of a time sequence and write an MP4."""
     from chatstitch.asset_bank.bank import AssetBank
     from chatstitch.rendering.composite import SeeThrough
+    from chatstitch.rendering.field_renderer import check_renderer
     from chatstitch.rendering.video import _sizes, load_sequence, write_video
 
+    renderer = check_renderer(renderer)
     bank = AssetBank.default()
     specs = parse_asset_specs(asset, bank)
     seq = load_sequence(sequence)
@@ -225,7 +248,7 @@ def video_command(
             if asset_id is None:
                 typer.echo(f"partner {pid}: not rendered, no asset fits {category!r} ({reason}); use --asset")
                 continue
-            specs[pid] = (asset_id, colour)
+            specs[pid] = (asset_id, None if renderer == "field" else colour)
     report = write_video(
         sequence,
         out,
@@ -238,6 +261,7 @@ def video_command(
         style=SeeThrough(opacity=opacity),
         marks=marks,
         labels=labels,
+        renderer=renderer,
     )
     for note in report.notes[:20]:
         typer.echo(f"note: {note}")

@@ -10,6 +10,10 @@ Pipeline for one partner (:func:`composite_scene` does every partner, far to nea
    render as in the panorama. The render frames the projected box plus a margin, principal point
    at its centre; with a calibrated rig only the window the panorama will sample is rendered
    (:func:`render_window`, a crop with the principal point moved accordingly).
+   :func:`plan_render` fixes all of it as a :class:`RenderPlan`; ``renderer="field"`` draws the
+   plan with the asset's trained radiance field instead of the mesh
+   (:mod:`chatstitch.rendering.field_renderer`), and a video's
+   :class:`~chatstitch.rendering.frame_cache.FrameCache` re-uses plans' renders between frames.
 3. Placement, render pixels -> panorama pixels:
 
    - **dense** (:func:`dense_warp`, when the rig has extrinsics): for every panorama pixel near
@@ -49,8 +53,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import cv2
@@ -59,6 +63,20 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from chatstitch.asset_bank.bank import AssetBank
 from chatstitch.errors import InputError, validation_message
+from chatstitch.rendering.field_renderer import (
+    RendererName,
+    check_renderer,
+    render_field_asset,
+    require_field,
+)
+from chatstitch.rendering.frame_cache import (
+    FrameCache,
+    box_key,
+    quantise_box,
+    quantise_focal,
+    quantise_lighting,
+    quantise_view,
+)
 from chatstitch.rendering.mesh_renderer import (
     MAX_RENDER_SIDE,
     SUPERSAMPLE,
@@ -869,6 +887,7 @@ def render_size_for(
     dims: Sequence[float],
     camera_focal: float | None = None,
     panorama_width: int | None = None,
+    snap: Callable[[float], float] | None = None,
 ) -> tuple[tuple[int, int], float]:
     """The render (width, height) and focal (px) that show the box at the panorama's scale.
 
@@ -876,7 +895,7 @@ def render_size_for(
     projected extent matches the projected 2D box); size: the projected box times
     :data:`RENDER_MARGIN` plus 3 px each side, odd so the principal point is a pixel centre. A
     render that would exceed :data:`MAX_RENDER_SIDE` is made at a smaller focal (the placement
-    scales it back up).
+    scales it back up). ``snap`` rounds the focal (to a grid) before the size is taken from it.
     """
     ex, ey, zmin = _normalised_extent(view, frame, dims)
     if not math.isfinite(ex):
@@ -904,6 +923,8 @@ def render_size_for(
         focal = camera_focal
     if focal is None:
         raise UnrenderableError("partner box has no usable scale in the panorama: nothing to render")
+    if snap is not None:
+        focal = snap(focal)
     half_w, half_h = focal * ex * RENDER_MARGIN + 3.0, focal * ey * RENDER_MARGIN + 3.0
     largest = 2 * max(half_w, half_h) + 1
     if largest > MAX_RENDER_SIDE:
@@ -921,7 +942,78 @@ def partner_view(panorama: Panorama, projection: BoxProjection, box: PartnerBox,
     return asset_view(viewer, box.center, box.yaw_deg, frame)
 
 
-def render_partner(
+@dataclass(frozen=True)
+class RenderPlan:
+    """What a partner's render is made of, before cropping: equal plans give equal renders.
+
+    ``size``/``focal`` frame the whole box (principal point at the centre); a render is a window
+    of that image (:func:`render_window`). :meth:`key` is hashable: a video re-uses renders by it.
+    """
+
+    asset_id: str
+    colour: Any
+    view: View
+    size: tuple[int, int]
+    focal: float
+    lighting: Lighting
+    dims: tuple[float, float, float]
+    frame: AssetFrame
+    renderer: RendererName = "mesh"
+
+    @property
+    def K(self) -> np.ndarray:
+        w, h = self.size
+        return np.array([[self.focal, 0.0, (w - 1) / 2.0], [0.0, self.focal, (h - 1) / 2.0], [0.0, 0.0, 1.0]])
+
+    def key(self) -> tuple:
+        v = self.view
+        colour = self.colour if self.colour is None or isinstance(self.colour, str) else tuple(self.colour)
+        view = (v.azimuth_deg, v.elevation_deg, v.distance_m, v.roll_deg)
+        return (self.renderer, self.asset_id, colour, view, self.size, self.focal, self.lighting, self.dims)
+
+    def window(
+        self, panorama: Panorama, box: PartnerBox, projection: BoxProjection
+    ) -> tuple[int, int, int, int]:
+        """The part x0, y0, x1, y1 of the plan's image that the panorama will sample."""
+        pose = view_camera_pose_cv(self.view, self.frame)
+        window = render_window(panorama, box, projection, self.K, pose, self.frame, self.size)
+        return window if window is not None else (0, 0, *self.size)
+
+    def draw(
+        self, bank: AssetBank, window: tuple[int, int, int, int], supersample: int = SUPERSAMPLE
+    ) -> Render:
+        """Render the ``window`` of the plan's image (renders bigger than
+        :data:`AUTO_SUPERSAMPLE_MAX_SIDE` are not supersampled: 4x MSAA alone leaves no visible
+        stair steps there, and it is 4x cheaper)."""
+        x0, y0, x1, y1 = window
+        size = (x1 - x0, y1 - y0)
+        principal = ((self.size[0] - 1) / 2.0 - x0, (self.size[1] - 1) / 2.0 - y0)
+        if self.renderer == "field":
+            return render_field_asset(
+                bank,
+                self.asset_id,
+                self.view,
+                size,
+                self.colour,
+                focal_px=self.focal,
+                dims=self.dims,
+                principal_point=principal,
+            )
+        return render_asset(
+            bank,
+            self.asset_id,
+            self.view,
+            size,
+            colour=self.colour,
+            focal_px=self.focal,
+            lighting=self.lighting,
+            dims=self.dims,
+            supersample=1 if max(size) > AUTO_SUPERSAMPLE_MAX_SIDE else supersample,
+            principal_point=principal,
+        )
+
+
+def plan_render(
     bank: AssetBank,
     asset_id: str,
     box: PartnerBox,
@@ -930,26 +1022,37 @@ def render_partner(
     colour: Colour = None,
     lighting: Lighting | Literal["auto"] | None = "auto",
     image: np.ndarray | None = None,
-    supersample: int = SUPERSAMPLE,
     sun_azimuth_ego_deg: float = SUN_AZIMUTH_EGO_DEG,
-    crop: bool = True,
-) -> Render:
-    """Render ``asset_id`` for ``box`` as the panorama shows it (module docstring, step 2).
+    *,
+    renderer: RendererName = "mesh",
+    quantise: bool = False,
+) -> RenderPlan:
+    """The :class:`RenderPlan` of ``asset_id`` for ``box`` as the panorama shows it (module docstring).
 
-    The mesh is scaled to the partner's own length. With ``crop`` (and a rig with extrinsics)
-    only the window the panorama will sample is rendered (:func:`render_window`; the principal
-    point moves with it). Renders wider or taller than :data:`AUTO_SUPERSAMPLE_MAX_SIDE` are not
-    supersampled. ``lighting="auto"`` estimates ambient light
-    from the panorama around the box (:meth:`Lighting.from_panorama`) with the sun fixed in the
-    ego frame at ``sun_azimuth_ego_deg``.
+    ``quantise`` snaps the view, focal and lighting to a grid (:mod:`chatstitch.rendering.frame_cache`)
+    so that nearby frames of a video share renders; the dense warp places such a render through
+    its own camera, so only the car's depth relief sees the (sub-degree) change of viewpoint.
     """
+    renderer = check_renderer(renderer)
+    if renderer == "field":
+        require_field(bank, asset_id)  # before any work: the error names the command that trains one
     entry = bank.get(asset_id)
     view = partner_view(panorama, projection, box, entry.frame)
+    if quantise:
+        view = quantise_view(view)
     dims = (box.length_m, box.width_m, box.height_m)
     camera_focal = None
     if panorama.rig is not None and 0 <= projection.camera < len(panorama.rig.cameras):
         camera_focal = float(np.asarray(panorama.rig.ordered[projection.camera].K)[0, 0])
-    size, focal = render_size_for(projection, view, entry.frame, dims, camera_focal, panorama.size[1])
+    size, focal = render_size_for(
+        projection,
+        view,
+        entry.frame,
+        dims,
+        camera_focal,
+        panorama.size[1],
+        snap=quantise_focal if quantise else None,
+    )
     sun_azimuth = sun_azimuth_ego_deg - box.yaw_deg
     if isinstance(lighting, str):
         if lighting != "auto":
@@ -962,29 +1065,50 @@ def render_partner(
         light = Lighting(sun_azimuth_deg=sun_azimuth)
     else:
         light = Lighting.parse(lighting)
-    principal = ((size[0] - 1) / 2.0, (size[1] - 1) / 2.0)
-    if crop:
-        K = np.array([[focal, 0.0, principal[0]], [0.0, focal, principal[1]], [0.0, 0.0, 1.0]])
-        pose = view_camera_pose_cv(view, entry.frame)
-        window = render_window(panorama, box, projection, K, pose, entry.frame, size)
-        if window is not None:
-            x0, y0, x1, y1 = window
-            size = (x1 - x0, y1 - y0)
-            principal = (principal[0] - x0, principal[1] - y0)
-    if max(size) > AUTO_SUPERSAMPLE_MAX_SIDE:
-        supersample = 1  # big on screen: 4x MSAA alone leaves no visible stair steps, and it is 4x cheaper
-    return render_asset(
+    if quantise:
+        light = quantise_lighting(light)
+    return RenderPlan(asset_id, colour, view, size, focal, light, dims, entry.frame, renderer)
+
+
+def render_partner(
+    bank: AssetBank,
+    asset_id: str,
+    box: PartnerBox,
+    projection: BoxProjection,
+    panorama: Panorama,
+    colour: Colour = None,
+    lighting: Lighting | Literal["auto"] | None = "auto",
+    image: np.ndarray | None = None,
+    supersample: int = SUPERSAMPLE,
+    sun_azimuth_ego_deg: float = SUN_AZIMUTH_EGO_DEG,
+    crop: bool = True,
+    renderer: RendererName = "mesh",
+) -> Render:
+    """Render ``asset_id`` for ``box`` as the panorama shows it (module docstring, step 2).
+
+    The mesh is scaled to the partner's own length. With ``crop`` (and a rig with extrinsics)
+    only the window the panorama will sample is rendered (:func:`render_window`; the principal
+    point moves with it). Renders wider or taller than :data:`AUTO_SUPERSAMPLE_MAX_SIDE` are not
+    supersampled. ``lighting="auto"`` estimates ambient light
+    from the panorama around the box (:meth:`Lighting.from_panorama`) with the sun fixed in the
+    ego frame at ``sun_azimuth_ego_deg``. ``renderer``: ``"mesh"`` (default, fast) or ``"field"``
+    (the asset's trained radiance field; an asset without one is an ``InputError`` naming
+    ``chatstitch assets build-field``).
+    """
+    plan = plan_render(
         bank,
         asset_id,
-        view,
-        size,
-        colour=colour,
-        focal_px=focal,
-        lighting=light,
-        dims=dims,
-        supersample=supersample,
-        principal_point=principal,
+        box,
+        projection,
+        panorama,
+        colour,
+        lighting,
+        image,
+        sun_azimuth_ego_deg,
+        renderer=renderer,
     )
+    window = plan.window(panorama, box, projection) if crop else (0, 0, *plan.size)
+    return plan.draw(bank, window, supersample)
 
 
 # --------------------------------------------------------------------------- depth -> range
@@ -1173,6 +1297,39 @@ def default_label(item: PartnerAsset, projection: BoxProjection) -> str:
     return f"#{item.id} {item.category} {prefix}{projection.distance_m:.0f} m"
 
 
+def _render_and_place(
+    bank: AssetBank,
+    plan: RenderPlan,
+    box: PartnerBox,
+    projection: BoxProjection,
+    panorama: Panorama,
+    shape: tuple[int, ...],
+    style: SeeThrough,
+    supersample: int,
+    cache: FrameCache | None,
+) -> tuple[Render, list[PlacedRender], str | None, float]:
+    """The plan's render placed on the panorama (through ``cache`` when given), and when rendering ended."""
+
+    def render_and_place() -> tuple[Render, list[PlacedRender], str | None, float]:
+        window = plan.window(panorama, box, projection)
+        if cache is None:
+            render = plan.draw(bank, window, supersample)
+        else:
+            key = (*plan.key(), supersample)
+            render = cache.render(key, window, plan.size, lambda grown: plan.draw(bank, grown, supersample))
+        rendered = time.perf_counter()
+        placed, reason = prepare_placement(shape, projection, render, style, panorama.wraps, panorama, box)
+        return render, placed, reason, rendered
+
+    if cache is None:
+        return render_and_place()
+    margin = style.line_px(shape[0]) + 2 if style.outline else 1
+    render, placed, reason, _ = cache.placement(
+        (box_key(box), plan.key(), supersample, margin, shape), render_and_place
+    )
+    return render, placed, reason, time.perf_counter()
+
+
 def composite_scene(
     panorama: Panorama,
     partners_with_assets: Sequence[PartnerAsset | tuple],
@@ -1186,6 +1343,8 @@ def composite_scene(
     labels: bool = True,
     lighting: Lighting | Literal["auto"] | None = "auto",
     supersample: int = SUPERSAMPLE,
+    renderer: RendererName = "mesh",
+    cache: FrameCache | None = None,
 ) -> SceneComposite:
     """Every partner rendered and composited (far to near), then marks drawn if asked.
 
@@ -1195,7 +1354,11 @@ def composite_scene(
     see-through labels are left out, the marks carry them); else with ``labels`` each car gets
     ``#id category distance`` (or its own ``label``). Partners that are not visible, cannot be
     placed or cannot be rendered are reported in ``partners`` with the reason; a bad asset id or
-    colour is an ``InputError`` (the user's to fix).
+    colour is an ``InputError`` (the user's to fix). ``renderer``: ``"mesh"`` (default, fast) or
+    ``"field"`` (each asset's trained radiance field; one without a field is an ``InputError``
+    naming ``chatstitch assets build-field``, never a silent mesh). ``cache``: a
+    :class:`~chatstitch.rendering.frame_cache.FrameCache` shared by the frames of a video (views
+    are then quantised so that nearby frames share renders and placements).
     """
     bank = bank if bank is not None else AssetBank.default()
     style = SeeThrough.parse(style)
@@ -1206,14 +1369,27 @@ def composite_scene(
         raise InputError(f"image is {canvas.shape[:2]}, the panorama is {panorama.size}")
     occ = _check_occlusion(occlusion, panorama.size)
     items = [_as_partner_asset(item, ego) for item in partners_with_assets]
+    if cache is not None:
+        items = [replace(item, box=quantise_box(item.box)) for item in items]
+    renderer = check_renderer(renderer)
     for item in items:
-        entry = bank.get(item.asset_id)  # unknown ids fail before any work
+        entry = bank.get(item.asset_id)  # unknown ids, colours and missing fields fail before any work
         if item.colour is not None and not entry.recolourable:
             raise InputError(
                 f"partner {item.id}: asset {item.asset_id!r} cannot be recoloured (textured); drop the colour"
             )
+        if renderer == "field":
+            require_field(bank, item.asset_id)
+            if item.colour is not None:
+                raise InputError(
+                    f"partner {item.id}: the radiance field renders asset {item.asset_id!r} in its own "
+                    "colours; drop the colour or use the mesh renderer"
+                )
+    if cache is not None:
+        cache.check_panorama(panorama)
+    project = cache.project if cache is not None else project_box
     start = time.perf_counter()
-    projected = [(item, project_box(panorama, item.box)) for item in items]
+    projected = [(item, project(panorama, item.box)) for item in items]
     seconds_project = time.perf_counter() - start
     order = sorted(projected, key=lambda pair: -pair[1].distance_m)
     outcomes: dict[int, PartnerOutcome] = {}
@@ -1233,9 +1409,13 @@ def composite_scene(
         if not projection.visible:
             outcome.reason = "not visible from any camera"
             continue
+        label = None
+        if labels and not marks:
+            label = item.label if item.label is not None else default_label(item, projection)
+        local = style.model_copy(update={"label": label}) if label != style.label else style
         t0 = time.perf_counter()
         try:
-            render = render_partner(
+            plan = plan_render(
                 bank,
                 item.asset_id,
                 item.box,
@@ -1243,19 +1423,15 @@ def composite_scene(
                 panorama,
                 item.colour,
                 lighting,
-                image=canvas,
-                supersample=supersample,
+                canvas,
+                renderer=renderer,
+                quantise=cache is not None,
             )
         except UnrenderableError as error:
             outcome.reason = str(error)
             continue
-        t1 = time.perf_counter()
-        label = None
-        if labels and not marks:
-            label = item.label if item.label is not None else default_label(item, projection)
-        local = style.model_copy(update={"label": label}) if label != style.label else style
-        placed, reason = prepare_placement(
-            canvas.shape, projection, render, local, panorama.wraps, panorama, item.box
+        render, placed, reason, t1 = _render_and_place(
+            bank, plan, item.box, projection, panorama, canvas.shape, local, supersample, cache
         )
         t2 = time.perf_counter()
         seconds_render += t1 - t0

@@ -133,6 +133,10 @@ class FieldConfig(BaseModel):
     )
     batch_rays: int = Field(default=512, ge=16, le=1 << 20, description="rays per step")
     max_seconds: float | None = Field(default=None, gt=0.0, description="stop training after this time")
+    target_psnr_db: float | None = Field(
+        default=None, gt=0.0, le=100.0, description="stop once the check views' PSNR reaches this (dB)"
+    )
+    check_every: int = Field(default=200, ge=1, description="steps between PSNR checks (with target_psnr_db)")
     num_threads: int | None = Field(
         default=2, ge=1, le=1024, description="torch CPU threads while training (None: leave as is)"
     )
@@ -468,6 +472,9 @@ class TrainReport:
     alpha_outside_aabb: float
     """Share of opaque training pixels whose ray misses the box (a box too small if well above 0)."""
     occupancy_fraction: float
+    checks: list[tuple[int, float, float]] = field(default_factory=list)
+    """``(step, seconds, PSNR dB)`` of each check against the check views (``target_psnr_db``)."""
+    reached_target: bool = False
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -871,6 +878,7 @@ class RadianceField(nn.Module):
         os.close(fd)
         try:
             torch.save(payload, tmp)
+            os.chmod(tmp, 0o644)  # mkstemp makes it private; a field is shipped and shared like a mesh
             os.replace(tmp, path)
         finally:
             with contextlib.suppress(FileNotFoundError):
@@ -1021,6 +1029,7 @@ def train_field(
     aabb: Any,
     config: FieldConfig | dict[str, Any] | None = None,
     progress: bool = True,
+    check_views: Sequence[PosedImage] | None = None,
 ) -> RadianceField:
     """Fit a :class:`RadianceField` to posed RGBA images of one asset.
 
@@ -1033,14 +1042,18 @@ def train_field(
     ``lr * lr_final_factor``; after ``occupancy_warmup_steps`` the occupancy grid is refreshed every
     ``occupancy_update_every`` steps (all cells the first time, then ``occupancy_update_fraction``),
     and once more, fully, at the end. Deterministic for a seed on one machine and thread count
-    (``num_threads``: floating-point sums depend on how work is split). Stops after ``steps`` or
-    once ``max_seconds`` have passed since the call (views included), whichever comes first.
+    (``num_threads``: floating-point sums depend on how work is split). Stops after ``steps``,
+    once ``max_seconds`` have passed since the call (views included), or, with ``target_psnr_db``
+    and ``check_views``, once the PSNR on those views (:func:`evaluate_field`, every
+    ``check_every`` steps) reaches the target: most assets get there well before ``steps``, and a
+    check costs one small render per view. Use check views that are not the final held-out ones.
 
     Args:
         views: the training images.
         aabb: ``(2, 3)`` the asset's axis-aligned box (asset frame, metres).
         config: :class:`FieldConfig` or a mapping of its fields.
         progress: show a progress bar.
+        check_views: held-out images for the early stop (``target_psnr_db``).
 
     Returns:
         The trained field (in eval mode), with ``train_report`` set.
@@ -1050,6 +1063,10 @@ def train_field(
     views = _check_views(views)
     cfg = FieldConfig.parse(config)
     box = check_aabb(aabb)
+    checks_on = cfg.target_psnr_db is not None and bool(check_views)
+    checking = _check_views(check_views) if checks_on else []
+    checks: list[tuple[int, float, float]] = []
+    reached = False
     with _torch_threads(cfg.num_threads):
         model = RadianceField(box, cfg)
         rays = _training_rays(views, model.aabb)
@@ -1099,11 +1116,17 @@ def train_field(
             optimizer.step()
             losses.append(float(loss.detach()))
             bar.update(1)
+            if checking and (step + 1) % cfg.check_every == 0:
+                psnr = evaluate_field(model, checking).psnr_db
+                checks.append((step + 1, time.perf_counter() - start_time, psnr))
+                if psnr >= cfg.target_psnr_db:  # type: ignore[operator]
+                    reached = True
+                    break
             if step % 25 == 0:
                 bar.set_postfix(loss=f"{losses[-1]:.4f}", occ=f"{model.occupancy_fraction:.2f}")
         bar.close()
-        if losses:  # the last grid must reflect the final density (it is what rendering skips by)
-            model.update_occupancy(generator, 1.0)
+        if losses and not reached:  # the grid must reflect the final density (rendering skips by it);
+            model.update_occupancy(generator, 1.0)  # a field stopped at its target ships as it was checked
         model.eval()
     model.train_report = TrainReport(
         steps=len(losses),
@@ -1114,6 +1137,8 @@ def train_field(
         stopped_early=stopped_early,
         alpha_outside_aabb=rays.alpha_outside,
         occupancy_fraction=model.occupancy_fraction,
+        checks=checks,
+        reached_target=reached,
     )
     return model
 
@@ -1250,6 +1275,39 @@ def mesh_render_fn(
         return out.rgba, out.K, out.cam_to_asset
 
     return render
+
+
+ASSET_FIELD_CONFIG: dict[str, Any] = dict(
+    log2_table_size=15, target_psnr_db=29.0, check_every=200, num_threads=1
+)
+"""How ``chatstitch assets build-field`` trains a bank asset (measured on the jeep and the milk truck):
+a 2^15 table (2 MB file instead of 4, and faster lookups) and an early stop once two check views
+reach 29 dB, which leaves a margin over the 28 dB target on the held-out views. One thread: on a
+shared 2-core machine OpenMP's barriers stall when the cores are oversubscribed."""
+
+
+def build_asset_field(
+    bank: Any, asset_id: str, steps: int = 2000, threads: int | None = None, progress: bool = True
+) -> tuple[RadianceField, FieldMetrics, float]:
+    """Train ``asset_id``'s field from 48 mesh renders (128 px) with :data:`ASSET_FIELD_CONFIG`;
+    returns it, its quality on 8 held-out views and the seconds of the whole build (views included).
+
+    The early stop checks 2 other views (another seed), never the held-out ones."""
+    start = time.perf_counter()
+    entry = bank.get(asset_id)
+    aabb = box_aabb((entry.length_m, entry.width_m, entry.height_m), entry.frame)
+    render = mesh_render_fn(bank, asset_id, (128, 128))
+    train = views_around(render, 48, seed=0, aabb=aabb)
+    held_out = views_around(render, 8, seed=1000, aabb=aabb)
+    checks = views_around(render, 2, seed=2000, aabb=aabb)
+    config = {**ASSET_FIELD_CONFIG, "steps": steps}
+    if threads is not None:
+        config["num_threads"] = threads
+    field_ = train_field(train, aabb, config, progress=progress, check_views=checks)
+    seconds = time.perf_counter() - start
+    with _torch_threads(field_.config.num_threads):
+        metrics = evaluate_field(field_, held_out)
+    return field_, metrics, seconds
 
 
 @dataclass(frozen=True)

@@ -28,8 +28,11 @@ The panorama's maps (a ``Panorama`` or a ``chatstitch stitch`` result folder, bu
 of the same rig) are re-used for every frame (``Panorama.restitch``); projection goes through the
 same maps. Output: an MP4 (``mp4v``) at the sequence's frame rate (``fps`` overrides it), one video
 frame per sequence frame, so frame ``k`` plays at ``timestamps[k] - timestamps[0]`` for a
-regularly sampled sequence. The next frame's images are read on a second thread while the current
-one is drawn (``seconds_read`` is the wait for them). The video is written to a temporary file
+regularly sampled sequence. The next frame is read and restitched on one worker thread and the
+last one encoded on another while the current one is drawn (:class:`VideoReport`); renders and
+placements are shared between frames (:class:`~chatstitch.rendering.frame_cache.FrameCache`:
+partners are rendered from views snapped to a fine grid, so one that barely moved costs only its
+blend). The video is written to a temporary file
 beside ``out_mp4`` and renamed at the end (no half-written video is ever left), then re-opened to
 check its frame count. Odd panorama sizes are padded by one black row/column (MPEG-4 needs even
 sizes).
@@ -56,6 +59,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from chatstitch.asset_bank.bank import AssetBank
 from chatstitch.errors import InputError, validation_message
 from chatstitch.rendering.composite import PartnerAsset, SeeThrough, composite_scene
+from chatstitch.rendering.field_renderer import RendererName, check_renderer, require_field
+from chatstitch.rendering.frame_cache import FrameCache, quantise_box
 from chatstitch.stitching.panorama import Panorama
 from chatstitch.stitching.rig import load_images, load_rig
 from chatstitch.tools.partners import Partner, load_partners
@@ -273,7 +278,13 @@ def _sizes(
 
 
 class VideoReport(BaseModel):
-    """What :func:`write_video` did and how long each stage took (seconds, summed over frames)."""
+    """What :func:`write_video` did and how long each stage took (seconds, summed over frames).
+
+    Reading + restitching (``seconds_read``, ``seconds_stitch``) and encoding (``seconds_write``)
+    run on worker threads, beside the rendering and compositing of another frame; ``seconds_wait``
+    is what the main thread waited for them. So the stages add up to more than ``seconds_total``
+    when the overlap works, and ``render + composite + wait`` is about the total.
+    """
 
     out: str
     frames: int
@@ -286,9 +297,12 @@ class VideoReport(BaseModel):
     seconds_render: float
     seconds_composite: float
     seconds_write: float
+    seconds_wait: float = 0.0
     seconds_total: float
     fps_processing: float
     drawn: dict[str, int] = Field(description="partner id -> frames it was drawn in")
+    cache: dict[str, int] = Field(default_factory=dict, description="FrameCache hits and misses")
+    renderer: str = "mesh"
     notes: list[str] = Field(default_factory=list)
 
     def summary(self) -> str:
@@ -298,7 +312,8 @@ class VideoReport(BaseModel):
             f"{self.frames} frames {w}x{h} in {self.seconds_total:.2f} s "
             f"({self.fps_processing:.1f} fps): read {self.seconds_read * per:.1f} ms/frame, stitch "
             f"{self.seconds_stitch * per:.1f}, render {self.seconds_render * per:.1f}, composite "
-            f"{self.seconds_composite * per:.1f}, write {self.seconds_write * per:.1f}"
+            f"{self.seconds_composite * per:.1f}, write {self.seconds_write * per:.1f}, main thread waited "
+            f"{self.seconds_wait * per:.1f}"
         )
 
 
@@ -437,6 +452,41 @@ def _read_frame(seq: LoadedSequence, k: int, names: list[str]):
     return rig, images
 
 
+def _read_and_restitch(
+    seq: LoadedSequence,
+    k: int,
+    panorama: Panorama,
+    planner: FramePlanner,
+    cache: FrameCache | None,
+):
+    """Frame ``k``'s (ego, partners, notes) and restitched picture, with the seconds spent reading,
+    restitching and projecting: with a ``cache`` the partners' boxes are projected into it here,
+    on the reader thread, beside the drawing of the previous frame."""
+    t0 = time.perf_counter()
+    rig, images = _read_frame(seq, k, panorama.names)
+    t1 = time.perf_counter()
+    image = panorama.restitch(images)
+    t2 = time.perf_counter()
+    notes: list[str] = []
+    ego, items = planner.frame(k, rig.ego, notes)
+    if cache is not None:
+        for item in items:
+            cache.project(panorama, quantise_box(item.box))
+    return (ego, items, notes), image, t1 - t0, t2 - t1, time.perf_counter() - t2
+
+
+def _write_frame(writer: cv2.VideoWriter, picture: np.ndarray, size: tuple[int, int]) -> float:
+    """Pad ``picture`` to the video's even ``size`` and encode it; returns the seconds it took."""
+    t0 = time.perf_counter()
+    height, width = picture.shape[:2]
+    if (width, height) != size:
+        picture = cv2.copyMakeBorder(
+            picture, 0, size[1] - height, 0, size[0] - width, cv2.BORDER_CONSTANT, value=(0, 0, 0)
+        )
+    writer.write(picture)
+    return time.perf_counter() - t0
+
+
 def write_video(
     sequence_dir: str | Path,
     out_mp4: str | Path,
@@ -450,11 +500,16 @@ def write_video(
     style: SeeThrough | Mapping[str, Any] | None = None,
     marks: bool = False,
     labels: bool = True,
+    renderer: RendererName = "mesh",
+    frame_cache: bool = True,
 ) -> VideoReport:
     """Composite every frame of a sequence and write an MP4 (see the module docstring).
 
     ``partners_assets``: partner id -> ``(asset_id, colour)`` (colour None for the asset's own) or
-    just an asset id. ``fps``: None uses the sequence's rate. Returns a :class:`VideoReport`;
+    just an asset id. ``fps``: None uses the sequence's rate. ``renderer``: ``"mesh"`` (default)
+    or ``"field"`` (every asset needs a trained field). Renders and placements are shared between
+    frames through one :class:`~chatstitch.rendering.frame_cache.FrameCache` (``frame_cache=False``:
+    every partner rendered afresh at its exact view, for comparison). Returns a :class:`VideoReport`;
     bad input (folder, ids, assets, colours, an unwritable output) is a one-line ``InputError``.
     """
     clock = time.perf_counter()
@@ -463,7 +518,11 @@ def write_video(
     panorama = _panorama(stitch_dir_or_panorama)
     bank = bank if bank is not None else AssetBank.default()
     style = SeeThrough.parse(style)
+    renderer = check_renderer(renderer)
     planner = FramePlanner(seq, partners_assets, bank, partners)
+    if renderer == "field":
+        for asset_id, _ in planner.wanted.values():
+            require_field(bank, asset_id)
     notes: list[str] = []
     timestamps = seq.timestamps
     rate = _fps(timestamps, fps, notes)
@@ -479,55 +538,65 @@ def write_video(
         raise InputError(
             f"out {out}: OpenCV could not open an MP4 writer there (folder not writable, or no mp4v)"
         )
-    seconds = dict(read=0.0, stitch=0.0, render=0.0, composite=0.0, write=0.0)
+    seconds = dict(read=0.0, stitch=0.0, render=0.0, composite=0.0, write=0.0, wait=0.0)
     drawn = {key: 0 for key in planner.wanted}
+    cache = FrameCache() if frame_cache else None
+    n = len(seq.file.frames)
     bar = None
+    # Reading + restitching the next frame and encoding the last one run on two worker threads
+    # (cv2 and file reads release the GIL) while this thread renders and composites.
     reader = ThreadPoolExecutor(max_workers=1, thread_name_prefix="chatstitch-video-read")
+    encoder = ThreadPoolExecutor(max_workers=1, thread_name_prefix="chatstitch-video-write")
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(seq.file.frames), desc="video", unit="frame")
+        bar = tqdm(total=n, desc="video", unit="frame")
     try:
-        pending = reader.submit(_read_frame, seq, 0, panorama.names)
-        for k in range(len(seq.file.frames)):
+        pending = reader.submit(_read_and_restitch, seq, 0, panorama, planner, cache)
+        written = None
+        for k in range(n):
             t0 = time.perf_counter()
-            rig, images = pending.result()  # read (and decoded) while the previous frame was drawn
-            if k + 1 < len(seq.file.frames):
-                pending = reader.submit(_read_frame, seq, k + 1, panorama.names)
+            (ego, items, frame_notes), image, read_s, stitch_s, project_s = pending.result()
+            if k + 1 < n:
+                pending = reader.submit(_read_and_restitch, seq, k + 1, panorama, planner, cache)
             t1 = time.perf_counter()
-            image = panorama.restitch(images)
-            t2 = time.perf_counter()
-            ego, items = planner.frame(k, rig.ego, notes)
+            notes.extend(frame_notes)
             scene = composite_scene(
-                panorama, items, bank=bank, image=image, ego=ego, style=style, marks=marks, labels=labels
+                panorama,
+                items,
+                bank=bank,
+                image=image,
+                ego=ego,
+                style=style,
+                marks=marks,
+                labels=labels,
+                renderer=renderer,
+                cache=cache,
             )
             for outcome in scene.partners:
                 if outcome.drawn:
                     drawn[str(outcome.id)] += 1
+            t2 = time.perf_counter()
+            if written is not None:
+                seconds["write"] += written.result()  # one frame in flight at most: memory stays flat
+            written = encoder.submit(_write_frame, writer, scene.image, size)
             t3 = time.perf_counter()
-            picture = scene.image
-            if (picture.shape[1], picture.shape[0]) != size:
-                picture = cv2.copyMakeBorder(
-                    picture, 0, size[1] - height, 0, size[0] - width, cv2.BORDER_CONSTANT, value=(0, 0, 0)
-                )
-            writer.write(picture)
-            t4 = time.perf_counter()
-            seconds["read"] += t1 - t0
-            seconds["stitch"] += t2 - t1
+            seconds["read"] += read_s
+            seconds["stitch"] += stitch_s
             seconds["render"] += scene.seconds_render
-            seconds["composite"] += (t3 - t2) - scene.seconds_render
-            seconds["write"] += t4 - t3
+            seconds["composite"] += (t2 - t1) - scene.seconds_render + project_s  # projection: reader
+            seconds["wait"] += (t1 - t0) + (t3 - t2)
             if bar is not None:
                 bar.update(1)
+        if written is not None:
+            seconds["write"] += written.result()
         writer.release()
         t5 = time.perf_counter()
         check = cv2.VideoCapture(str(tmp))
         count = int(check.get(cv2.CAP_PROP_FRAME_COUNT)) if check.isOpened() else -1
         check.release()
-        if count != len(seq.file.frames):
-            raise InputError(
-                f"out {out}: the MP4 written holds {count} frames, not {len(seq.file.frames)} (disk full?)"
-            )
+        if count != n:
+            raise InputError(f"out {out}: the MP4 written holds {count} frames, not {n} (disk full?)")
         os.replace(tmp, out)
         seconds["write"] += time.perf_counter() - t5
     except BaseException:
@@ -536,6 +605,7 @@ def write_video(
         raise
     finally:
         reader.shutdown(wait=True, cancel_futures=True)
+        encoder.shutdown(wait=True, cancel_futures=True)
         if bar is not None:
             bar.close()
     total = time.perf_counter() - clock
@@ -551,9 +621,12 @@ def write_video(
         seconds_render=round(seconds["render"], 4),
         seconds_composite=round(seconds["composite"], 4),
         seconds_write=round(seconds["write"], 4),
+        seconds_wait=round(seconds["wait"], 4),
         seconds_total=round(total, 4),
         fps_processing=round(len(seq.file.frames) / max(total, 1e-9), 3),
         drawn=drawn,
+        cache=cache.stats if cache is not None else {},
+        renderer=renderer,
         notes=notes,
     )
 
@@ -602,7 +675,13 @@ def bench_video(
     return result
 
 
-def _bench_in(base: Path, width: int, n_frames: int, seed: int, progress: bool) -> dict:
+def bench_world(base: Path, width: int, n_frames: int, seed: int = 7, reuse: bool = False):
+    """The benchmark's world under ``base/world`` (generated unless ``reuse`` finds it), its panorama
+    and the partner id -> (asset id, None) map: every partner with the asset of its category.
+
+    Six 80-degree cameras are sized so that the calibrated cylinder is ``width`` px round
+    (``2 pi f = width``). Returns ``(world, panorama, assets, seconds_generate, seconds_stitch)``.
+    """
     from chatstitch.rendering.synthetic_world import SynthConfig, generate
     from chatstitch.stitching.stitcher import stitch
 
@@ -612,19 +691,29 @@ def _bench_in(base: Path, width: int, n_frames: int, seed: int, progress: bool) 
     world = base / "world"
     config = SynthConfig(n_cameras=6, fov_deg=fov, width=cam_w, height=cam_h, seed=seed, n_frames=n_frames)
     t0 = time.perf_counter()
-    generate(config, world, overwrite=True)
+    stamp = base / "world-config.json"  # what the world there was generated with
+    wanted = config.model_dump_json()
+    if not (reuse and stamp.is_file() and stamp.read_text(encoding="utf-8") == wanted):
+        generate(config, world, overwrite=True)
+        stamp.write_text(wanted, encoding="utf-8")
     t1 = time.perf_counter()
+    sequence_file = world / "sequence" / SEQUENCE_NAME
     rig = load_rig(world / "rig.json")
     images, _ = load_images(rig)
     panorama = stitch(rig, images, "calibrated")
     t2 = time.perf_counter()
     scene = json.loads((world / "scene.json").read_text(encoding="utf-8"))
     categories = {str(c["id"]): str(c["category"]).lower() for c in scene["cars"]}
-    sequence = json.loads((world / "sequence" / SEQUENCE_NAME).read_text(encoding="utf-8"))
+    sequence = json.loads(sequence_file.read_text(encoding="utf-8"))
     assets = {
         str(pid): (ASSET_FOR_CATEGORY.get(categories[str(pid)], "sedan"), None)
         for pid in sequence["partner_ids"]
     }
+    return world, panorama, assets, t1 - t0, t2 - t1
+
+
+def _bench_in(base: Path, width: int, n_frames: int, seed: int, progress: bool) -> dict:
+    world, panorama, assets, seconds_generate, seconds_stitch = bench_world(base, width, n_frames, seed)
     load_before = os.getloadavg() if hasattr(os, "getloadavg") else None
     cpu = time.process_time()
     report = write_video(world / "sequence", base / "bench.mp4", assets, panorama, progress=progress)
@@ -632,11 +721,11 @@ def _bench_in(base: Path, width: int, n_frames: int, seed: int, progress: bool) 
     return {
         "report": report.model_dump(),
         "summary": report.summary(),
-        "camera_size": [cam_w, cam_h],
+        "camera_size": list(panorama.source_sizes[0][::-1]),
         "panorama_size": list(report.panorama_size),
         "partners": {k: v[0] for k, v in assets.items()},
-        "seconds_generate": round(t1 - t0, 3),
-        "seconds_first_stitch": round(t2 - t1, 3),
+        "seconds_generate": round(seconds_generate, 3),
+        "seconds_first_stitch": round(seconds_stitch, 3),
         "cpu_count": os.cpu_count(),
         "cpu_seconds": round(cpu, 3),
         "fps_per_cpu_second": round(report.frames / max(cpu, 1e-9), 2),

@@ -1,8 +1,10 @@
 """Foreground Rendering agent's tools: how partners are drawn over the background.
 
 - ``set_render_style`` records a partner's see-through switch and opacity.
-- ``render_partners`` renders partners shown see-through with their 3D asset (mesh renderer +
-  see-through compositing, ``chatstitch.rendering.composite.composite_scene``) on the current
+- ``render_partners`` renders partners shown see-through with their 3D asset (mesh renderer, or
+  with ``renderer="field"`` the asset's trained radiance field, an error naming
+  ``chatstitch assets build-field`` where it has none; + see-through compositing,
+  ``chatstitch.rendering.composite.composite_scene``) on the current
   panorama and reports, per partner, whether it was drawn or why not. The graph schedules it
   itself (a derived step) after anything that changes how a see-through partner looks: its
   style, asset, colour, view or pose, or a new panorama.
@@ -16,11 +18,12 @@ for the whole scene (:func:`render_scene`); meshes are cached by the renderer, s
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import json
 import threading
 from collections import OrderedDict
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -53,11 +56,13 @@ def _exists(name: str) -> bool:
         return False
 
 
+@functools.cache  # asked several times per turn; what is installed does not change while running
 def renderer_available() -> bool:
     """Whether the mesh renderer and see-through compositing are installed (without importing them)."""
     return all(_exists(name) for name in RENDER_MODULES)
 
 
+@functools.cache
 def video_available() -> bool:
     return renderer_available() and _exists(VIDEO_MODULE)
 
@@ -79,28 +84,36 @@ class RenderStyleArgs(AgentArgs):
         return self
 
 
+RENDERER_HELP = "mesh (fast default) or field (the asset's trained radiance field)"
+
+
 class RenderArgs(AgentArgs):
     partner_id: str = Field(min_length=1, max_length=40, description="partner id, or 'all'")
+    renderer: Literal["mesh", "field"] = Field(default="mesh", description=RENDERER_HELP)
 
 
 class VideoArgs(AgentArgs):
     fps: float | None = Field(default=None, gt=0, le=120, description="frame rate; None: the sequence's own")
+    renderer: Literal["mesh", "field"] = Field(default="mesh", description=RENDERER_HELP)
 
 
 # ---------------------------------------------------------------------- rendering
 
 
-def _asset_and_colour(bank, partner: PartnerState) -> tuple[str, Any]:
+def _asset_and_colour(bank, partner: PartnerState, renderer: str = "mesh") -> tuple[str, Any]:
     from chatstitch.asset_bank import select_asset
 
     asset = partner.asset or select_asset(bank, partner.category).asset_id or "sedan"
     entry = bank.get(asset)
-    colour = partner.rgb if (partner.rgb is not None and entry.recolourable) else None
+    paintable = entry.recolourable and renderer == "mesh"  # a radiance field keeps its own colours
+    colour = partner.rgb if (partner.rgb is not None and paintable) else None
     return asset, colour
 
 
 _LAYERS: OrderedDict[str, tuple[np.ndarray, dict]] = OrderedDict()
 LAYER_CACHE = 4
+_CHOSEN: OrderedDict[str, str] = OrderedDict()
+"""Layer key -> the renderer ``render_partners`` last drew that look with (the final compose asks for it)."""
 
 
 def layer_key(scene: Scene, bank) -> str:
@@ -122,29 +135,43 @@ def layer_key(scene: Scene, bank) -> str:
     return digest("render-layer/1", scene.panorama_key or "", json.dumps(looks, sort_keys=True))
 
 
-def scene_layer(panorama, scene: Scene, bank) -> tuple[np.ndarray, dict]:
-    """The panorama with every see-through partner rendered; cached per :func:`layer_key`.
+def scene_layer(panorama, scene: Scene, bank, renderer: str | None = None) -> tuple[np.ndarray, dict]:
+    """The panorama with every see-through partner rendered; cached per :func:`layer_key` and renderer.
 
-    The render tool and the final compose both ask for it, so a turn renders once.
+    The render tool and the final compose both ask for it, so a turn renders once; ``renderer``
+    None (the compose) takes the one the render tool last used for this look, else ``mesh``.
     """
-    key = layer_key(scene, bank)
+    look = layer_key(scene, bank)
+    renderer = renderer or _CHOSEN.get(look, "mesh")
+    key = f"{look}/{renderer}"
     if key in _LAYERS:
         _LAYERS.move_to_end(key)
         return _LAYERS[key]
     partners = [p for p in scene.partners if p.see_through]
-    result = render_scene(panorama, scene, bank, partners) if partners else (panorama.image, {})
+    result = (panorama.image, {})
+    if partners:
+        result = render_scene(panorama, scene, bank, partners, renderer=renderer)
     _LAYERS[key] = result
-    while len(_LAYERS) > LAYER_CACHE:
-        _LAYERS.popitem(last=False)
+    _CHOSEN[look] = renderer
+    for table in (_LAYERS, _CHOSEN):
+        while len(table) > LAYER_CACHE:
+            table.popitem(last=False)
     return result
 
 
-def render_scene(panorama, scene: Scene, bank, partners: list[PartnerState], image: np.ndarray | None = None):
+def render_scene(
+    panorama,
+    scene: Scene,
+    bank,
+    partners: list[PartnerState],
+    image: np.ndarray | None = None,
+    renderer: str = "mesh",
+):
     """The panorama (or ``image``) with ``partners`` rendered see-through; (image, {id: reason or None}).
 
     Renders one job at a time (:func:`guarded_render`).
     """
-    return guarded_render(lambda: _render_scene(panorama, scene, bank, partners, image))
+    return guarded_render(lambda: _render_scene(panorama, scene, bank, partners, image, renderer))
 
 
 def guarded_render(work):
@@ -157,7 +184,9 @@ def guarded_render(work):
         return work()
 
 
-def _render_scene(panorama, scene: Scene, bank, partners: list[PartnerState], image: np.ndarray | None):
+def _render_scene(
+    panorama, scene: Scene, bank, partners: list[PartnerState], image: np.ndarray | None, renderer: str
+):
     from chatstitch.rendering.composite import PartnerAsset, SeeThrough, composite_scene
 
     canvas = panorama.image if image is None else image
@@ -168,7 +197,7 @@ def _render_scene(panorama, scene: Scene, bank, partners: list[PartnerState], im
     for opacity, group in sorted(by_opacity.items()):
         items = []
         for partner in group:
-            asset, colour = _asset_and_colour(bank, partner)
+            asset, colour = _asset_and_colour(bank, partner, renderer)
             items.append(PartnerAsset.from_partner(as_partner(partner), scene.ego, asset, colour=colour))
         result = composite_scene(
             panorama,
@@ -179,6 +208,7 @@ def _render_scene(panorama, scene: Scene, bank, partners: list[PartnerState], im
             style=SeeThrough(opacity=opacity),
             marks=False,
             labels=False,
+            renderer=renderer,
         )
         canvas = result.image
         for outcome in result.partners:
@@ -230,7 +260,7 @@ def make_tools(env: Env) -> list:
             changes = [f"{len(changes)} partners: " + changes[0].split(": ", 1)[1]]
         return "; ".join(changes + notes) or "no change", patch(*ops, changes=changes, notes=notes)
 
-    def render_partners(partner_id: str, runtime: Any = None) -> tuple[str, dict]:
+    def render_partners(partner_id: str, renderer: str = "mesh", runtime: Any = None) -> tuple[str, dict]:
         scene = env.draft(runtime)
         panorama = require_panorama(env, runtime, scene)
         chosen = [p for p in targets(scene, partner_id) if p.see_through]
@@ -239,7 +269,7 @@ def make_tools(env: Env) -> list:
                 f"partner {partner_id} is not shown see-through; ask to see it through the buildings first"
             )
         try:
-            _, outcomes = scene_layer(panorama, scene, env.bank(runtime))
+            _, outcomes = scene_layer(panorama, scene, env.bank(runtime), renderer)
         except InputError:
             raise
         except Exception as error:  # no OpenGL here, a broken driver: say so, keep the scene's settings
@@ -261,7 +291,7 @@ def make_tools(env: Env) -> list:
                 notes.append(f"car {partner.id} could not be rendered ({reason}); it is shown boxed")
         return "; ".join(lines), patch(*ops, notes=notes)
 
-    def make_video(fps: float | None = None, runtime: Any = None) -> tuple[str, dict]:
+    def make_video(fps: float | None = None, renderer: str = "mesh", runtime: Any = None) -> tuple[str, dict]:
         from chatstitch.rendering.video import find_sequence_file, write_video
 
         scene = env.draft(runtime)
@@ -280,7 +310,7 @@ def make_tools(env: Env) -> list:
         if not wanted:
             raise InputError("there are no partners to show in a video; place or load some first")
         bank = env.bank(runtime)
-        assets = {p.id: _asset_and_colour(bank, p) for p in wanted}
+        assets = {p.id: _asset_and_colour(bank, p, renderer) for p in wanted}
         store = env.store(runtime)
         out = store.keyed_path("videos", f"{scene.panorama_key[:16]}-{len(wanted)}-{scene.revision}", ".mp4")
         env.emit(runtime, AGENT, f"writing a video over {sequence}")
@@ -294,6 +324,7 @@ def make_tools(env: Env) -> list:
                 progress=False,
                 partners=[as_partner(p) for p in wanted],
                 bank=bank,
+                renderer=renderer,
             )
         )
         return report.summary(), patch(

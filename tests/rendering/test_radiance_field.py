@@ -476,3 +476,14 @@ def test_view_dependent_field_trains_and_renders(train_views):
     )
     rgba, _ = model.render(intrinsics_for_fov((24, 24)), train_views[0].cam2asset, (24, 24))
     assert rgba.shape == (24, 24, 4)
+
+
+def test_training_stops_once_the_check_views_reach_the_target(train_views, test_views):
+    config = {**TINY, "target_psnr_db": 5.0, "check_every": 20}
+    model = train_field(train_views[:8], ANALYTIC_AABB, config, progress=False, check_views=test_views[:1])
+    report = model.train_report
+    assert report.reached_target and report.steps == 20
+    assert [step for step, _, _ in report.checks] == [20] and report.checks[0][2] >= 5.0
+    # Without check views the target is ignored: training runs its steps.
+    plain = train_field(train_views[:4], ANALYTIC_AABB, {**config, "steps": 30}, progress=False)
+    assert plain.train_report.steps == 30 and not plain.train_report.checks
