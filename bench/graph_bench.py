@@ -6,18 +6,25 @@
    patches merged, the final image composed) against the whole graph round (planning, routing,
    ToolNodes, checkpointing, the rules model itself). Target: under 10 %.
 
-    .venv/bin/python bench/graph_bench.py [--rounds 7] [--artifacts DIR]
+    .venv/bin/python bench/graph_bench.py [--rounds 7] [--artifacts DIR] [--out bench/results/graph.md]
 
-Prints a small table (median of the rounds; the first, cold, round is not counted).
+Prints a small table and writes it to ``--out``. Fair to both sides: each repetition runs the graph
+and the direct calls in alternating order from the same scene with the same derived images removed,
+after a ``gc.collect()`` (so a collection of earlier garbage does not land in one side's timing).
+The overhead is taken from the best of the repetitions (the least disturbed by other jobs on a
+shared machine), on wall time and on process CPU time; the medians are shown too. The first,
+cold, repetition is not counted.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import shutil
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -74,6 +81,44 @@ def _cold(artifacts: Path) -> None:
     agent_render._LAYERS.clear()  # noqa: SLF001 - the bench's own cache reset
 
 
+class Timings:
+    """Wall and process-CPU seconds of repeated runs of the graph and of the direct calls."""
+
+    def __init__(self) -> None:
+        self.graph: list[tuple[float, float]] = []
+        self.direct: list[tuple[float, float]] = []
+
+    def pair(
+        self,
+        index: int,
+        graph: Callable[[], None],
+        direct: Callable[[], None],
+        *,
+        keep: bool,
+        before: Callable[[], None] = lambda: None,
+    ) -> None:
+        """Time both sides once (``before`` untimed ahead of each), in an order that alternates."""
+        sides = [(graph, self.graph), (direct, self.direct)]
+        for run, into in sides if index % 2 == 0 else sides[::-1]:
+            before()
+            gc.collect()
+            wall, cpu = time.perf_counter(), time.process_time()
+            run()
+            if keep:
+                into.append((time.perf_counter() - wall, time.process_time() - cpu))
+
+    def row(self, label: str) -> tuple:
+        g, d = min(t for t, _ in self.graph), min(t for t, _ in self.direct)
+        g_cpu, d_cpu = min(c for _, c in self.graph), min(c for _, c in self.direct)
+        g_med = statistics.median(t for t, _ in self.graph)
+        d_med = statistics.median(t for t, _ in self.direct)
+        return label, g, g_med, d, d_med, _percent(g, d), _percent(g_cpu, d_cpu)
+
+
+def _percent(graph: float, direct: float) -> float:
+    return (graph - direct) / direct * 100 if direct > 0 else float("nan")
+
+
 def _direct(graph_tools, env, scene, calls):
     """Run the tool functions directly on a scene, merge their patches, compose the image."""
     from chatstitch.graph.compose import compose
@@ -91,8 +136,16 @@ def _direct(graph_tools, env, scene, calls):
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=7)
-    parser.add_argument("--artifacts", type=Path, default=None)
+    parser.add_argument("--rounds", type=int, default=7, help="timed repetitions of each round")
+    parser.add_argument(
+        "--artifacts", type=Path, default=None, help="artifact folder (default: a temporary one)"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path(__file__).parent / "results" / "graph.md",
+        help="where the table goes",
+    )
     args = parser.parse_args(argv)
 
     from langgraph.checkpoint.memory import InMemorySaver
@@ -117,7 +170,7 @@ def main(argv: list[str] | None = None) -> None:
 
     rows = []
     for label, command, calls in ROUNDS:
-        graph_times, direct_times = [], []
+        timings = Timings()
         for index in range(args.rounds + 1):
             config = {"configurable": {"thread_id": f"{label}-{index}"}}
             # each round starts from the stitched scene (+ car 7 for the follow-ups)
@@ -129,63 +182,73 @@ def main(argv: list[str] | None = None) -> None:
             elif label != ROUNDS[0][0] and "load" not in label:
                 graph.invoke({"messages": [("user", DEFINE)]}, config)
                 start_scene = graph.get_state(config).values["scene"]
-            _cold(artifacts)
-            t = time.perf_counter()
-            out = graph.invoke({"messages": [("user", command)]}, config)
-            elapsed = time.perf_counter() - t
-            if out["turn"].error:
-                raise SystemExit(f"{label}: the round failed: {out['turn'].error}")
-            _cold(artifacts)
-            t = time.perf_counter()
-            _direct(tools, env, start_scene, calls)
-            direct = time.perf_counter() - t
-            if index:  # the first round is cold (imports, caches)
-                graph_times.append(elapsed)
-                direct_times.append(direct)
-        g, d = statistics.median(graph_times), statistics.median(direct_times)
-        rows.append((label, g, d, (g - d) / d * 100 if d > 0 else float("nan")))
+
+            def run_graph(config=config, label=label, command=command) -> None:
+                out = graph.invoke({"messages": [("user", command)]}, config)
+                if out["turn"].error:
+                    raise SystemExit(f"{label}: the round failed: {out['turn'].error}")
+
+            def run_direct(scene=start_scene, calls=calls) -> None:
+                _direct(tools, env, scene, calls)
+
+            # the first repetition is cold (imports, caches): not kept
+            timings.pair(index, run_graph, run_direct, keep=index > 0, before=lambda: _cold(artifacts))
+        rows.append(timings.row(label))
 
     # a round whose tools do real work: stitching into an empty store (no cached panorama)
-    graph_times, direct_times = [], []
-    for index in range(min(3, args.rounds)):
+    timings = Timings()
+    for index in range(min(4, args.rounds)):  # an even count: each order as often
         fresh = Context(artifact_dir=Path(tempfile.mkdtemp(prefix="chatstitch-bench-cold-")))
-        t = time.perf_counter()
-        out = graph.invoke(
-            {"messages": [("user", "Stitch the surround view from the sample street")]},
-            {"configurable": {"thread_id": f"cold-{index}"}},
-            context=fresh,
-        )
-        graph_times.append(time.perf_counter() - t)
-        assert out["turn"].error is None, out["turn"].error
-        cold_env = Env(default=fresh)
-        cold_tools = {t.name: t for module in TOOL_MODULES.values() for t in module.make_tools(cold_env)}
-        fresh_dir = Context(artifact_dir=Path(tempfile.mkdtemp(prefix="chatstitch-bench-cold-")))
-        cold_env.default = fresh_dir
-        t = time.perf_counter()
-        _direct(
-            cold_tools,
-            cold_env,
-            base_scene.model_copy(update={"panorama_key": None}),
-            [("stitch_surround_view", {"rig": "street"})],
-        )
-        direct_times.append(time.perf_counter() - t)
-    g, d = statistics.median(graph_times), statistics.median(direct_times)
-    rows.append(("stitch into an empty store", g, d, (g - d) / d * 100))
 
+        def stitch_graph(index=index, fresh=fresh) -> None:
+            out = graph.invoke(
+                {"messages": [("user", "Stitch the surround view from the sample street")]},
+                {"configurable": {"thread_id": f"cold-{index}"}},
+                context=fresh,
+            )
+            assert out["turn"].error is None, out["turn"].error
+
+        cold_env = Env(default=Context(artifact_dir=Path(tempfile.mkdtemp(prefix="chatstitch-bench-cold-"))))
+        cold_tools = {t.name: t for module in TOOL_MODULES.values() for t in module.make_tools(cold_env)}
+
+        def stitch_direct(cold_env=cold_env, cold_tools=cold_tools) -> None:
+            _direct(
+                cold_tools,
+                cold_env,
+                base_scene.model_copy(update={"panorama_key": None}),
+                [("stitch_surround_view", {"rig": "street"})],
+            )
+
+        timings.pair(index, stitch_graph, stitch_direct, keep=True)
+    rows.append(timings.row("stitch into an empty store"))
+
+    lines = [
+        f"best (median) of {args.rounds} rounds each, graph and direct calls in alternating order; "
+        "rules model; InMemorySaver; overhead from the best times",
+        "",
+        "| round | graph.invoke (s) | same tools directly (s) | graph overhead, wall | graph overhead, CPU |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for label, g, g_med, d, d_med, wall, cpu in rows:
+        lines.append(
+            f"| {label} | {g:.3f} ({g_med:.3f}) | {d:.3f} ({d_med:.3f}) | "
+            f"{wall:+.0f} % ({(g - d) * 1000:.0f} ms) | {cpu:+.0f} % |"
+        )
+    worst = max(g for label, g, *_ in rows if not label.startswith("stitch"))
+    light = max(wall for label, *_, wall, _ in rows if not label.startswith("stitch"))
+    stitch_overhead = rows[-1][5]
+    lines += [
+        "",
+        f"slowest follow-up round {worst:.3f} s (target < 0.5 s): {'OK' if worst < 0.5 else 'MISSED'}",
+        f"graph overhead (target < 10 %): at most {light:+.1f} % on the follow-up rounds, "
+        f"{stitch_overhead:+.1f} % on the stitch: {'OK' if max(light, stitch_overhead) < 10 else 'MISSED'}",
+    ]
     print(f"first stitch of the sample (cold, incl. imports of the tools): {stitch_s:.2f} s")
-    print(f"median of {args.rounds} rounds each; rules model; InMemorySaver; artifacts in {artifacts}\n")
-    print("| round | graph.invoke (s) | same tools directly (s) | graph overhead |")
-    print("|---|---:|---:|---:|")
-    for label, g, d, overhead in rows:
-        print(f"| {label} | {g:.3f} | {d:.3f} | {overhead:+.0f} % ({(g - d) * 1000:.0f} ms) |")
-    worst = max(g for label, g, _, _ in rows if not label.startswith("stitch"))
-    print(f"\nslowest follow-up round {worst:.3f} s (target < 0.5 s): {'OK' if worst < 0.5 else 'MISSED'}")
-    stitch_overhead = rows[-1][3]
-    print(
-        f"graph overhead on a round whose tools do real work (the stitch): {stitch_overhead:+.1f} % "
-        f"(target < 10 %): {'OK' if stitch_overhead < 10 else 'MISSED'}; on the light rounds the "
-        "overhead is the fixed cost of planning, routing and checkpointing (see the ms column)"
-    )
+    print(f"artifacts in {artifacts}\n")
+    print("\n".join(lines))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print(f"\nwritten to {args.out}")
 
 
 if __name__ == "__main__":

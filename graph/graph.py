@@ -2,10 +2,11 @@
 
 ::
 
-    START -> task_manager --(plan)--> dispatch --> <specialist> --> <specialist>_tools --> apply
-                 |  ^                    ^  |                                            |
-                 |  +--- clarify <-(ask) |  +--(plan done)--> compose --> respond --> END |
-                 +--(undo/redo)--> history --> respond       +------(next sub-task)------+
+    START -> task_manager --(plan)--> <specialist> --> <specialist>_tools --> apply
+                 |  ^   |                    ^                                     |  |
+                 |  |   +--(empty plan)--+   +---------(next sub-task)-------------+  |
+                 |  +--- clarify <-(ask) +--> compose --> respond --> END <--(plan done)
+                 +--(undo/redo)--> history --> respond
 
 ``build_graph("rules")`` runs offline with :class:`chatstitch.graph.rules_model.RulesChatModel`;
 any ``init_chat_model`` string (``"openai:gpt-4.1-mini"``, ``"anthropic:claude-sonnet-4-5"``, ...)
@@ -22,15 +23,17 @@ from pathlib import Path
 from typing import Any
 
 from langchain_core.language_models import BaseChatModel
+from langchain_core.runnables import RunnableConfig
+from langchain_core.runnables.config import get_config_list
 from langgraph.graph import END, START, StateGraph
-from langgraph.prebuilt import ToolNode
+from langgraph.prebuilt import ToolNode, ToolRuntime
+from langgraph.runtime import Runtime
 
 from chatstitch.errors import InputError
 from chatstitch.graph.context import Context
 from chatstitch.graph.nodes import Agents, tool_error_text
 from chatstitch.graph.routing import (
     route_after_apply,
-    route_after_dispatch,
     route_after_planning,
     route_after_specialist,
 )
@@ -53,6 +56,35 @@ TOOL_MODULES = {
     "view_change": agent_view,
     "foreground_rendering": agent_render,
 }
+
+
+class SerialToolNode(ToolNode):
+    """A ``ToolNode`` that runs a step's tool calls one after another in the node's own thread.
+
+    ``ToolNode`` starts a fresh thread pool for every step. These tools are CPU-bound (NumPy and
+    OpenCV under the GIL; rendering is behind one lock), so the threads add no parallelism, only a
+    thread start and a hand-off per step (milliseconds on a busy 2-core machine) and, with several
+    calls in a step, GIL contention. Each call still goes through ToolNode's own ``_run_one``
+    (argument validation, injected runtime, error handling), and the results keep the call order.
+    """
+
+    def _func(self, input: Any, config: RunnableConfig, runtime: Runtime) -> Any:
+        tool_calls, input_type = self._parse_input(input)
+        outputs = []
+        for call, cfg in zip(tool_calls, get_config_list(config, len(tool_calls)), strict=True):
+            tool_runtime = ToolRuntime(
+                state=self._extract_state(input, cfg),
+                tool_call_id=call["id"],
+                config=cfg,
+                context=runtime.context,
+                store=runtime.store,
+                stream_writer=runtime.stream_writer,
+                tools=list(self.tools_by_name.values()),
+                execution_info=runtime.execution_info,
+                server_info=runtime.server_info,
+            )
+            outputs.append(self._run_one(call, input_type, tool_runtime))
+        return self._combine_tool_outputs(outputs, input_type)
 
 
 def init_model(name: str) -> BaseChatModel:
@@ -203,12 +235,11 @@ def build_graph(
     builder.add_node("task_manager", agents.task_manager)
     builder.add_node("clarify", agents.clarify)
     builder.add_node("history", agents.history)
-    builder.add_node("dispatch", agents.dispatch)
     for agent in AGENTS:
         builder.add_node(agent, agents.specialist(agent))
         builder.add_node(
             f"{agent}_tools",
-            ToolNode(
+            SerialToolNode(
                 agents.tools[agent],
                 name=f"{agent}_tools",
                 messages_key="work",
@@ -221,17 +252,16 @@ def build_graph(
 
     builder.add_edge(START, "task_manager")
     builder.add_conditional_edges(
-        "task_manager", route_after_planning, ["clarify", "history", "dispatch", "respond"]
+        "task_manager", route_after_planning, ["clarify", "history", *AGENTS, "compose", "respond"]
     )
     builder.add_edge("clarify", "task_manager")
     builder.add_edge("history", "respond")
-    builder.add_conditional_edges("dispatch", route_after_dispatch, [*AGENTS, "compose"])
     for agent in AGENTS:
         builder.add_conditional_edges(
             agent, route_after_specialist, {"tools": f"{agent}_tools", "apply": "apply", "respond": "respond"}
         )
         builder.add_edge(f"{agent}_tools", "apply")
-    builder.add_conditional_edges("apply", route_after_apply, [*AGENTS, "dispatch", "respond"])
+    builder.add_conditional_edges("apply", route_after_apply, [*AGENTS, "compose", "respond"])
     builder.add_edge("compose", "respond")
     builder.add_edge("respond", END)
     graph = builder.compile(checkpointer=with_session_serde(checkpointer), name="chatstitch")

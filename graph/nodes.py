@@ -4,13 +4,13 @@
   ``plan_tasks`` / ``ask_user`` / ``undo`` / ``redo`` / ``reply`` (validated against the pydantic
   schemas of ``tools.agent_tasks``; a malformed or schema-violating call is shown to the LLM
   once, then reported); its function sorts the sub-tasks by dependency (stitch, pose, box,
-  asset, view, render) and starts the turn on a draft copy of the scene.
-- ``dispatch`` hands the next sub-task to its specialist.
+  asset, view, render), starts the turn on a draft copy of the scene and hands the first
+  sub-task to its specialist (:func:`next_task`).
 - one node per specialist (``background_stitching`` ... ``foreground_rendering``): its LLM turns
   the one instruction into typed tool arguments; the call runs in that agent's ``ToolNode``.
 - ``apply`` merges the tool's scene patch into the draft, schedules the steps its change makes
-  stale (a partner that moved is re-boxed, a re-stitch re-measures everyone), or sends the
-  error back to the LLM once, or fails the turn.
+  stale (a partner that moved is re-boxed, a re-stitch re-measures everyone) and hands on the
+  next sub-task, or sends the error back to the LLM once, or fails the turn.
 - ``clarify`` asks back with ``interrupt`` (resumed by ``Command(resume=answer)``).
 - ``history`` undoes / redoes by restoring a scene from the thread's checkpoint history.
 - ``compose`` draws the final image and commits the draft as the new scene revision;
@@ -45,6 +45,7 @@ from pydantic import ValidationError
 from chatstitch.errors import ChatStitchError, validation_message
 from chatstitch.graph.compose import compose
 from chatstitch.graph.context import Context
+from chatstitch.graph.rules_model import RulesChatModel
 from chatstitch.graph.scene import Scene
 from chatstitch.graph.state import (
     STAGE,
@@ -72,6 +73,17 @@ class ModelError(ChatStitchError):
 @functools.lru_cache(maxsize=16)
 def load_prompt(agent: str) -> str:
     return (resources.files("chatstitch.prompts") / f"{agent}.md").read_text(encoding="utf-8")
+
+
+def next_task(plan: list[Task]) -> dict:
+    """The update that hands the plan's first sub-task to its specialist (``current`` None: compose).
+
+    Planning and ``apply`` end with it instead of passing through a separate dispatch node: one
+    graph step less per sub-task.
+    """
+    if not plan:
+        return {"current": None, "plan": []}
+    return {"current": plan[0], "plan": plan[1:], "work": CLEAR_WORK, "attempts": 0}
 
 
 def hidden_partners(scene: Scene) -> dict:
@@ -176,15 +188,20 @@ class Agents:
         self, agent: str, ctx: Context, messages: list[BaseMessage], tools: list, config
     ) -> AIMessage:
         model = self.bound(agent, ctx, tools)
-        context = contextvars.copy_context()
-        future = _POOL.submit(context.run, model.invoke, messages, config)
         try:
-            result = future.result(timeout=ctx.llm_timeout_s)
-        except FuturesTimeout:
-            future.cancel()
-            raise ModelError(
-                f"the {AGENT_TITLES[agent]} model did not answer within {ctx.llm_timeout_s:g} s"
-            ) from None
+            if isinstance(self.model(agent, ctx), RulesChatModel):
+                # the offline model is a few regexes in this process and cannot hang: no watchdog
+                # thread, whose hand-off costs milliseconds per call on a busy machine
+                result = model.invoke(messages, config)
+            else:
+                future = _POOL.submit(contextvars.copy_context().run, model.invoke, messages, config)
+                try:
+                    result = future.result(timeout=ctx.llm_timeout_s)
+                except FuturesTimeout:
+                    future.cancel()
+                    raise ModelError(
+                        f"the {AGENT_TITLES[agent]} model did not answer within {ctx.llm_timeout_s:g} s"
+                    ) from None
         except ChatStitchError:
             raise
         except Exception as error:  # provider / network errors become one line for the user
@@ -325,9 +342,9 @@ class Agents:
         return {
             **update,
             "turn": turn,
-            "plan": tasks,
             "draft": draft,
             "draft_artifacts": dict(draft_artifacts),
+            **next_task(tasks),
             "route": "dispatch",
         }
 
@@ -435,12 +452,6 @@ class Agents:
         }
 
     # ------------------------------------------------------------------ specialists
-    def dispatch(self, state: dict) -> dict:
-        plan = list(state.get("plan") or [])
-        if not plan:
-            return {"current": None}
-        return {"current": plan[0], "plan": plan[1:], "work": CLEAR_WORK, "attempts": 0}
-
     def specialist(self, agent: str):
         def run(state: dict, config, runtime) -> dict:
             ctx = self.env.context(runtime)
@@ -567,7 +578,7 @@ class Agents:
             "turn": turn.model_copy(update={"calls": calls, "changes": changes, "notes": notes}),
             "draft": draft,
             "draft_artifacts": draft_artifacts,
-            "plan": plan,
+            **next_task(plan),
             "route": "dispatch",
         }
 

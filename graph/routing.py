@@ -6,22 +6,25 @@ from typing import Literal
 
 from chatstitch.graph.state import AgentName
 
-AfterPlanning = Literal["clarify", "history", "dispatch", "respond"]
-AfterDispatch = AgentName | Literal["compose"]
+NextStep = AgentName | Literal["compose"]
+AfterPlanning = NextStep | Literal["clarify", "history", "respond"]
 AfterSpecialist = Literal["tools", "apply", "respond"]
-AfterApply = AgentName | Literal["dispatch", "respond"]
+AfterApply = NextStep | Literal["respond"]
+
+
+def next_step(state: dict) -> NextStep:
+    """The specialist of the current sub-task, or ``compose`` when the plan is done."""
+    current = state.get("current")
+    return "compose" if current is None else current.agent
 
 
 def route_after_planning(state: dict) -> AfterPlanning:
     route = state.get("route")
-    if route in ("clarify", "history", "dispatch"):
+    if route in ("clarify", "history"):
         return route  # type: ignore[return-value]
+    if route == "dispatch":
+        return next_step(state)
     return "respond"
-
-
-def route_after_dispatch(state: dict) -> AfterDispatch:
-    current = state.get("current")
-    return "compose" if current is None else current.agent
 
 
 def route_after_specialist(state: dict) -> AfterSpecialist:
@@ -37,7 +40,7 @@ def route_after_specialist(state: dict) -> AfterSpecialist:
 def route_after_apply(state: dict) -> AfterApply:
     route = state.get("route")
     if route == "dispatch":
-        return "dispatch"
+        return next_step(state)
     current = state.get("current")
     if route is not None and current is not None and route == current.agent:
         return current.agent

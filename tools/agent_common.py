@@ -9,6 +9,7 @@ saying why; the ToolNode turns that into an error ToolMessage the LLM may react 
 
 from __future__ import annotations
 
+import typing
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Annotated, Any
@@ -73,6 +74,9 @@ class Env:
 def make_tool(
     func: Callable[..., tuple[str, dict]], name: str, schema: type[AgentArgs], description: str
 ) -> StructuredTool:
+    # langchain reads the function's type hints on every call; with postponed annotations
+    # (``from __future__ import annotations``) that compiles each one again: resolve them once
+    func.__annotations__ = typing.get_type_hints(func, include_extras=True)
     return StructuredTool.from_function(
         func, name=name, description=description, args_schema=schema, response_format="content_and_artifact"
     )
