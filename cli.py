@@ -31,6 +31,7 @@ def _register_sub_apps() -> None:
     from chatstitch.graph.cli import chat
     from chatstitch.graph.demo import demo_command
     from chatstitch.rendering.cli import composite_command, render_command, video_command
+    from chatstitch.stitching.svudis.cli import train_command
 
     app.add_typer(assets_app, name="assets", help="The 3D asset bank: list, show, add vehicle models.")
     app.command("composite")(composite_command)
@@ -38,6 +39,7 @@ def _register_sub_apps() -> None:
     app.command("render")(render_command)
     app.command("chat")(chat)
     app.command("demo")(demo_command)
+    app.command("train")(train_command)
 
 
 def _warn(message: str) -> None:
@@ -83,24 +85,35 @@ def stitch(
     method: Annotated[
         str,
         typer.Option(
-            "--method", help="identity | calibrated | homography | mesh (calibrated + adapted mesh)"
+            "--method",
+            help="svudis (default: network or calibration + test-time mesh adaptation) | identity | "
+            "calibrated | homography | mesh, or an ablation such as svudis-no-adaptation",
         ),
-    ] = "",
+    ] = "svudis",
+    adapt_steps: Annotated[
+        int | None,
+        typer.Option("--adapt-steps", min=0, help="test-time adaptation steps per camera (0: none)"),
+    ] = None,
 ) -> None:
     """Stitch a rig into a panorama and write the Panorama contract files to --out."""
+    from dataclasses import replace
+
     from chatstitch.stitching.rig import load_images
-    from chatstitch.stitching.stitcher import DEFAULT_METHOD, STAGES
+    from chatstitch.stitching.stitcher import DEFAULT_ADAPTATION, STAGES
     from chatstitch.stitching.stitcher import stitch as run_stitch
 
     the_rig = resolve_rig(rig, images, fov, closed)
-    chosen = method or (DEFAULT_METHOD if the_rig.has_extrinsics else "homography")
+    chosen = method
+    adapt_config = None if adapt_steps is None else replace(DEFAULT_ADAPTATION, steps=adapt_steps)
     pictures, warnings = load_images(the_rig)
     for warning in warnings:
         _warn(warning)
     with tqdm(
         total=len(STAGES) + 1, desc=f"stitch {the_rig.name} ({chosen})", unit="stage", file=sys.stderr
     ) as bar:
-        panorama = run_stitch(the_rig, pictures, chosen, on_stage=lambda stage: bar.update(1))
+        panorama = run_stitch(
+            the_rig, pictures, chosen, on_stage=lambda stage: bar.update(1), adapt_config=adapt_config
+        )
         bar.set_postfix_str("saving")
         panorama.save(out)
         bar.update(1)

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# The paper's ablation on our synthetic rings: the adapted mesh with and without each rectangular
-# constraint and the overlap-keeping term, against the calibrated cylinder (no adaptation).
-# Writes bench/results/ablation/{table.md,results.json,plot.png}.
+# The paper's ablation table for SV-UDIS, on synthetic rings (N = 2..6) and the real sets, in one
+# run: without cylindrical projection, without test-time adaptation, without each rectangular
+# constraint and the overlap-keeping term, and with the network's motion where calibration exists,
+# against the calibrated cylinder. Writes bench/results/ablation/{table.md,results.json,plot.png}.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-exec .venv/bin/chatstitch eval --sets synthetic --per-n "${PER_N:-6}" --out bench/results/ablation \
-    --methods calibrated,mesh,mesh-no-shape,mesh-no-size,mesh-no-fold,mesh-no-rectangular,mesh-no-overlap-keeping "$@"
+exec .venv/bin/chatstitch eval --sets synthetic,real --per-n "${PER_N:-3}" --out bench/results/ablation \
+    --methods calibrated,homography,svudis,svudis-no-adaptation,svudis-network,svudis-network-no-adaptation,svudis-no-cylinder,svudis-no-shape,svudis-no-size,svudis-no-fold,svudis-no-rectangular,svudis-no-overlap-keeping "$@"

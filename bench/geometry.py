@@ -3,7 +3,9 @@
 For synthetic rigs of N = 2..6 cameras (several seeds each) and every stitch method, each car the
 renderer shows (at least MIN_SILHOUETTE_PX pixels in the panorama, its centre's ray not blocked):
 - readback error: the chosen camera's map, read at the projected pixel, against the car centre's
-  true source pixel (K and cam2ego of the renderer), in source pixels;
+  true source pixel (K and cam2ego of the renderer), in source pixels; and the distance on the
+  panorama between the projected pixel and where that true source pixel is shown, as a percentage
+  of the panorama's width;
 - hit: the projected centre lands on that car's pixels in the panorama (3x3 window);
 - box IoU: the projected 2D box against the bounding box of the car's panorama silhouette, and
   coverage: the fraction of the silhouette inside the projected box.
@@ -28,7 +30,7 @@ from chatstitch.tools.perspective import PartnerBox, project_box
 
 CAR_CODE = 100
 MIN_SILHOUETTE_PX = 150
-METHODS = ("identity", "calibrated", "homography", "mesh")
+METHODS = ("identity", "calibrated", "homography", "mesh", "svudis")
 WORK = Path("bench/work/geometry")
 
 
@@ -82,6 +84,8 @@ def measure(n: int, seed: int):
             read = cv2.remap(
                 np.dstack([map_x, map_y]), np.float32([[u]]), np.float32([[v]]), cv2.INTER_LINEAR
             )[0, 0]
+            truth_pano, found = panorama.camera_to_panorama(cam, truth[None])
+            offset = float(np.linalg.norm(truth_pano[0] - (u, v))) if found[0] else float("nan")
             ui, vi = int(round(u)), int(round(v))
             hit = bool((seg_pano[max(0, vi - 1) : vi + 2, max(0, ui - 1) : ui + 2] == code).any())
             box = PartnerBox(
@@ -101,6 +105,7 @@ def measure(n: int, seed: int):
                     "method": method,
                     "failed": False,
                     "error_px": float(np.linalg.norm(read - truth)),
+                    "error_width_pct": 100.0 * offset / panorama.size[1],
                     "hit": hit,
                     "iou": iou,
                     "coverage": coverage,
@@ -111,9 +116,9 @@ def measure(n: int, seed: int):
 
 def table(rows) -> str:
     lines = [
-        "| method | N | cars | median readback error px | max error px | centre on car | mean box IoU | "
-        "min silhouette coverage |",
-        "|---|---|---|---|---|---|---|---|",
+        "| method | N | cars | median readback error px | max error px | max error % of width | centre on car "
+        "| mean box IoU | min silhouette coverage |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for method in METHODS:
         for n in sorted({r["n"] for r in rows}):
@@ -121,14 +126,14 @@ def table(rows) -> str:
             failed = sum(1 for r in rows if r["method"] == method and r["n"] == n and r["failed"])
             if not mine:
                 lines.append(
-                    f"| {method} | {n} | 0 | - | - | - | - | - |"
+                    f"| {method} | {n} | 0 | - | - | - | - | - | - |"
                     + (f" ({failed} sets failed)" if failed else "")
                 )
                 continue
             errors = np.array([r["error_px"] for r in mine])
             lines.append(
                 f"| {method} | {n} | {len(mine)} | {np.median(errors):.3f} | {errors.max():.3f} | "
-                f"{np.mean([r['hit'] for r in mine]):.0%} | {np.mean([r['iou'] for r in mine]):.3f} | "
+                f"{np.nanmax([r['error_width_pct'] for r in mine]):.3f} | {np.mean([r['hit'] for r in mine]):.0%} | {np.mean([r['iou'] for r in mine]):.3f} | "
                 f"{min(r['coverage'] for r in mine):.3f} |" + (f" ({failed} sets failed)" if failed else "")
             )
     return "\n".join(lines)

@@ -1,6 +1,6 @@
 """Copy the measured tables from bench/results into README.md, between the bench markers.
 
-Usage (after ./bench/stitch.sh and bench/geometry.py): .venv/bin/python bench/update_readme.py
+Usage (after the bench/*.sh and bench/*.py runs): .venv/bin/python bench/update_readme.py
 """
 
 from __future__ import annotations
@@ -52,20 +52,22 @@ def fill(readme: str, name: str, body: str) -> str:
 
 def main() -> None:
     readme = README.read_text()
-    for prefix, folder in (("", RESULTS), ("mesh-", RESULTS / "mesh")):
+    for prefix, folder in (("", RESULTS), ("svudis-", RESULTS / "svudis")):
         if not (folder / "table.md").is_file():
             continue
         table = (folder / "table.md").read_text()
         rows = json.loads((folder / "results.json").read_text())
         readme = fill(
-            readme, prefix + "synthetic" if prefix == "" else "mesh", section(table, "synthetic (all N)")
+            readme, prefix + "synthetic" if prefix == "" else "svudis", section(table, "synthetic (all N)")
         )
         readme = fill(readme, prefix + "per-n", section(table, "synthetic, by camera count"))
         readme = fill(readme, prefix + "real", real_table(rows))
-    ablation = RESULTS / "ablation" / "table.md"
-    if ablation.is_file():
-        readme = fill(readme, "ablation", section(ablation.read_text(), "synthetic (all N)"))
-    for name in ("geometry", "speed", "graph"):
+    for name in ("ablation", "steps"):
+        folder = RESULTS / name
+        if (folder / "table.md").is_file():
+            readme = fill(readme, name, section((folder / "table.md").read_text(), "synthetic (all N)"))
+            readme = fill(readme, name + "-real", real_table(json.loads((folder / "results.json").read_text())))
+    for name in ("geometry", "speed", "graph", "video"):
         if (RESULTS / f"{name}.md").is_file():
             readme = fill(readme, name, (RESULTS / f"{name}.md").read_text().strip())
     README.write_text(readme)

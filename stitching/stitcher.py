@@ -9,22 +9,24 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Literal
 
 import numpy as np
 
 from chatstitch.errors import InputError
 from chatstitch.stitching import baselines
 from chatstitch.stitching.canvas import build_maps, fit_canvas
-from chatstitch.stitching.composition import apply_gain, blend_weights, exposure_gains, ownership_masks
+from chatstitch.stitching.composition import blend_weights, exposure_gains, ownership_masks
 from chatstitch.stitching.mesh_adapt import AdaptConfig, adapt_maps
 from chatstitch.stitching.metrics import adjacent_pairs, score_set
 from chatstitch.stitching.panorama import Panorama, remap
 from chatstitch.stitching.restitch import Restitcher
 from chatstitch.stitching.rig import Rig
 
-DEFAULT_METHOD = "calibrated"
+DEFAULT_METHOD = "svudis"
 DEFAULT_ADAPTATION = AdaptConfig()
 MethodFn = Callable[[Rig, list[np.ndarray]], baselines.WarpSet]
+InitialMotion = Literal["auto", "network", "calibration", "features"]
 
 
 @dataclass(frozen=True)
@@ -40,17 +42,52 @@ def _initial_motion(rig: Rig, images: list[np.ndarray]) -> baselines.WarpSet:
     return baselines.calibrated(rig, images) if rig.has_extrinsics else baselines.homography(rig, images)
 
 
+def svudis_initial(initial: InitialMotion = "auto", cylindrical: bool = True) -> MethodFn:
+    """SV-UDIS's initial motion; ``auto``: the calibration when the rig has cam2ego, else the network."""
+
+    def warps(rig: Rig, images: list[np.ndarray]) -> baselines.WarpSet:
+        from chatstitch.stitching.svudis.estimate import network_warps
+
+        chosen = initial
+        if chosen == "auto":
+            chosen = "calibration" if rig.has_extrinsics and cylindrical else "network"
+        if chosen == "calibration":
+            return baselines.calibrated(rig, images)
+        if chosen == "features":
+            return baselines.homography(rig, images)
+        return network_warps(rig, images, cylindrical=cylindrical)
+
+    return warps
+
+
 METHODS: dict[str, Method] = {
     **{name: Method(fn) for name, fn in baselines.METHODS.items()},
     "mesh": Method(_initial_motion, adapt=DEFAULT_ADAPTATION),
+    "svudis": Method(svudis_initial(), adapt=DEFAULT_ADAPTATION),  # the default
 }
-# The paper's ablations of the rectangular constraints (the benchmark's --methods may name them).
+# The paper's ablations (the benchmark's --methods may name them): where the initial motion comes
+# from, cylindrical projection, test-time adaptation and its number of steps, each loss term.
+_SVUDIS = svudis_initial()
+ADAPTATION_STEPS = (10, 25, 50, 100)  # and 0: svudis-no-adaptation
 ABLATIONS: dict[str, Method] = {
-    "mesh-no-shape": Method(_initial_motion, adapt=replace(DEFAULT_ADAPTATION, shape=0.0)),
-    "mesh-no-size": Method(_initial_motion, adapt=replace(DEFAULT_ADAPTATION, size=0.0)),
-    "mesh-no-fold": Method(_initial_motion, adapt=replace(DEFAULT_ADAPTATION, fold=0.0)),
-    "mesh-no-rectangular": Method(_initial_motion, adapt=replace(DEFAULT_ADAPTATION, gamma=0.0)),
-    "mesh-no-overlap-keeping": Method(_initial_motion, adapt=replace(DEFAULT_ADAPTATION, keep_overlap=0.0)),
+    "svudis-network": Method(svudis_initial("network"), adapt=DEFAULT_ADAPTATION),
+    "svudis-network-no-adaptation": Method(svudis_initial("network")),
+    "svudis-no-cylinder": Method(svudis_initial("network", cylindrical=False), adapt=DEFAULT_ADAPTATION),
+    "svudis-no-adaptation": Method(_SVUDIS),
+    **{
+        f"svudis-no-{term}": Method(_SVUDIS, adapt=replace(DEFAULT_ADAPTATION, **{field: 0.0}))
+        for term, field in (
+            ("shape", "shape"),
+            ("size", "size"),
+            ("fold", "fold"),
+            ("rectangular", "gamma"),
+            ("overlap-keeping", "keep_overlap"),
+        )
+    },
+    **{
+        f"svudis-steps-{n}": Method(_SVUDIS, adapt=replace(DEFAULT_ADAPTATION, steps=n))
+        for n in ADAPTATION_STEPS
+    },
 }
 
 
@@ -113,7 +150,7 @@ def stitch(
     weights = blend_weights(masks, warp_masks)
     gains = exposure_gains(warped, warp_masks, adjacent_pairs(len(images), rig.closed))
     restitcher = Restitcher.build(maps, weights, sizes)
-    image = restitcher([apply_gain(im, g) for im, g in zip(images, gains)])
+    image = restitcher(images, gains)
     lap("compose")
     scores = score_set(list(zip(warped, warp_masks)), closed=rig.closed)
     lap("score")

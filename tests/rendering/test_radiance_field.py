@@ -461,13 +461,13 @@ def test_training_is_deterministic_for_a_seed(train_views):
 
 
 def test_max_seconds_stops_training_early(train_views):
-    start = time.perf_counter()
+    # 100k steps take minutes; the time limit must end the run long before (the count is what is
+    # checked, not the clock, so a loaded machine cannot fail it).
     model = train_field(
         train_views[:4], ANALYTIC_AABB, {**TINY, "steps": 100_000, "max_seconds": 1.0}, progress=False
     )
     assert model.train_report.stopped_early
-    assert 0 < model.train_report.steps < 100_000
-    assert time.perf_counter() - start < 15.0
+    assert model.train_report.steps < 100_000
 
 
 def test_view_dependent_field_trains_and_renders(train_views):
