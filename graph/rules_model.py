@@ -68,7 +68,7 @@ PRONOUN_RE = re.compile(
 ALL_RE = re.compile(
     r"\b(all|every|each)\b\s*(?:the\s+)?(?:partners?|cars?|vehicles?|of them)|\bthem all\b", re.I
 )
-METHODS = ("homography", "identity", "calibrated")
+METHODS = ("homography", "identity", "calibrated", "svudis")
 CATEGORY_WORDS = (
     "sedan",
     "hatchback",

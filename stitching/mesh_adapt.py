@@ -221,6 +221,10 @@ def adapt_maps(
 Reference = tuple[torch.Tensor, torch.Tensor]
 
 
+def _cut(references: list[Reference], window: Window) -> list[Reference]:
+    return [(image[..., window[0], window[1]], mask[..., window[0], window[1]]) for image, mask in references]
+
+
 def _loss_window(references: list[Reference], margin: int) -> Window:
     """Rows and columns of the block that hold every reference's mask, plus a margin.
 
@@ -247,10 +251,11 @@ def _block(placed: tuple[torch.Tensor, torch.Tensor], cam: _Camera) -> Reference
 
 def _alignment(cam: _Camera, source: torch.Tensor, grid: torch.Tensor, references: list[Reference]) -> float:
     """Mean absolute difference over the overlaps with the placed neighbours (0..1 intensity)."""
+    window = _loss_window(references, margin=2)
     with torch.no_grad():
-        warped, valid, _ = cam.warp(source, _displacement(grid, cam.size))
+        warped, valid, _ = cam.warp(source, _displacement(grid, cam.size), window)
         total, area = 0.0, 0.0
-        for image, mask in references:
+        for image, mask in _cut(references, window):
             overlap = valid * mask
             total += float(((warped - image).abs() * overlap).sum())
             area += float(overlap.sum())
@@ -269,7 +274,7 @@ def _fit_level(
         start_overlap = [float((coverage * mask).sum()) for _, mask in references]
     best, best_grid, since_best, steps = float("inf"), grid.detach().clone(), 0, 0
     window = _loss_window(references, margin=2)
-    cut = [(image[..., window[0], window[1]], mask[..., window[0], window[1]]) for image, mask in references]
+    cut = _cut(references, window)
     for _ in range(config.steps):
         warped, valid, coverage = cam.warp(source, _displacement(grid, cam.size), window)
         alignment = torch.zeros(())

@@ -27,7 +27,7 @@ class StitchArgs(AgentArgs):
     rig: str = Field(min_length=1, max_length=200, description="file registry id of the rig, e.g. 'street'")
     method: str = Field(
         default="auto",
-        description="'auto' (calibrated when the rig has extrinsics, else homography), "
+        description="'auto' (SV-UDIS: calibration or the network, then test-time mesh adaptation), "
         + ", ".join(f"'{m}'" for m in available_methods()),
     )
 
@@ -63,7 +63,7 @@ def make_tools(env: Env) -> list:
         ctx = env.context(runtime)
         entry = ctx.files.get(rig, "rig")
         loaded = load_rig(entry.path)
-        chosen = method if method != "auto" else (DEFAULT_METHOD if loaded.has_extrinsics else "homography")
+        chosen = DEFAULT_METHOD if method == "auto" else method
         key = panorama_key(loaded, chosen)
         store = env.store(runtime)
         cached = store.has_panorama(key)
