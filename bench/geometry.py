@@ -116,8 +116,8 @@ def measure(n: int, seed: int):
 
 def table(rows) -> str:
     lines = [
-        "| method | N | cars | median readback error px | max error px | max error % of width | centre on car "
-        "| mean box IoU | min silhouette coverage |",
+        "| method | N | cars | median readback error px | max error px | max error % of width "
+        "| centre on car | mean box IoU | min silhouette coverage |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for method in METHODS:
@@ -131,10 +131,14 @@ def table(rows) -> str:
                 )
                 continue
             errors = np.array([r["error_px"] for r in mine])
+            width_pct = np.nanmax([r["error_width_pct"] for r in mine])
+            hits = np.mean([r["hit"] for r in mine])
+            iou = np.mean([r["iou"] for r in mine])
+            coverage = min(r["coverage"] for r in mine)
             lines.append(
                 f"| {method} | {n} | {len(mine)} | {np.median(errors):.3f} | {errors.max():.3f} | "
-                f"{np.nanmax([r['error_width_pct'] for r in mine]):.3f} | {np.mean([r['hit'] for r in mine]):.0%} | {np.mean([r['iou'] for r in mine]):.3f} | "
-                f"{min(r['coverage'] for r in mine):.3f} |" + (f" ({failed} sets failed)" if failed else "")
+                f"{width_pct:.3f} | {hits:.0%} | {iou:.3f} | {coverage:.3f} |"
+                + (f" ({failed} sets failed)" if failed else "")
             )
     return "\n".join(lines)
 

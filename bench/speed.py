@@ -74,7 +74,8 @@ def main() -> None:
     from chatstitch.stitching import load_images, load_rig, stitch
 
     rig_path = ensure_rig()
-    rows = {m: stitch_in_child(rig_path, m) for m in ("calibrated", "svudis", "svudis-steps-25", "svudis-steps-10")}
+    methods = ("calibrated", "svudis", "svudis-steps-25", "svudis-steps-10")
+    rows = {m: stitch_in_child(rig_path, m) for m in methods}
     rig = load_rig(rig_path)
     images, _ = load_images(rig)
     panorama = stitch(rig, images, "calibrated")

@@ -66,7 +66,9 @@ def main() -> None:
         folder = RESULTS / name
         if (folder / "table.md").is_file():
             readme = fill(readme, name, section((folder / "table.md").read_text(), "synthetic (all N)"))
-            readme = fill(readme, name + "-real", real_table(json.loads((folder / "results.json").read_text())))
+            readme = fill(
+                readme, name + "-real", real_table(json.loads((folder / "results.json").read_text()))
+            )
     for name in ("geometry", "speed", "graph", "video"):
         if (RESULTS / f"{name}.md").is_file():
             readme = fill(readme, name, (RESULTS / f"{name}.md").read_text().strip())

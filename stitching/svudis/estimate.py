@@ -113,8 +113,8 @@ class PairEstimator:
             names = self.rig.ordered[target].name, self.rig.ordered[reference].name
             if float(motion.support[0]) < MIN_SUPPORT:
                 raise StitchingError(
-                    f"cameras {names[0]} -> {names[1]}: the network found {int(motion.support[0])} consistent "
-                    f"matches (needs {MIN_SUPPORT}): too little overlap to place them; "
+                    f"cameras {names[0]} -> {names[1]}: the network found {int(motion.support[0])} "
+                    f"consistent matches (needs {MIN_SUPPORT}): too little overlap to place them; "
                     "try --method mesh (features + RANSAC)"
                 )
             between = torch.from_numpy(self.between).float()
