@@ -73,6 +73,8 @@ def train_command(
         backbone_weights=weights,
         log=typer.echo,
     )
+    if record["rank"] != 0:
+        return  # rank 0 validates, saves and reports
     before, after = record["validation_before"], record["validation_after"]
     typer.echo(
         f"validation loss {before.get('loss')} (untrained) -> {after.get('loss')} after "

@@ -127,7 +127,11 @@ def train(
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed + 7919 * rank)
     size = (network_config.width, network_config.height)
+    if world > 1 and rank != 0:
+        dist.barrier()  # rank 0 renders the rings first; the others then read them from the cache
     folders = generate_rings(config.rings, work_dir)
+    if world > 1 and rank == 0:
+        dist.barrier()
     train_rings = ring_pairs(folders[: config.rings - VALIDATION_RINGS], size)
     photos = load_training_photos(photos_dir)
     # Held out: the last rings, and the last photo (cut with its own seed).
@@ -205,6 +209,7 @@ def train(
         "validation_before": before,
         "validation_after": history[-1]["validation"] if history else {},
         "history": history,
+        "rank": rank,
     }
     if rank == 0:
         save_checkpoint(network, out, record)

@@ -55,7 +55,7 @@ def check_contract(out, rig, images):
     return report
 
 
-@pytest.mark.parametrize("method", ["identity", "calibrated", "homography", "mesh"])
+@pytest.mark.parametrize("method", ["identity", "calibrated", "homography", "mesh", "svudis"])
 def test_every_method_writes_the_contract(synth_rig, tmp_path, method):
     images, _ = load_images(synth_rig)
     panorama = stitch(synth_rig, images, method)
@@ -98,10 +98,12 @@ def test_closed_ring_wraps_one_turn(tmp_path):
     assert panorama.report["seams"][-1]["psnr"] is not None  # the wrap-around seam overlaps and is scored
 
 
-def test_real_weir_with_homography(weir_small, tmp_path):
+@pytest.mark.parametrize("method", ["homography", "svudis"])
+def test_real_weir_writes_the_contract(weir_small, tmp_path, method):
+    """svudis on a rig without cam2ego: the network's motion, then adaptation."""
     rig = rig_from_folder(weir_small, 60.0)
     images, _ = load_images(rig)
-    out = stitch(rig, images, "homography").save(tmp_path / "weir")
+    out = stitch(rig, images, method).save(tmp_path / "weir")
     report = check_contract(out, rig, images)
     assert report["mean_psnr"] > 13 and report["seams_without_overlap"] == 0
 
