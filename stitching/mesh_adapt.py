@@ -25,6 +25,7 @@ import torch
 import torch.nn.functional as F
 
 from chatstitch.stitching.mesh_losses import fold_loss, regular_mesh, shape_loss, size_loss, smoothness_loss
+from chatstitch.stitching.svudis.warping import sample_at
 
 Maps = list[tuple[np.ndarray, np.ndarray]]
 Window = tuple[slice, slice]
@@ -81,18 +82,6 @@ def _gray(image: np.ndarray, blur: float) -> torch.Tensor:
     return torch.from_numpy(gray)[None, None]
 
 
-def _normalise(x: torch.Tensor, size: int) -> torch.Tensor:
-    """Pixel coordinates (centres at integers) -> grid_sample's [-1, 1] with align_corners=False."""
-    return (x + 0.5) / size * 2 - 1
-
-
-def _sample(image: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
-    """Bilinear samples of a (1, C, h, w) image at (1, H, W, 2) pixel coordinates -> (1, C, H, W)."""
-    h, w = image.shape[-2:]
-    grid = torch.stack([_normalise(coords[..., 0], w), _normalise(coords[..., 1], h)], dim=-1)
-    return F.grid_sample(image, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
-
-
 class _Camera:
     """One camera on the working canvas (rolled so that its footprint does not cross the wrap)."""
 
@@ -131,9 +120,9 @@ class _Camera:
         at = self.base + displacement
         if window is not None:
             at = at[:, window[0], window[1]]
-        coords = _sample(self.map, at).permute(0, 2, 3, 1)
-        coverage = _sample(self.valid, at)
-        return _sample(source, coords), (coverage > 0.999).float(), coverage
+        coords = sample_at(self.map, at).permute(0, 2, 3, 1)
+        coverage = sample_at(self.valid, at)
+        return sample_at(source, coords), (coverage > 0.999).float(), coverage
 
     def place(self, block: torch.Tensor, width: int, height: int, fill: float = 0.0) -> torch.Tensor:
         """A (1, C, h, w) block put back on the (rolled) working canvas -> (1, C, height, width)."""

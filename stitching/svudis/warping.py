@@ -13,6 +13,8 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from chatstitch.stitching.mesh_losses import regular_mesh
+
 
 def pixel_grid(height: int, width: int, batch: int = 1, device: torch.device | None = None) -> torch.Tensor:
     """(B, height, width, 2) [x, y] pixel centres."""
@@ -52,18 +54,11 @@ def residual_at(residual: torch.Tensor, points: torch.Tensor, height: int, width
     return field.permute(0, 2, 3, 1)
 
 
-def control_points(rows: int, cols: int, height: int, width: int, batch: int = 1) -> torch.Tensor:
-    """(B, rows+1, cols+1, 2) regular control points spanning a height x width image's pixel centres."""
-    ys = torch.linspace(0.0, height - 1.0, rows + 1)
-    xs = torch.linspace(0.0, width - 1.0, cols + 1)
-    grid_y, grid_x = torch.meshgrid(ys, xs, indexing="ij")
-    return torch.stack([grid_x, grid_y], dim=-1).expand(batch, -1, -1, -1)
-
-
 def warped_mesh(homography: torch.Tensor, residual: torch.Tensor, height: int, width: int) -> torch.Tensor:
     """The target's control points in the reference frame: H(g + residual(g)), (B, U+1, V+1, 2)."""
     rows, cols = residual.shape[1] - 1, residual.shape[2] - 1
-    grid = control_points(rows, cols, height, width, residual.shape[0]).to(residual)
+    # Control points span the target's pixel centres, 0 .. width - 1 and 0 .. height - 1.
+    grid = regular_mesh(rows, cols, width - 1, height - 1, residual.shape[0]).to(residual)
     return transform_points(homography, grid + residual)
 
 

@@ -7,11 +7,12 @@ import pytest
 import torch
 
 from chatstitch.errors import InputError
+from chatstitch.stitching.mesh_losses import regular_mesh
 from chatstitch.stitching.svudis.backbone import make_backbone
 from chatstitch.stitching.svudis.correlation import contextual_correlation
 from chatstitch.stitching.svudis.losses import masked_l1, warp_loss
 from chatstitch.stitching.svudis.network import Motion
-from chatstitch.stitching.svudis.warping import control_points, warp_target, warped_mesh
+from chatstitch.stitching.svudis.warping import warp_target, warped_mesh
 
 
 def test_mobilenet_loads_imagenet_weights_and_gives_eighth_and_sixteenth_features():
@@ -77,7 +78,7 @@ def test_losses_prefer_the_true_motion_and_ignore_overlap_size():
     # A shift keeps the regular mesh's shape and size: the rectangular terms are zero.
     assert parts["rectangular"] == pytest.approx(0.0, abs=1e-5)
     mesh = warped_mesh(truth, residual, 32, 48)
-    assert torch.allclose(mesh, control_points(4, 4, 32, 48) + torch.tensor([24.0, 0.0]))
+    assert torch.allclose(mesh, regular_mesh(4, 4, 47, 31) + torch.tensor([24.0, 0.0]))
     half = torch.ones(1, 1, 32, 48)
     half[..., 24:] = 0
     difference = torch.full((1, 3, 32, 48), 0.5)
