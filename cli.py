@@ -239,9 +239,9 @@ def mark(
         raise InputError(f"{out}: could not write the image (use a .png or .jpg name)")
     for item in marks:
         where = (
-            f"at ({item.projection.center_pixel[0]:.0f}, {item.projection.center_pixel[1]:.0f}) "
+            f"at ({item.projection.mark_pixel[0]:.0f}, {item.projection.mark_pixel[1]:.0f}) "
             f"in camera {panorama.names[item.projection.camera]}"
-            if item.projection.center_pixel is not None
+            if item.projection.mark_pixel is not None
             else ("partly in view" if item.projection.visible else "not visible from any camera")
         )
         typer.echo(

@@ -6,7 +6,9 @@ renderer shows (at least MIN_SILHOUETTE_PX pixels in the panorama, its centre's 
   true source pixel (K and cam2ego of the renderer), in source pixels; and the distance on the
   panorama between the projected pixel and where that true source pixel is shown, as a percentage
   of the panorama's width;
-- hit: the projected centre lands on that car's pixels in the panorama (3x3 window);
+- hit: the partner's mark (``project_box(...).mark_pixel``: the projected centre, moved to the
+  nearest pixel its camera shows when parallax hides the centre in a seam) lands on that car's
+  pixels in the panorama (3x3 window); the largest such move is reported;
 - box IoU: the projected 2D box against the bounding box of the car's panorama silhouette, and
   coverage: the fraction of the silhouette inside the projected box.
 Writes bench/results/geometry.md and prints it.
@@ -86,8 +88,6 @@ def measure(n: int, seed: int):
             )[0, 0]
             truth_pano, found = panorama.camera_to_panorama(cam, truth[None])
             offset = float(np.linalg.norm(truth_pano[0] - (u, v))) if found[0] else float("nan")
-            ui, vi = int(round(u)), int(round(v))
-            hit = bool((seg_pano[max(0, vi - 1) : vi + 2, max(0, ui - 1) : ui + 2] == code).any())
             box = PartnerBox(
                 center=tuple(car["centre_ego"]),
                 length_m=car["length"],
@@ -96,6 +96,9 @@ def measure(n: int, seed: int):
                 yaw_deg=car["yaw_deg"],
             )
             projection = project_box(panorama, box)
+            ui, vi = (int(round(c)) for c in projection.mark_pixel)
+            ui %= panorama.size[1]
+            hit = bool((seg_pano[max(0, vi - 1) : vi + 2, max(0, ui - 1) : ui + 2] == code).any())
             iou, coverage = box_scores(projection.bbox, silhouette, panorama.size[1], panorama.wraps)
             rows.append(
                 {
@@ -107,6 +110,7 @@ def measure(n: int, seed: int):
                     "error_px": float(np.linalg.norm(read - truth)),
                     "error_width_pct": 100.0 * offset / panorama.size[1],
                     "hit": hit,
+                    "mark_shift_px": projection.mark_shift_px,
                     "iou": iou,
                     "coverage": coverage,
                 }
@@ -117,8 +121,8 @@ def measure(n: int, seed: int):
 def table(rows) -> str:
     lines = [
         "| method | N | cars | median readback error px | max error px | max error % of width "
-        "| centre on car | mean box IoU | min silhouette coverage |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| mark on car | max mark shift px | mean box IoU | min silhouette coverage |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for method in METHODS:
         for n in sorted({r["n"] for r in rows}):
@@ -126,18 +130,19 @@ def table(rows) -> str:
             failed = sum(1 for r in rows if r["method"] == method and r["n"] == n and r["failed"])
             if not mine:
                 lines.append(
-                    f"| {method} | {n} | 0 | - | - | - | - | - | - |"
+                    f"| {method} | {n} | 0 | - | - | - | - | - | - | - |"
                     + (f" ({failed} sets failed)" if failed else "")
                 )
                 continue
             errors = np.array([r["error_px"] for r in mine])
             width_pct = np.nanmax([r["error_width_pct"] for r in mine])
             hits = np.mean([r["hit"] for r in mine])
+            shift = max(r["mark_shift_px"] for r in mine)
             iou = np.mean([r["iou"] for r in mine])
             coverage = min(r["coverage"] for r in mine)
             lines.append(
                 f"| {method} | {n} | {len(mine)} | {np.median(errors):.3f} | {errors.max():.3f} | "
-                f"{width_pct:.3f} | {hits:.0%} | {iou:.3f} | {coverage:.3f} |"
+                f"{width_pct:.3f} | {hits:.0%} | {shift:.1f} | {iou:.3f} | {coverage:.3f} |"
                 + (f" ({failed} sets failed)" if failed else "")
             )
     return "\n".join(lines)

@@ -6,6 +6,12 @@ the bilinear map), so the mark lands where the stitched image shows the point wh
 (cylinder, homography, mesh, propagation). When several cameras see the point, the one whose
 composition mask owns the resulting pixel wins: that is the camera the viewer is looking at.
 
+Parallax can leave a near point shown by no camera: each camera's view of it lands in the part of
+the seam its neighbour owns, so the panorama shows the neighbour's view of something else there.
+Such points are flagged ``shown = False``. For a mark (``snap_to_shown``) they move to the nearest
+pixel a camera that sees them does own, at most ``SEAM_SNAP_MAX_PX`` away: that camera shows the
+point's surroundings there, which for a partner's centre is the partner itself.
+
 Rigs without extrinsics get the panorama's angular model: the centre camera is taken to look
 along ego x from the ego origin, and its map is extended linearly in longitude. Such marks are
 flagged ``approximate``.
@@ -27,17 +33,27 @@ KD_STRIDE_PX = 3
 NEWTON_STEPS = 6
 NEWTON_TOLERANCE_PX = 0.02
 MAX_RESIDUAL_PX = 0.75
+# Parallax of a car a few metres away across adjacent cameras' baselines is tens of pixels; much
+# further from the point, what its camera shows is no longer its surroundings.
+SEAM_SNAP_MAX_PX = 48
 # Assumed camera -> ego rotation of the centre camera when a rig has no extrinsics: looking along x.
 FORWARD_CAMERA_TO_EGO = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 
 @dataclass(frozen=True)
 class Projection:
-    """pixels (N, 2) float64 [u, v] (NaN where not visible); camera (N,) int (-1); visible (N,) bool."""
+    """pixels (N, 2) float64 [u, v] (NaN where not visible); camera (N,) int (-1); visible (N,) bool.
+
+    shown (N,) bool: the pixel is owned by the camera that sees the point there, so the panorama
+    shows the point itself; shift_px (N,) float64: how far a mark was moved from where its camera
+    puts the point (0 when it was not moved, NaN where not visible).
+    """
 
     pixels: np.ndarray
     camera: np.ndarray
     visible: np.ndarray
+    shown: np.ndarray
+    shift_px: np.ndarray
     approximate: bool = False
 
 
@@ -154,6 +170,7 @@ def project_points(
     points_ego: np.ndarray,
     wrap: bool,
     inverses: list[MapInverse] | None = None,
+    snap_to_shown: bool = False,
 ) -> Projection:
     """Project (N, 3) ego points onto the panorama; see the module docstring for the rules."""
     points = validate_points(points_ego)
@@ -169,7 +186,50 @@ def project_points(
         if seen.any():
             canvas[seen], found[seen] = inverses[index](pixels[seen])
         candidates.append((canvas, found))
-    return _choose_owner(candidates, masks, count)
+    projection = _choose_owner(candidates, masks, count)
+    if snap_to_shown:
+        projection = _snap_to_shown(projection, candidates, masks, wrap)
+    return projection
+
+
+def _nearest_owned(mask: np.ndarray, pixel: np.ndarray, wrap: bool) -> tuple[np.ndarray, float]:
+    """The pixel of ``mask`` nearest to ``pixel`` [u, v] within SEAM_SNAP_MAX_PX, its distance (inf: none)."""
+    height, width = mask.shape
+    radius = SEAM_SNAP_MAX_PX
+    u0, v0 = int(round(pixel[0])), int(round(pixel[1]))
+    rows = np.arange(max(0, v0 - radius), min(height, v0 + radius + 1))
+    cols = np.arange(u0 - radius, u0 + radius + 1)
+    cols = cols % width if wrap else cols[(cols >= 0) & (cols < width)]
+    owned_r, owned_c = np.nonzero(mask[np.ix_(rows, cols)] > 0)
+    if owned_r.size == 0:
+        return pixel, float("inf")
+    du = cols[owned_c] - pixel[0]
+    if wrap:
+        du = (du + width / 2) % width - width / 2
+    distance = np.hypot(du, rows[owned_r] - pixel[1])
+    best = int(np.argmin(distance))
+    if distance[best] > radius:
+        return pixel, float("inf")
+    return np.array([pixel[0] + du[best], float(rows[owned_r[best]])]), float(distance[best])
+
+
+def _snap_to_shown(projection: Projection, candidates, masks, wrap: bool) -> Projection:
+    pixels, camera = projection.pixels.copy(), projection.camera.copy()
+    shown, shift = projection.shown.copy(), projection.shift_px.copy()
+    width = masks[0].shape[1]
+    for point in np.nonzero(projection.visible & ~projection.shown)[0]:
+        best = (float("inf"), None, -1)
+        for index, (canvas, found) in enumerate(candidates):
+            if found[point]:
+                target, distance = _nearest_owned(masks[index], canvas[point], wrap)
+                if distance < best[0]:
+                    best = (distance, target, index)
+        if best[1] is not None:
+            shift[point], pixels[point], camera[point] = best
+            if wrap:
+                pixels[point, 0] %= width
+            shown[point] = True
+    return Projection(pixels, camera, projection.visible, shown, shift, projection.approximate)
 
 
 def _choose_owner(candidates, masks, count: int) -> Projection:
@@ -187,7 +247,8 @@ def _choose_owner(candidates, masks, count: int) -> Projection:
         pixels[better] = canvas[better]
         camera[better] = index
         best_rank[better] = rank[better]
-    return Projection(pixels, camera, camera >= 0)
+    visible = camera >= 0
+    return Projection(pixels, camera, visible, best_rank == 2, np.where(visible, 0.0, np.nan))
 
 
 def _approximate(rig: Rig, inverses: list[MapInverse], masks, sizes, points: np.ndarray) -> Projection:
@@ -226,4 +287,5 @@ def _approximate(rig: Rig, inverses: list[MapInverse], masks, sizes, points: np.
         camera[inside & (mask[rows, cols] > 0)] = index
     visible = camera >= 0
     pixels[~visible] = np.nan
-    return Projection(pixels, camera, visible, approximate=True)
+    # The owner is read off the masks at the pixel itself, so every visible mark is shown there.
+    return Projection(pixels, camera, visible, visible, np.where(visible, 0.0, np.nan), approximate=True)

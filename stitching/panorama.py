@@ -97,11 +97,14 @@ class Panorama:
             self._weights = blend_weights(self.masks, self.warp_masks)
         return self._weights
 
-    def project(self, points_ego: np.ndarray) -> Projection:
+    def project(self, points_ego: np.ndarray, snap_to_shown: bool = False) -> Projection:
         """(N, 3) ego-frame points -> panorama pixels through this panorama's own maps.
 
         Returns ``.pixels`` (N, 2) [u, v] (NaN where not visible), ``.camera`` (N,) (-1 where not
-        visible), ``.visible`` (N,) and ``.approximate`` (True when the rig has no extrinsics).
+        visible), ``.visible`` (N,), ``.shown`` (N,) (the panorama shows the point at that pixel),
+        ``.shift_px`` and ``.approximate`` (True when the rig has no extrinsics). With
+        ``snap_to_shown`` a point that parallax hides in a seam moves to the nearest pixel where a
+        camera that sees it is shown (for marks; see ``ego_projection``).
         """
         if self.rig is None:
             raise InputError("this panorama was saved without its rig.json; re-run `chatstitch stitch`")
@@ -113,6 +116,7 @@ class Panorama:
             points_ego,
             wrap=self.wraps,
             inverses=self.inverses,
+            snap_to_shown=snap_to_shown,
         )
 
     @property

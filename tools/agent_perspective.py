@@ -47,7 +47,7 @@ def make_tools(env: Env) -> list:
             boxed = updated(
                 sized,
                 bbox=None if projection.bbox is None else tuple(round(v, 2) for v in projection.bbox),
-                pixel=projection.center_pixel if projection.center_pixel is not None else sized.pixel,
+                pixel=projection.mark_pixel if projection.mark_pixel is not None else sized.pixel,
                 visible=projection.visible,
                 approximate=projection.approximate,
                 boxed=True,

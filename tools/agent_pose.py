@@ -120,7 +120,7 @@ def locate(env: Env, runtime: Any, scene: Scene, partner: PartnerState) -> Partn
     ego = scene.ego
     x, y, z = partner_to_ego(ego, partner.position)
     box = as_partner(partner).box(ego)
-    result = panorama.project(np.asarray([box.center], dtype=np.float64))
+    result = panorama.project(np.asarray([box.center], dtype=np.float64), snap_to_shown=True)
     visible = bool(result.visible[0])
     pixel = tuple(float(v) for v in result.pixels[0]) if visible else None
     camera = int(result.camera[0])

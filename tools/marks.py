@@ -49,6 +49,6 @@ def draw_marks(image: np.ndarray, marks: list[Mark], wraps: bool) -> np.ndarray:
         edges = [np.asarray(edge, dtype=np.float64) for edge in projection.edges]
         out = draw_wireframe(out, edges, style, hidden=projection.edge_hidden, wraps=wraps)
         out = draw_box_2d(out, projection.bbox, style, wraps=wraps)
-        if projection.center_pixel is not None:
-            out = draw_marker(out, projection.center_pixel, style, label=mark.label, wraps=wraps)
+        if projection.mark_pixel is not None:
+            out = draw_marker(out, projection.mark_pixel, style, label=mark.label, wraps=wraps)
     return out

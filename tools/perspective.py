@@ -84,7 +84,14 @@ class BoxProjection(BaseModel):
     visible: bool
     approximate: bool
     camera: int = Field(description="index of the camera that shows the box centre, -1 if none")
-    center_pixel: tuple[float, float] | None
+    center_pixel: tuple[float, float] | None = Field(
+        description="where the centre camera's warp puts the box centre (the box's own geometry)"
+    )
+    mark_pixel: tuple[float, float] | None = Field(
+        description="where to mark the partner: the centre, or, when parallax hides it in a seam, "
+        "the nearest pixel its camera shows"
+    )
+    mark_shift_px: float | None = Field(description="distance from center_pixel to mark_pixel")
     corners: list[tuple[float, float]]
     corner_hidden: list[bool] = Field(description="hidden by the box itself (on its far side)")
     corner_outside: list[bool] = Field(description="seen by no camera")
@@ -142,7 +149,7 @@ def project_box(panorama: Panorama, box: PartnerBox | dict) -> BoxProjection:
     t = np.linspace(0.0, 1.0, EDGE_SAMPLES)[:, None]
     edge_points = np.concatenate([corners[a] * (1 - t) + corners[b] * t for a, b in EDGES])
     centre = np.asarray(box.center, dtype=np.float64)
-    first = panorama.project(centre[None])
+    first = panorama.project(centre[None], snap_to_shown=True)
     camera = int(first.camera[0])
     viewer = _camera_centre(panorama, camera if camera >= 0 else len(panorama.names) // 2)
     # The lateral probe: 1 m across the viewing ray, for the apparent scale at this range.
@@ -171,6 +178,11 @@ def project_box(panorama: Panorama, box: PartnerBox | dict) -> BoxProjection:
         visible_px = pixels[2:][seen]
         bbox = (*visible_px.min(axis=0).tolist(), *visible_px.max(axis=0).tolist())
         bbox = (bbox[0], bbox[1], bbox[2], bbox[3])
+    mark = None
+    if first.visible[0] and result.visible[0]:
+        mark = first.pixels[0].copy()
+        if panorama.wraps and result.visible[0]:
+            mark[0] = _unwrap(mark[:1], pixels[0, 0], width)[0]
     scale = None
     if result.visible[0] and result.visible[1]:
         scale = float(np.linalg.norm(pixels[1] - pixels[0]))
@@ -179,6 +191,8 @@ def project_box(panorama: Panorama, box: PartnerBox | dict) -> BoxProjection:
         approximate=result.approximate,
         camera=camera,
         center_pixel=tuple(pixels[0].tolist()) if result.visible[0] else None,
+        mark_pixel=None if mark is None else (float(mark[0]), float(mark[1])),
+        mark_shift_px=None if mark is None else float(np.hypot(*(mark - pixels[0]))),
         corners=[tuple(p) for p in corner_px.tolist()],
         corner_hidden=corner_hidden,
         corner_outside=[not bool(v) for v in result.visible[2:10]],

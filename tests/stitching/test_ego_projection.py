@@ -10,7 +10,7 @@ import pytest
 
 from chatstitch.errors import InputError
 from chatstitch.stitching import load_images, load_rig, rig_from_folder, stitch
-from chatstitch.stitching.ego_projection import camera_pixels
+from chatstitch.stitching.ego_projection import SEAM_SNAP_MAX_PX, camera_pixels
 
 CAR_CODE = 100  # synthetic segmentation: 100 + car id
 
@@ -73,26 +73,77 @@ def test_projected_pixel_samples_the_true_source_pixel(world, method):
     assert np.nanmedian(errors) < 0.2
 
 
-def test_every_visible_car_centre_lands_on_that_car(world):
-    rig, scene, _, seg = world
-    images, _ = load_images(rig)
-    panorama = stitch(rig, images, "calibrated")
-    seg_pano = panorama.compose_labels(seg)
-    checked = 0
+@pytest.fixture(scope="module")
+def seam_world(tmp_path_factory):
+    """A rig where parallax hides a near car's centre in a seam (car 1 of this seed)."""
+    from chatstitch.rendering.synthetic_world import SynthConfig, generate
+
+    out = tmp_path_factory.mktemp("seam") / "arc"
+    result = generate(SynthConfig(n_cameras=4, fov_deg=80, overlap=0.25, width=480, height=270, seed=0), out)
+    rig = load_rig(result.rig)
+    names = [f"{i:02d}_{c.name}" for i, c in enumerate(rig.ordered)]
+    seg = [cv2.imread(str(out / "seg" / f"{n}.png"), cv2.IMREAD_UNCHANGED) for n in names]
+    return rig, json.loads(result.scene.read_text()), None, seg
+
+
+def visible_car_centres(rig, scene, seg, panorama, seg_pano):
+    """(car, centre) for every car the panorama shows whose centre's own ray is not blocked."""
     for car in scene["cars"]:
+        if (seg_pano == CAR_CODE + car["id"]).sum() < 150:
+            continue
         centre = np.array([car["centre_ego"]])
         result = panorama.project(centre)
         if not result.visible[0]:
             continue
-        cam = result.camera[0]
-        src = camera_pixels(rig, centre)[cam][0][0]
-        if seg[cam][int(round(src[1])), int(round(src[0]))] != CAR_CODE + car["id"]:
+        src = camera_pixels(rig, centre)[result.camera[0]][0][0]
+        if seg[result.camera[0]][int(round(src[1])), int(round(src[0]))] != CAR_CODE + car["id"]:
             continue  # the centre's ray is blocked by something else in that camera: not a visible car centre
-        u, v = np.round(result.pixels[0]).astype(int)
-        window = seg_pano[max(0, v - 1) : v + 2, max(0, u - 1) : u + 2]
-        assert (window == CAR_CODE + car["id"]).any(), f"car {car['id']} centre at {(u, v)} misses the car"
+        yield car, centre
+
+
+def on_car(seg_pano, pixel, car) -> bool:
+    u, v = np.round(pixel).astype(int)
+    return bool((seg_pano[max(0, v - 1) : v + 2, max(0, u - 1) : u + 2] == CAR_CODE + car["id"]).any())
+
+
+@pytest.mark.parametrize("which", ["world", "seam_world"])
+@pytest.mark.parametrize("method", ["calibrated", "mesh"])
+def test_every_visible_car_centre_mark_lands_on_that_car(which, method, request):
+    rig, scene, _, seg = request.getfixturevalue(which)
+    images, _ = load_images(rig)
+    panorama = stitch(rig, images, method)
+    seg_pano = panorama.compose_labels(seg)
+    checked = 0
+    for car, centre in visible_car_centres(rig, scene, seg, panorama, seg_pano):
+        mark = panorama.project(centre, snap_to_shown=True)
+        assert mark.shown[0]
+        assert on_car(seg_pano, mark.pixels[0], car), f"car {car['id']}: mark at {mark.pixels[0]} misses it"
         checked += 1
     assert checked >= 3
+
+
+def test_parallax_hidden_centre_moves_to_where_its_camera_is_shown(seam_world):
+    rig, scene, _, seg = seam_world
+    images, _ = load_images(rig)
+    panorama = stitch(rig, images, "calibrated")
+    seg_pano = panorama.compose_labels(seg)
+    hidden = [
+        (car, centre)
+        for car, centre in visible_car_centres(rig, scene, seg, panorama, seg_pano)
+        if not panorama.project(centre).shown[0]
+    ]
+    assert hidden, "this seed must keep a car centre in a seam (the case under test)"
+    for car, centre in hidden:
+        plain = panorama.project(centre)
+        assert not on_car(seg_pano, plain.pixels[0], car)  # the neighbour's view of something else
+        assert plain.shift_px[0] == 0
+        mark = panorama.project(centre, snap_to_shown=True)
+        assert 0 < mark.shift_px[0] <= SEAM_SNAP_MAX_PX
+        cam = int(mark.camera[0])
+        own, found = panorama.camera_to_panorama(cam, camera_pixels(rig, centre)[cam][0])
+        assert found[0] and np.isclose(np.linalg.norm(mark.pixels[0] - own[0]), mark.shift_px[0])
+        assert panorama.masks[mark.camera[0]][tuple(np.round(mark.pixels[0, ::-1]).astype(int))] > 0
+        assert on_car(seg_pano, mark.pixels[0], car)
 
 
 def test_blind_gap_and_bad_input(world):

@@ -100,3 +100,15 @@ def test_bad_box_is_refused(scene):
     panorama, _, _ = scene
     with pytest.raises(InputError, match="length_m"):
         project_box(panorama, {"center": (10, 0, 1), "length_m": -1, "width_m": 2, "height_m": 1.5})
+
+
+def test_mark_is_the_centre_unless_parallax_hides_it(scene):
+    panorama, truth, _ = scene
+    for car in truth["cars"]:
+        projection = project_box(panorama, car_box(car))
+        if projection.center_pixel is None:
+            assert projection.mark_pixel is None and projection.mark_shift_px is None
+            continue
+        shift = np.hypot(*np.subtract(projection.mark_pixel, projection.center_pixel))
+        # Unwrapped next to the centre like the rest of the box, so the shift is a short distance.
+        assert np.isclose(shift, projection.mark_shift_px, atol=1e-6)
