@@ -426,16 +426,18 @@ class AssetBank:
     def field_path(self, asset_id: str) -> Path | None:
         """The radiance-field checkpoint of ``asset_id``, or None when it has none.
 
-        The manifest's ``field`` (resolved inside its bank folder) comes first; else the file
-        ``chatstitch assets build-field`` writes into this bank's user folder (:meth:`built_field_path`).
+        A field the user built (``chatstitch assets build-field`` writes it into this bank's user
+        folder, :meth:`built_field_path`) comes first: rebuilding replaces a shipped one. Else the
+        manifest's ``field``, resolved inside its bank folder.
         """
         entry = self.get(asset_id)
+        if self.user_dir is not None:  # a bank loaded without a user folder sees only its manifests
+            built = self.built_field_path(asset_id)
+            if built.is_file():
+                return built
         if entry.field is not None:
             return resolve_inside(self._roots[asset_id], entry.field, f"asset {asset_id!r}: field")
-        if self.user_dir is None:
-            return None  # a bank loaded without a user folder sees only its manifests
-        built = self.built_field_path(asset_id)
-        return built if built.is_file() else None
+        return None
 
     def built_field_path(self, asset_id: str) -> Path:
         """Where ``chatstitch assets build-field`` puts a field: ``fields/<id>.pt`` of the user bank."""

@@ -2,11 +2,17 @@
 
 ::
 
-    START -> task_manager --(plan)--> <specialist> --> <specialist>_tools --> apply
-                 |  ^   |                    ^                                     |  |
-                 |  |   +--(empty plan)--+   +---------(next sub-task)-------------+  |
-                 |  +--- clarify <-(ask) +--> compose --> respond --> END <--(plan done)
-                 +--(undo/redo)--> history --> respond
+    START -> task_manager --(plan)--> <specialist> --(tool calls)--> <specialist>_tools
+                 |  ^   |                 ^    |                              |
+                 |  |   |                 |    +--(no call: applied)--+       | (applied)
+                 |  |   |                 +------(next sub-task)------+-------+
+                 |  +--- clarify <-(ask)                              |
+                 |      +--(empty plan)--> compose (and answer) --> END  <--(plan done)
+                 +--(undo/redo, errors)--> history / respond --> END
+
+Applying a tool's result (``Agents.apply``) ends the ToolNode's own step, or the specialist's when
+it called no tool, and composing ends with the answer: every graph step costs LangGraph's
+bookkeeping, and a turn with three sub-tasks takes 8 steps instead of 12.
 
 ``build_graph("rules")`` runs offline with :class:`chatstitch.graph.rules_model.RulesChatModel`;
 any ``init_chat_model`` string (``"openai:gpt-4.1-mini"``, ``"anthropic:claude-sonnet-4-5"``, ...)
@@ -17,7 +23,7 @@ selects a real LLM, for every agent or per agent (``model={"task_management": ".
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -68,6 +74,10 @@ class SerialToolNode(ToolNode):
     (argument validation, injected runtime, error handling), and the results keep the call order.
     """
 
+    def __init__(self, tools: list, *, then: Callable[[dict, list, Runtime], dict], **kwargs: Any) -> None:
+        super().__init__(tools, **kwargs)
+        self.then = then  # applies the results, in this same step (see the module docstring)
+
     def _func(self, input: Any, config: RunnableConfig, runtime: Runtime) -> Any:
         tool_calls, input_type = self._parse_input(input)
         outputs = []
@@ -84,7 +94,9 @@ class SerialToolNode(ToolNode):
                 server_info=runtime.server_info,
             )
             outputs.append(self._run_one(call, input_type, tool_runtime))
-        return self._combine_tool_outputs(outputs, input_type)
+        messages = self._combine_tool_outputs(outputs, input_type)[self._messages_key]
+        state = {**input, self._messages_key: [*(input.get(self._messages_key) or []), *messages]}
+        return self.then(state, messages, runtime)
 
 
 def init_model(name: str) -> BaseChatModel:
@@ -244,9 +256,9 @@ def build_graph(
                 name=f"{agent}_tools",
                 messages_key="work",
                 handle_tool_errors=tool_error_text,
+                then=agents.after_tools,
             ),
         )
-    builder.add_node("apply", agents.apply)
     builder.add_node("compose", agents.compose)
     builder.add_node("respond", agents.respond)
 
@@ -256,13 +268,13 @@ def build_graph(
     )
     builder.add_edge("clarify", "task_manager")
     builder.add_edge("history", "respond")
+    after_apply = {name: name for name in [*AGENTS, "compose", "respond"]}
     for agent in AGENTS:
         builder.add_conditional_edges(
-            agent, route_after_specialist, {"tools": f"{agent}_tools", "apply": "apply", "respond": "respond"}
+            agent, route_after_specialist, {"tools": f"{agent}_tools", **after_apply}
         )
-        builder.add_edge(f"{agent}_tools", "apply")
-    builder.add_conditional_edges("apply", route_after_apply, [*AGENTS, "compose", "respond"])
-    builder.add_edge("compose", "respond")
+        builder.add_conditional_edges(f"{agent}_tools", route_after_apply, after_apply)
+    builder.add_edge("compose", END)
     builder.add_edge("respond", END)
     graph = builder.compile(checkpointer=with_session_serde(checkpointer), name="chatstitch")
     if checkpointer is not None:

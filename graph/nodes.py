@@ -8,13 +8,16 @@
   sub-task to its specialist (:func:`next_task`).
 - one node per specialist (``background_stitching`` ... ``foreground_rendering``): its LLM turns
   the one instruction into typed tool arguments; the call runs in that agent's ``ToolNode``.
-- ``apply`` merges the tool's scene patch into the draft, schedules the steps its change makes
-  stale (a partner that moved is re-boxed, a re-stitch re-measures everyone) and hands on the
-  next sub-task, or sends the error back to the LLM once, or fails the turn.
+- ``apply`` (run at the end of the ToolNode's step, or of the specialist's when it called no
+  tool: one graph step less per sub-task) merges the tool's scene patch into the draft, schedules
+  the steps its change makes stale (a partner that moved is re-boxed, a re-stitch re-measures
+  everyone) and hands on the next sub-task, or sends the error back to the LLM once, or fails the
+  turn.
 - ``clarify`` asks back with ``interrupt`` (resumed by ``Command(resume=answer)``).
 - ``history`` undoes / redoes by restoring a scene from the thread's checkpoint history.
-- ``compose`` draws the final image and commits the draft as the new scene revision;
-  ``respond`` answers in one or two sentences and clears the turn's working channels.
+- ``compose`` draws the final image, commits the draft as the new scene revision and answers
+  (``respond``, also a node of its own for turns that end before composing): one or two
+  sentences, and the turn's working channels cleared.
 """
 
 from __future__ import annotations
@@ -71,6 +74,7 @@ class ModelError(ChatStitchError):
 
 
 @functools.lru_cache(maxsize=16)
+@functools.cache
 def load_prompt(agent: str) -> str:
     return (resources.files("chatstitch.prompts") / f"{agent}.md").read_text(encoding="utf-8")
 
@@ -490,10 +494,16 @@ class Agents:
                 out.append(
                     HumanMessage(f"{FEEDBACK_PREFIX} malformed tool call ({problems}). Call the tool again.")
                 )
-            return {"work": out, "route": "tools" if response.tool_calls else "apply"}
+            if response.tool_calls:
+                return {"work": out, "route": "tools"}
+            return self.after_tools({**state, "work": [*(state.get("work") or []), *out]}, out, runtime)
 
         run.__name__ = agent
         return run
+
+    def after_tools(self, state: dict, new_work: list[BaseMessage], runtime) -> dict:
+        """The update of a step that added ``new_work`` (already in ``state``) and then applied it."""
+        return {"work": new_work, **self.apply(state, runtime)}  # a next sub-task clears the work
 
     def apply(self, state: dict, runtime) -> dict:
         ctx = self.env.context(runtime)
@@ -701,7 +711,8 @@ class Agents:
             path, drawn = compose(store, draft, lambda: self.env.bank(runtime))
         except Exception as error:  # the scene is not committed: the turn fails as a whole
             detail = error if isinstance(error, ChatStitchError) else f"{type(error).__name__}: {error}"
-            return {"turn": turn.model_copy(update={"error": f"composing the image failed ({detail})"})}
+            failed = turn.model_copy(update={"error": f"composing the image failed ({detail})"})
+            return self.respond({"turn": failed})
         if path is not None:
             artifacts["composite"] = path
             if drawn:
@@ -752,7 +763,7 @@ class Agents:
             )
         elif draft.focus != scene.focus:  # only what "it" means changed: no new revision to undo
             update["scene"] = scene.model_copy(update={"focus": draft.focus})
-        return update
+        return {**update, **self.respond(update)}
 
     def respond(self, state: dict) -> dict:
         turn: TurnReport = state["turn"]

@@ -8,8 +8,8 @@ from chatstitch.graph.state import AgentName
 
 NextStep = AgentName | Literal["compose"]
 AfterPlanning = NextStep | Literal["clarify", "history", "respond"]
-AfterSpecialist = Literal["tools", "apply", "respond"]
 AfterApply = NextStep | Literal["respond"]
+AfterSpecialist = AfterApply | Literal["tools"]
 
 
 def next_step(state: dict) -> NextStep:
@@ -28,13 +28,10 @@ def route_after_planning(state: dict) -> AfterPlanning:
 
 
 def route_after_specialist(state: dict) -> AfterSpecialist:
-    route = state.get("route")
-    if route == "respond":
-        return "respond"
-    work = state.get("work") or []
-    if work and getattr(work[-1], "tool_calls", None):
+    """Its ToolNode when the agent called tools; else the agent already applied its answer."""
+    if state.get("route") == "tools":
         return "tools"
-    return "apply"
+    return route_after_apply(state)
 
 
 def route_after_apply(state: dict) -> AfterApply:

@@ -205,7 +205,7 @@ def test_unknown_id_lists_close_ids(bundled):
         bundled.get("Jeep1")
     with pytest.raises(InputError, match="looks like a file path"):
         bundled.get("../meshes/sedan.glb")
-    assert bundled.field_path("sedan") is None
+    assert bundled.field_path("sedan").name == "sedan.pt"  # shipped with the bank
 
 
 # --------------------------------------------------------------------------- refused files

@@ -1,4 +1,4 @@
-"""``SerialToolNode``: ToolNode's results, errors and order, with every call in the node's own thread."""
+"""``SerialToolNode``: results, errors and order, every call in the node's own thread, then applied."""
 
 from __future__ import annotations
 
@@ -30,8 +30,17 @@ def test_a_step_runs_its_calls_in_order_in_the_calling_thread():
             raise ValueError("no boom")
         return text.upper()
 
+    seen: list[tuple[int, int]] = []
+
+    def then(state: dict, new: list, runtime) -> dict:
+        """Stands in for ``Agents.after_tools``: sees the state with the results already added."""
+        seen.append((len(state["work"]), len(new)))
+        return {"work": new}
+
     builder = StateGraph(Work)
-    builder.add_node("tools", SerialToolNode([echo], messages_key="work", handle_tool_errors=tool_error_text))
+    builder.add_node(
+        "tools", SerialToolNode([echo], messages_key="work", handle_tool_errors=tool_error_text, then=then)
+    )
     builder.add_edge(START, "tools")
     graph = builder.compile()
     calls = [
@@ -45,3 +54,4 @@ def test_a_step_runs_its_calls_in_order_in_the_calling_thread():
     assert [m.content for m in results if m.status != "error"] == ["A", "C", "D"]
     assert results[1].status == "error" and "no boom" in results[1].content
     assert threads == [threading.get_ident()] * 4  # no thread pool: the graph's own (only) thread
+    assert seen == [(5, 4)]  # the AI message and its four results, in the same step

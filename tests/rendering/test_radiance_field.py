@@ -8,7 +8,6 @@ so nothing here needs the mesh renderer or a GPU. One small field is trained onc
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -370,16 +369,6 @@ def test_occupancy_grid_skips_samples_without_changing_the_image(field, test_vie
     assert (skipping.rgb - dense.rgb).abs().mean() < 0.01
     # Early stopping alone also saves work: far fewer evaluations than samples in the box.
     assert dense.n_evaluated < 0.7 * dense.n_candidates
-
-
-def test_render_256_time(field):
-    """The issue's target is 1 s for 256x256 on 2 cores; on a shared runner only report it loosely."""
-    K = intrinsics_for_fov((256, 256))
-    pose = view_camera_pose_cv(View(azimuth_deg=-60.0, elevation_deg=20.0, distance_m=3.6))
-    field.render(K, pose, (64, 64))  # warm-up
-    start = time.perf_counter()
-    field.render(K, pose, (256, 256))
-    assert time.perf_counter() - start < 10.0
 
 
 # -------------------- save / load

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+import trimesh
 import typer
 from pydantic import ValidationError
 from typer.testing import CliRunner
@@ -98,12 +99,24 @@ def test_cache_shares_renders_and_placements_between_frames(ring, bank):
     assert cache.stats["render_hit"] >= 1 and cache.stats["place_miss"] == 2
 
 
-def test_renderer_is_checked_and_a_missing_field_names_the_command(ring, bank):
+def _add_plain_box(user_dir: Path) -> AssetBank:
+    """A user bank with one user-added model ("plain_box"), which has no field until one is built."""
+    obj = user_dir.parent / "plain_box.obj"
+    obj.write_text(trimesh.creation.box(extents=(1.8, 1.5, 4.5)).export(file_type="obj"))
+    bank = AssetBank.load(user_dir=user_dir)
+    bank.add(obj, "sedan", asset_id="plain_box")
+    return AssetBank.load(user_dir=user_dir)
+
+
+def test_renderer_is_checked_and_a_missing_field_names_the_command(ring, tmp_path):
     _, panorama, scene = ring
     with pytest.raises(InputError, match="choose one of mesh, field"):
         check_renderer("nerf")
-    with pytest.raises(InputError, match="chatstitch assets build-field sedan"):
-        composite_scene(panorama, [_sedan(scene)], bank=bank, renderer="field")
+    user_bank = _add_plain_box(tmp_path / "user")
+    item = _sedan(scene)
+    plain = PartnerAsset(id=item.id, box=item.box, asset_id="plain_box")
+    with pytest.raises(InputError, match="chatstitch assets build-field plain_box"):
+        composite_scene(panorama, [plain], bank=user_bank, renderer="field")
     with pytest.raises(ValidationError):
         RenderArgs(partner_id="1", renderer="nerf")
     assert RenderArgs(partner_id="1").renderer == "mesh" and VideoArgs(renderer="field").renderer == "field"
@@ -176,17 +189,20 @@ def test_composite_command_renderer_option(ring, tmp_path):
     app = typer.Typer()
     app.command()(composite_command)
     args = ["--result", str(result_dir), "--partners", str(tmp_path / "partners.json")]
-    args += ["--out", str(tmp_path / "out.png"), "--asset", f"{item.id}=sedan"]
-    runner = CliRunner(env={"CHATSTITCH_ASSETS": str(tmp_path / "empty-bank")})
+    args += ["--out", str(tmp_path / "out.png"), "--asset", f"{item.id}=plain_box"]
+    _add_plain_box(tmp_path / "user-bank")
+    runner = CliRunner(env={"CHATSTITCH_ASSETS": str(tmp_path / "user-bank")})
     done = runner.invoke(app, [*args, "--renderer", "field"])
-    assert done.exit_code == 2 and "chatstitch assets build-field sedan" in done.output
+    assert done.exit_code == 2 and "chatstitch assets build-field plain_box" in done.output
     done = runner.invoke(app, [*args, "--renderer", "nerf"])
     assert done.exit_code == 2 and "choose one of mesh, field" in done.output
     assert not Path(tmp_path / "out.png").exists()
 
 
-@pytest.mark.parametrize("asset_id", ["jeep1", "cesium_milk_truck"])
-def test_the_real_assets_ship_their_fields(bank, asset_id):
+@pytest.mark.parametrize(
+    "asset_id", ["jeep1", "cesium_milk_truck", "sedan", "hatchback", "suv", "van", "pickup", "truck", "bus"]
+)
+def test_the_bundled_assets_ship_their_fields(bank, asset_id):
     path = bank.field_path(asset_id)
     assert path is not None and path.is_file() and path.stat().st_size < 3e6
     field = field_for(bank, asset_id)
