@@ -59,20 +59,26 @@ def calibrated(rig: Rig, images: list[np.ndarray]) -> WarpSet:
     return WarpSet(warps, period, notes=("rotation-only: camera translation (parallax) is ignored",))
 
 
-def homography(rig: Rig, images: list[np.ndarray]) -> WarpSet:
-    cameras = rig.ordered
+def cylinder_images(rig: Rig, images: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per camera: its image on its own cylinder (full resolution) and the mask of valid pixels."""
     cylinders = []
-    for camera, image in zip(cameras, images):
+    for camera, image in zip(rig.ordered, images):
         map_x, map_y, valid = cylinder_maps(camera.intrinsics, image.shape[1], image.shape[0])
         cylinders.append((cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR), valid))
+    return cylinders
+
+
+def homography(rig: Rig, images: list[np.ndarray]) -> WarpSet:
+    cameras = rig.ordered
+    cylinders = cylinder_images(rig, images)
     centre = centre_index(len(cameras))
     # to_centre[i] takes camera i's cylinder pixels into the centre camera's cylinder frame.
     to_centre: list[np.ndarray] = [np.eye(3) for _ in cameras]
     for i in range(centre + 1, len(cameras)):
-        H, _ = _pair(cylinders, cameras, target=i, reference=i - 1)
+        H, _ = feature_pair(cylinders, cameras, target=i, reference=i - 1)
         to_centre[i] = to_centre[i - 1] @ H
     for i in range(centre - 1, -1, -1):
-        H, _ = _pair(cylinders, cameras, target=i, reference=i + 1)
+        H, _ = feature_pair(cylinders, cameras, target=i, reference=i + 1)
         to_centre[i] = to_centre[i + 1] @ H
     warps: list[Warp] = [CylinderHomographyWarp(c.intrinsics, H) for c, H in zip(cameras, to_centre)]
     return WarpSet(
@@ -80,8 +86,10 @@ def homography(rig: Rig, images: list[np.ndarray]) -> WarpSet:
     )
 
 
-def _pair(cylinders, cameras, target: int, reference: int) -> tuple[np.ndarray, int]:
-    """Match the whole images first; if that fails, only the halves that face each other.
+def feature_pair(cylinders, cameras, target: int, reference: int) -> tuple[np.ndarray, int]:
+    """H (target cylinder pixels -> reference's) and its inlier count, from features + RANSAC.
+
+    Match the whole images first; if that fails, only the halves that face each other.
 
     The second try uses the known left-to-right order: at low overlap, repeated texture elsewhere
     in the frame drowns the few true matches in the ratio test.

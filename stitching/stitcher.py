@@ -43,19 +43,19 @@ def _initial_motion(rig: Rig, images: list[np.ndarray]) -> baselines.WarpSet:
 
 
 def svudis_initial(initial: InitialMotion = "auto", cylindrical: bool = True) -> MethodFn:
-    """SV-UDIS's initial motion; ``auto``: the calibration when the rig has cam2ego, else the network."""
+    """SV-UDIS's initial motion; ``auto``: the calibration when the rig has cam2ego, else per pair
+    the better of the network's and the features' motion (``svudis.estimate``)."""
 
     def warps(rig: Rig, images: list[np.ndarray]) -> baselines.WarpSet:
         from chatstitch.stitching.svudis.estimate import network_warps
 
-        chosen = initial
-        if chosen == "auto":
-            chosen = "calibration" if rig.has_extrinsics and cylindrical else "network"
-        if chosen == "calibration":
+        if initial == "auto" and rig.has_extrinsics and cylindrical:
             return baselines.calibrated(rig, images)
-        if chosen == "features":
+        if initial == "calibration":
+            return baselines.calibrated(rig, images)
+        if initial == "features":
             return baselines.homography(rig, images)
-        return network_warps(rig, images, cylindrical=cylindrical)
+        return network_warps(rig, images, cylindrical=cylindrical, with_features=initial == "auto")
 
     return warps
 

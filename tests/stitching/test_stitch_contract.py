@@ -100,7 +100,7 @@ def test_closed_ring_wraps_one_turn(tmp_path):
 
 @pytest.mark.parametrize("method", ["homography", "svudis"])
 def test_real_weir_writes_the_contract(weir_small, tmp_path, method):
-    """svudis on a rig without cam2ego: the network's motion, then adaptation."""
+    """svudis on a rig without cam2ego: per pair the network's or the features' motion, then adaptation."""
     rig = rig_from_folder(weir_small, 60.0)
     images, _ = load_images(rig)
     out = stitch(rig, images, method).save(tmp_path / "weir")

@@ -9,7 +9,7 @@ from chatstitch.errors import StitchingError
 from chatstitch.stitching.rig import load_images, load_rig, rig_from_folder
 from chatstitch.stitching.stitcher import stitch
 from chatstitch.stitching.svudis.checkpoint import load_network
-from chatstitch.stitching.svudis.estimate import PairEstimator, _closed_ring
+from chatstitch.stitching.svudis.estimate import MIN_AGREEMENT, PairEstimator, PairMotions, _closed_ring
 
 
 @pytest.fixture(scope="module")
@@ -35,13 +35,10 @@ def test_a_closed_ring_is_closed_from_the_pair_shifts(ring):
     width = images[0].shape[1]
     step, drift = 0.8 * width, 3.0
 
-    class KnownShifts:
-        rig = ring
+    def known_shift(target: int, reference: int) -> np.ndarray:
+        return np.array([[1.0, 0, step], [0, 1, drift], [0, 0, 1]])
 
-        def motion(self, target: int, reference: int) -> np.ndarray:
-            return np.array([[1.0, 0, step], [0, 1, drift], [0, 0, 1]])
-
-    warp_set = _closed_ring(KnownShifts(), images)
+    warp_set = _closed_ring(known_shift, ring, images)
     assert warp_set.period == pytest.approx(5 * step)
     offsets = [(w.offset_x, w.offset_y) for w in warp_set.warps]
     assert np.allclose(np.diff([x for x, _ in offsets]), step)
@@ -69,3 +66,42 @@ def test_a_pair_without_overlap_is_refused_with_advice(weir_small):
     for other in (unrelated, np.zeros_like(images[1])):
         with pytest.raises(StitchingError, match="--method mesh"):
             PairEstimator(rig, [images[0], other, images[2]], load_network()).motion(target=1, reference=0)
+
+
+def test_each_pair_takes_the_motion_that_agrees_better(weir_small):
+    rig = rig_from_folder(weir_small, 60.0)
+    images, _ = load_images(rig)
+    estimator = PairEstimator(rig, images, load_network())
+    motions = PairMotions(estimator, images, with_features=True)
+    H = motions(target=1, reference=0)
+    (choice,) = motions.choices
+    scores = dict(part.rsplit(" ", 1) for part in choice.split("(ZNCC ")[1].rstrip(")").split(", "))
+    assert set(scores) == {"network", "features"}
+    best = max(scores, key=lambda name: float(scores[name]))
+    assert f": {best} (" in choice
+    assert estimator.agreement(1, 0, H) == pytest.approx(float(scores[best]), abs=0.005)
+    # Agreement is a real test of alignment: 20 px off is clearly worse than the chosen motion.
+    shifted = np.array([[1.0, 0, 20.0], [0, 1, 0], [0, 0, 1]]) @ H
+    assert estimator.agreement(1, 0, shifted) < estimator.agreement(1, 0, H) - 0.1
+    report = stitch(rig, images, "svudis").report
+    assert sum("ZNCC" in note for note in report["notes"]) == len(rig.cameras) - 1
+
+
+def test_a_pair_neither_motion_can_place_is_refused_with_both_reasons(weir_small):
+    rig = rig_from_folder(weir_small, 60.0)
+    images, _ = load_images(rig)
+    blank = [images[0], np.zeros_like(images[1]), images[2]]
+    motions = PairMotions(PairEstimator(rig, blank, load_network()), blank, with_features=True)
+    with pytest.raises(StitchingError, match="network found .* and "):
+        motions(target=1, reference=0)
+
+
+def test_a_motion_that_does_not_line_the_views_up_is_refused(weir_small, monkeypatch):
+    rig = rig_from_folder(weir_small, 60.0)
+    images, _ = load_images(rig)
+    estimator = PairEstimator(rig, images, load_network())
+    away = np.array([[1.0, 0, 0], [0, 1, 0], [0, 0, 1]])  # the identity: weir's cameras are not one view
+    monkeypatch.setattr(estimator, "motion", lambda target, reference: away)
+    assert estimator.agreement(1, 0, away) < MIN_AGREEMENT
+    with pytest.raises(StitchingError, match=r"no motion lines their overlap up .*--method mesh"):
+        PairMotions(estimator, images, with_features=False)(target=1, reference=0)
