@@ -68,17 +68,20 @@ def make_tools(env: Env) -> list:
     def set_colour(partner_id: str, colour: str, runtime: Any = None) -> tuple[str, dict]:
         scene = env.draft(runtime)
         fields = colour_fields(colour)
-        ops, changes, notes = [], [], []
+        ops, changes = [], []
         for partner in targets(scene, partner_id):
-            if partner.asset is not None:
-                entry = env.bank(runtime).get(partner.asset)
-                if not entry.recolourable:
-                    notes.append(f"the {entry.name} model of car {partner.id} cannot be repainted")
+            entry = env.bank(runtime).get(partner.asset) if partner.asset is not None else None
             ops.append(put_partner(updated(partner, **fields)))
-            changes.append(f"car {partner.id} is now {fields['color']}")
+            if entry is not None and not entry.recolourable:  # say so in the change itself, not after it
+                changes.append(
+                    f"car {partner.id} is noted as {fields['color']}, but its {entry.name} model cannot be "
+                    "repainted and keeps its own colours"
+                )
+            else:
+                changes.append(f"car {partner.id} is now {fields['color']}")
         chosen = targets(scene, partner_id)
         focus = [focus_op(chosen[0].id)] if len(chosen) == 1 else []
-        return "; ".join(changes), patch(*ops, *focus, changes=changes, notes=notes)
+        return "; ".join(changes), patch(*ops, *focus, changes=changes)
 
     return [
         make_tool(

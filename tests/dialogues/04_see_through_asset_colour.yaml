@@ -40,7 +40,7 @@ turns:
       tool_calls_count: 2
       not_executed: [stitch_surround_view, place_partner_gps, measure_box, compute_view]
       partners: {"7": {color: blue, asset: cesium_milk_truck}}
-      reply: [blue]
+      reply: [blue, cannot be repainted]
   - user: more transparent
     calls:
       - tool: plan_tasks
