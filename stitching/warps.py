@@ -1,4 +1,4 @@
-"""Per-camera warps of the baseline methods, as exact functions between source and panorama.
+"""Per-camera warps of the stitch methods, as exact functions between source and panorama.
 
 A warp maps a camera's source pixels to continuous panorama coordinates (``forward``) and back
 (``backward``). The canvas stage samples ``backward`` on the panorama grid to build the
@@ -8,7 +8,9 @@ A warp maps a camera's source pixels to continuous panorama coordinates (``forwa
 - ``GlobalCylinderWarp``: one cylinder around the ego's z axis, through the camera's rotation
   (``cam2ego``) and K; translation is ignored (rotation-only), so parallax stays as a residual.
 - ``CylinderHomographyWarp``: the camera's own cylinder image, then a 3x3 homography into the
-  centre camera's cylinder frame (the feature-chain baseline).
+  centre camera's cylinder frame (the feature chain, and SV-UDIS's open chains).
+- ``PlaneHomographyWarp``: a homography of the plain image (SV-UDIS without the cylinder).
+- ``RingCylinderWarp``: the camera's own cylinder shifted on a closed ring (SV-UDIS's loop closure).
 """
 
 from __future__ import annotations
@@ -95,6 +97,39 @@ class CylinderHomographyWarp:
     def backward(self, u: np.ndarray, v: np.ndarray) -> Coords:
         cu, cv = apply_homography(np.linalg.inv(self.H), u, v)
         return cylinder_to_source(cu, cv, self.K)
+
+
+@dataclass(frozen=True)
+class PlaneHomographyWarp:
+    """Panorama coordinates = H applied to source pixels (the ablation without cylindrical projection)."""
+
+    H: np.ndarray
+
+    def forward(self, x: np.ndarray, y: np.ndarray):
+        return apply_homography(self.H, x, y)
+
+    def backward(self, u: np.ndarray, v: np.ndarray):
+        return apply_homography(np.linalg.inv(self.H), u, v)
+
+
+@dataclass(frozen=True)
+class RingCylinderWarp:
+    """The camera's own cylinder shifted by (offset_x, offset_y) on a panorama ``period`` pixels round."""
+
+    K: np.ndarray
+    offset_x: float
+    offset_y: float
+    period: float
+
+    def forward(self, x: np.ndarray, y: np.ndarray):
+        cu, cv = source_to_cylinder(x, y, self.K)
+        return cu + self.offset_x, cv + self.offset_y
+
+    def backward(self, u: np.ndarray, v: np.ndarray):
+        # Columns are read around the camera's own centre, so a camera across the wrap stays whole.
+        centre = self.K[0, 2] + self.offset_x
+        du = np.mod(u - centre + self.period / 2, self.period) - self.period / 2
+        return cylinder_to_source(du + self.K[0, 2], v - self.offset_y, self.K)
 
 
 def apply_homography(H: np.ndarray, x: np.ndarray, y: np.ndarray) -> Coords:

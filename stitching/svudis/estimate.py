@@ -18,7 +18,6 @@ and exposure changes that features handle, and the other way round at small over
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -27,12 +26,17 @@ import torch
 
 from chatstitch.errors import StitchingError
 from chatstitch.stitching.baselines import WarpSet, centre_index, cylinder_images, feature_pair
-from chatstitch.stitching.cylinder import cylinder_to_source, source_to_cylinder
 from chatstitch.stitching.rig import Rig
 from chatstitch.stitching.svudis.checkpoint import load_network
 from chatstitch.stitching.svudis.data import cylinder_image
 from chatstitch.stitching.svudis.network import SVUDISNet
-from chatstitch.stitching.warps import CylinderHomographyWarp, Warp, apply_homography
+from chatstitch.stitching.warps import (
+    CylinderHomographyWarp,
+    PlaneHomographyWarp,
+    RingCylinderWarp,
+    Warp,
+    apply_homography,
+)
 
 MIN_SUPPORT = 10  # distinct matches agreeing with the motion before it is trusted
 REFINE_SCALE = 2
@@ -42,39 +46,6 @@ MIN_AGREEMENT_OVERLAP = 0.02
 # Below this ZNCC the two views do not show the same scene where the motion overlaps them (placed
 # pairs of the real sets score 0.58-0.98; two unrelated map sheets 0.15): the pair is refused.
 MIN_AGREEMENT = 0.3
-
-
-@dataclass(frozen=True)
-class PlaneHomographyWarp:
-    """Panorama coordinates = H applied to source pixels (the ablation without cylindrical projection)."""
-
-    H: np.ndarray
-
-    def forward(self, x: np.ndarray, y: np.ndarray):
-        return apply_homography(self.H, x, y)
-
-    def backward(self, u: np.ndarray, v: np.ndarray):
-        return apply_homography(np.linalg.inv(self.H), u, v)
-
-
-@dataclass(frozen=True)
-class RingCylinderWarp:
-    """The camera's own cylinder shifted by (offset_x, offset_y) on a panorama ``period`` pixels round."""
-
-    K: np.ndarray
-    offset_x: float
-    offset_y: float
-    period: float
-
-    def forward(self, x: np.ndarray, y: np.ndarray):
-        cu, cv = source_to_cylinder(x, y, self.K)
-        return cu + self.offset_x, cv + self.offset_y
-
-    def backward(self, u: np.ndarray, v: np.ndarray):
-        # Columns are read around the camera's own centre, so a camera across the wrap stays whole.
-        centre = self.K[0, 2] + self.offset_x
-        du = np.mod(u - centre + self.period / 2, self.period) - self.period / 2
-        return cylinder_to_source(du + self.K[0, 2], v - self.offset_y, self.K)
 
 
 def _to_network(scale_x: float, scale_y: float) -> np.ndarray:
