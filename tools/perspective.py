@@ -4,7 +4,9 @@ The 8 corners and 12 edges of the box go through ``Panorama.project`` (so they f
 warp that built the panorama); edges are sampled densely, so on a cylinder they come out curved,
 and NaN where they leave every camera. The result also has the enclosing 2D box, the apparent
 scale in pixels per metre at the partner's range, and which corners the box itself hides from
-the camera that sees it (its back faces) or that no camera sees at all.
+the camera that sees it (its back faces) or that no camera sees at all. The partner's mark is the
+box centre, moved to the nearest pixel its camera shows when parallax hides the centre in a seam
+(``Panorama.project(..., snap_to_shown=True)``); the box itself keeps the unmoved geometry.
 
 On a panorama that wraps around (a closed 360-degree ring) every u is unwrapped next to the box
 centre's, so a box across the seam comes out whole: its u values may be negative or exceed the
@@ -181,7 +183,7 @@ def project_box(panorama: Panorama, box: PartnerBox | dict) -> BoxProjection:
     mark = None
     if first.visible[0] and result.visible[0]:
         mark = first.pixels[0].copy()
-        if panorama.wraps and result.visible[0]:
+        if panorama.wraps:
             mark[0] = _unwrap(mark[:1], pixels[0, 0], width)[0]
     scale = None
     if result.visible[0] and result.visible[1]:
