@@ -27,7 +27,7 @@ WORK = Path("bench/work/video")
 
 def raw_video(world: Path, panorama, out: Path) -> dict:
     """The peer: every frame read, restitched and encoded, with no partner drawn."""
-    from chatstitch.rendering.video import _read_frame, _write_frame, load_sequence
+    from chatstitch.rendering.video import _read_frame, _write_frame, load_sequence, lower_worker_priority
 
     seq = load_sequence(world / "sequence")
 
@@ -39,7 +39,9 @@ def raw_video(world: Path, panorama, out: Path) -> dict:
     writer = cv2.VideoWriter(str(out), cv2.VideoWriter_fourcc(*"mp4v"), 10.0, size)
     n = len(seq.file.frames)
     start = time.perf_counter()
-    with ThreadPoolExecutor(1) as reader, ThreadPoolExecutor(1) as encoder:
+    # The same worker threads as write_video's, at the same priority.
+    workers = dict(max_workers=1, initializer=lower_worker_priority)
+    with ThreadPoolExecutor(**workers) as reader, ThreadPoolExecutor(**workers) as encoder:
         pending, written = reader.submit(read_and_restitch, 0), None
         for k in range(n):
             image = pending.result()

@@ -43,9 +43,12 @@ drawn at the style's opacity), not the occlusion-aware one.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import sys
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -439,6 +442,26 @@ class FramePlanner:
         return ego, items
 
 
+HELPER_NICENESS = 10
+
+
+def lower_worker_priority() -> None:
+    """Lower the calling worker thread's priority (Linux: per-thread niceness).
+
+    Rendering and compositing on the main thread are the critical path of a frame; the reader
+    (next frame) and the encoder (last frame) have a frame's time of slack. On 2 cores the three
+    compete with llvmpipe's own threads, and letting the workers yield measured 5-7 % more frames
+    per second (bench/video.py). Elsewhere ``setpriority`` on a thread id is not per-thread, so
+    nothing is changed.
+    """
+    if sys.platform.startswith("linux"):
+        thread = threading.get_native_id()
+        with contextlib.suppress(OSError):  # relative to what it inherited: never above the caller
+            os.setpriority(
+                os.PRIO_PROCESS, thread, min(19, os.getpriority(os.PRIO_PROCESS, thread) + HELPER_NICENESS)
+            )
+
+
 def _read_frame(seq: LoadedSequence, k: int, names: list[str]):
     """Frame ``k``'s rig and images (left to right), checked against the panorama's cameras."""
     rig_path = (seq.folder / seq.file.frames[k].rig).resolve()
@@ -545,8 +568,12 @@ def write_video(
     bar = None
     # Reading + restitching the next frame and encoding the last one run on two worker threads
     # (cv2 and file reads release the GIL) while this thread renders and composites.
-    reader = ThreadPoolExecutor(max_workers=1, thread_name_prefix="chatstitch-video-read")
-    encoder = ThreadPoolExecutor(max_workers=1, thread_name_prefix="chatstitch-video-write")
+    reader = ThreadPoolExecutor(
+        max_workers=1, thread_name_prefix="chatstitch-video-read", initializer=lower_worker_priority
+    )
+    encoder = ThreadPoolExecutor(
+        max_workers=1, thread_name_prefix="chatstitch-video-write", initializer=lower_worker_priority
+    )
     if progress:
         from tqdm import tqdm
 

@@ -4,7 +4,10 @@ no half-written file, clear errors; the `chatstitch video` command function."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import sys
+import threading
 from pathlib import Path
 
 import cv2
@@ -17,7 +20,14 @@ from chatstitch.asset_bank.bank import AssetBank
 from chatstitch.errors import InputError
 from chatstitch.rendering.cli import video_command
 from chatstitch.rendering.synthetic_world import SynthConfig, generate
-from chatstitch.rendering.video import FramePlanner, interpolate_track, load_sequence, write_video
+from chatstitch.rendering.video import (
+    HELPER_NICENESS,
+    FramePlanner,
+    interpolate_track,
+    load_sequence,
+    lower_worker_priority,
+    write_video,
+)
 from chatstitch.stitching import load_images, load_rig, stitch
 
 
@@ -161,3 +171,19 @@ def test_video_command(world, tmp_path):
     assert set(drawn) == {str(i) for i in _sequence(folder)["partner_ids"]}
     bad = runner.invoke(app, [*args, "--asset", "5=nonsense"])
     assert bad.exit_code == 2 and "unknown asset id" in bad.output
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread niceness is Linux's")
+def test_worker_threads_yield_but_the_caller_keeps_its_priority():
+    main = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    seen = {}
+
+    def worker() -> None:
+        lower_worker_priority()
+        seen["worker"] = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+
+    thread = threading.Thread(target=worker)
+    thread.start()
+    thread.join()
+    assert seen["worker"] == min(19, main + HELPER_NICENESS)
+    assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == main
