@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -68,18 +69,27 @@ def cylinder_images(rig: Rig, images: list[np.ndarray]) -> list[tuple[np.ndarray
     return cylinders
 
 
+def chain_to_centre(count: int, pair_motion: Callable[[int, int], np.ndarray]) -> list[np.ndarray]:
+    """Per camera, the 3x3 H into the centre camera's frame: pair motions multiplied outwards.
+
+    ``pair_motion(target, reference)`` takes the target's pixels into its neighbour's (the one
+    nearer the centre); the centre camera gets the identity.
+    """
+    centre = centre_index(count)
+    to_centre: list[np.ndarray] = [np.eye(3) for _ in range(count)]
+    for i in range(centre + 1, count):
+        to_centre[i] = to_centre[i - 1] @ pair_motion(i, i - 1)
+    for i in range(centre - 1, -1, -1):
+        to_centre[i] = to_centre[i + 1] @ pair_motion(i, i + 1)
+    return to_centre
+
+
 def homography(rig: Rig, images: list[np.ndarray]) -> WarpSet:
     cameras = rig.ordered
     cylinders = cylinder_images(rig, images)
-    centre = centre_index(len(cameras))
-    # to_centre[i] takes camera i's cylinder pixels into the centre camera's cylinder frame.
-    to_centre: list[np.ndarray] = [np.eye(3) for _ in cameras]
-    for i in range(centre + 1, len(cameras)):
-        H, _ = feature_pair(cylinders, cameras, target=i, reference=i - 1)
-        to_centre[i] = to_centre[i - 1] @ H
-    for i in range(centre - 1, -1, -1):
-        H, _ = feature_pair(cylinders, cameras, target=i, reference=i + 1)
-        to_centre[i] = to_centre[i + 1] @ H
+    to_centre = chain_to_centre(
+        len(cameras), lambda target, reference: feature_pair(cylinders, cameras, target, reference)[0]
+    )
     warps: list[Warp] = [CylinderHomographyWarp(c.intrinsics, H) for c, H in zip(cameras, to_centre)]
     return WarpSet(
         warps, notes=("open chain to the centre camera; a closed ring's last seam is not enforced",)

@@ -49,9 +49,7 @@ def svudis_initial(initial: InitialMotion = "auto", cylindrical: bool = True) ->
     def warps(rig: Rig, images: list[np.ndarray]) -> baselines.WarpSet:
         from chatstitch.stitching.svudis.estimate import network_warps
 
-        if initial == "auto" and rig.has_extrinsics and cylindrical:
-            return baselines.calibrated(rig, images)
-        if initial == "calibration":
+        if initial == "calibration" or (initial == "auto" and rig.has_extrinsics and cylindrical):
             return baselines.calibrated(rig, images)
         if initial == "features":
             return baselines.homography(rig, images)

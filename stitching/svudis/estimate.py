@@ -25,7 +25,13 @@ import numpy as np
 import torch
 
 from chatstitch.errors import StitchingError
-from chatstitch.stitching.baselines import WarpSet, centre_index, cylinder_images, feature_pair
+from chatstitch.stitching.baselines import (
+    WarpSet,
+    centre_index,
+    chain_to_centre,
+    cylinder_images,
+    feature_pair,
+)
 from chatstitch.stitching.rig import Rig
 from chatstitch.stitching.svudis.checkpoint import load_network
 from chatstitch.stitching.svudis.data import cylinder_image
@@ -180,12 +186,7 @@ def network_warps(
     if rig.closed and count > 2 and cylindrical:
         ring = _closed_ring(motion, rig, images, source)
         return WarpSet(ring.warps, ring.period, notes=(*ring.notes, *motion.choices))
-    centre = centre_index(count)
-    to_centre = [np.eye(3) for _ in cameras]
-    for i in range(centre + 1, count):
-        to_centre[i] = to_centre[i - 1] @ motion(target=i, reference=i - 1)
-    for i in range(centre - 1, -1, -1):
-        to_centre[i] = to_centre[i + 1] @ motion(target=i, reference=i + 1)
+    to_centre = chain_to_centre(count, motion)
     warps: list[Warp] = (
         [CylinderHomographyWarp(c.intrinsics, H) for c, H in zip(cameras, to_centre)]
         if cylindrical
