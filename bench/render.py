@@ -11,10 +11,10 @@ mesh renderer is the peer: the ratio column is field time / mesh time. Writes be
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import torch
+from timing import best_of
 
 from chatstitch.asset_bank.bank import AssetBank
 from chatstitch.rendering.field_renderer import render_field_asset
@@ -27,12 +27,7 @@ VIEW = View(azimuth_deg=30.0, elevation_deg=15.0, distance_m=9.0)
 
 def best_seconds(render, args: tuple, focal: float, repeat: int) -> float:
     render(*args, focal_px=focal)  # warm-up: field loaded, meshes parsed, EGL context made
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        render(*args, focal_px=focal)
-        times.append(time.perf_counter() - start)
-    return min(times)
+    return best_of(lambda: render(*args, focal_px=focal), repeat)
 
 
 def main() -> None:

@@ -12,11 +12,11 @@ import argparse
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import cv2
 import numpy as np
+from timing import best_of
 
 WORK = Path("bench/work/speed")
 RIG = WORK / "rig5_1600x900"
@@ -55,15 +55,6 @@ def stitch_in_child(rig: Path, method: str) -> dict:
         [sys.executable, "-c", CHILD, str(rig), method], check=True, capture_output=True, text=True
     )
     return json.loads(out.stdout.strip().splitlines()[-1])
-
-
-def best_of(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def main() -> None:
