@@ -43,7 +43,7 @@ from chatstitch.graph.routing import (
     route_after_planning,
     route_after_specialist,
 )
-from chatstitch.graph.state import AGENTS, ALL_AGENTS, InputState, State
+from chatstitch.graph.state import AGENTS, ALL_AGENTS, InputState, OutputState, State
 from chatstitch.tools import (
     agent_assets,
     agent_perspective,
@@ -243,7 +243,7 @@ def build_graph(
         agents.model(agent, context)
     agents.tools = {name: module.make_tools(env) for name, module in TOOL_MODULES.items()}
 
-    builder = StateGraph(State, input_schema=InputState, context_schema=Context)
+    builder = StateGraph(State, input_schema=InputState, output_schema=OutputState, context_schema=Context)
     builder.add_node("task_manager", agents.task_manager)
     builder.add_node("clarify", agents.clarify)
     builder.add_node("history", agents.history)

@@ -118,6 +118,17 @@ class InputState(TypedDict):
     messages: Annotated[list[AnyMessage], add_messages]
 
 
+class OutputState(TypedDict, total=False):
+    """What ``graph.invoke`` returns: the per-turn working channels stay inside (``get_state`` has all)."""
+
+    messages: Annotated[list[AnyMessage], add_messages]
+    scene: Scene
+    artifacts: dict[str, str]
+    turn: TurnReport
+    history: History
+    clarify: Clarify | None
+
+
 class State(TypedDict, total=False):
     messages: Annotated[list[AnyMessage], add_messages]
     scene: Scene
