@@ -57,6 +57,12 @@ def mask_box(mask: np.ndarray, margin: int = 0) -> Box | None:
     return rows, slice(max(0, x - margin), min(mask.shape[1], x + width + margin))
 
 
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) ranges of the True entries of a (B,) bool mask, in order."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], mask, [False]]).astype(np.int8)))
+    return [(int(start), int(stop)) for start, stop in zip(edges[::2], edges[1::2])]
+
+
 def box_overlap(a: Box | None, b: Box | None) -> Box | None:
     """The block two blocks share; None when they are disjoint (or either is None)."""
     if a is None or b is None:

@@ -16,6 +16,7 @@ the same to estimate and the image is still sampled once.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -24,6 +25,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from chatstitch.stitching.canvas import true_runs
 from chatstitch.stitching.mesh_losses import fold_loss, regular_mesh, shape_loss, size_loss, smoothness_loss
 from chatstitch.stitching.svudis.warping import sample_at
 
@@ -151,7 +153,8 @@ def adapt_maps(
 ) -> tuple[Maps, AdaptReport]:
     """Fit a residual mesh per camera and return the adapted full-resolution maps.
 
-    maps: per camera (H, W) float32 map_x, map_y with NaN holes; images: (h, w, 3) uint8 BGR.
+    maps: per camera (H, W) float32 map_x, map_y with NaN holes, updated in place (they are the
+    size of the panorama); images: (h, w, 3) uint8 BGR.
     """
     start = time.perf_counter()
     torch.manual_seed(config.seed)
@@ -251,11 +254,37 @@ def _alignment(cam: _Camera, source: torch.Tensor, grid: torch.Tensor, reference
     return total / max(area, 1.0)
 
 
+class GridAdam:
+    """Adam on one tensor, with ``torch.optim.Adam``'s defaults and arithmetic (the same steps).
+
+    ``torch.optim.Adam`` imports ``torch._dynamo`` when the first one is made: 1.1 s in a fresh
+    process on these cores, more than the whole adaptation of a small rig.
+    """
+
+    def __init__(self, param: torch.Tensor, lr: float, betas: tuple[float, float] = (0.9, 0.999)):
+        self.param, self.lr, self.betas, self.eps = param, lr, betas, 1e-8
+        self.mean = torch.zeros_like(param)
+        self.square = torch.zeros_like(param)
+        self.count = 0
+
+    def step(self) -> None:
+        """One update from ``param.grad``, which is then cleared."""
+        grad = self.param.grad
+        beta1, beta2 = self.betas
+        self.count += 1
+        with torch.no_grad():
+            self.mean.lerp_(grad, 1 - beta1)
+            self.square.mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
+            denom = (self.square.sqrt() / math.sqrt(1 - beta2**self.count)).add_(self.eps)
+            self.param.addcdiv_(self.mean, denom, value=-self.lr / (1 - beta1**self.count))
+        self.param.grad = None
+
+
 def _fit_level(
     cam: _Camera, source: torch.Tensor, grid: torch.Tensor, references: list[Reference], config: AdaptConfig
 ) -> int:
     """Adam steps on one pyramid level; keeps the best grid seen. Returns the steps taken."""
-    optimizer = torch.optim.Adam([grid], lr=config.lr)
+    optimizer = GridAdam(grid, lr=config.lr)
     block_h, block_w = cam.size
     base_mesh = regular_mesh(config.grid, config.grid, block_w - 1, block_h - 1)
     with torch.no_grad():
@@ -291,7 +320,6 @@ def _fit_level(
             since_best += 1
             if since_best >= config.patience:
                 break
-        optimizer.zero_grad()
         loss.backward()
         optimizer.step()
         steps += 1
@@ -303,24 +331,49 @@ def _fit_level(
 def _apply(
     full: tuple[np.ndarray, np.ndarray], cam: _Camera, grid: torch.Tensor | None, scale: float, work_w: int
 ) -> tuple[np.ndarray, np.ndarray]:
-    """new_map(x) = map(x + d(x)) at full resolution, d upsampled from the working canvas."""
+    """new_map(x) = map(x + d(x)) at full resolution, d upsampled from the working canvas.
+
+    The maps are updated in place (they are large, and the caller's to give). Only the
+    full-resolution rows and columns that see the camera's block (grown by a working pixel, the
+    reach of the bilinear upsampling) are resampled: d is zero everywhere else. d is sampled where
+    ``cv2.resize`` would sample it, on the rolled canvas, so a footprint across a panorama's wrap
+    is two column runs of one field.
+    """
     map_x, map_y = full
     if grid is None or not torch.any(grid != 0):
         return map_x, map_y
     height, width = map_x.shape
-    dense = _displacement(grid, cam.size)[0].numpy()  # (h, w, 2) working pixels
-    field = np.zeros((round(height * scale), work_w, 2), np.float32)
-    field[cam.r0 : cam.r1, cam.c0 : cam.c1] = dense
-    field = np.roll(field, -cam.shift, axis=1)
-    field = cv2.resize(field, (width, height), interpolation=cv2.INTER_LINEAR) / scale
-    xs, ys = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
-    at_x = xs + field[..., 0]
-    at_y = ys + field[..., 1]
-    if cam.shift:
-        at_x = np.mod(at_x, width)
-    new_x = cv2.remap(map_x, at_x, at_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-    new_y = cv2.remap(map_y, at_x, at_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-    invalid = ~(np.isfinite(new_x) & np.isfinite(new_y))
-    new_x[invalid] = np.nan
-    new_y[invalid] = np.nan
-    return new_x, new_y
+    work_h = max(8, round(height * scale))  # as adapt_maps sizes the working canvas
+    field = np.zeros((work_h, work_w, 2), np.float32)  # on the camera's rolled working canvas
+    field[cam.r0 : cam.r1, cam.c0 : cam.c1] = _displacement(grid, cam.size)[0].numpy() / scale
+    step_y, step_x = work_h / height, work_w / width  # working pixels per full pixel
+    at_row = (np.arange(height) + 0.5) * step_y - 0.5
+    at_col = np.mod((np.arange(width) + 0.5) * step_x - 0.5 + cam.shift, work_w)
+    rows = np.flatnonzero((at_row > cam.r0 - 1) & (at_row < cam.r1))
+    top, bottom = int(rows[0]), int(rows[-1]) + 1
+    parts = []
+    for start, stop in true_runs((at_col > cam.c0 - 1) & (at_col < cam.c1)):
+        # the field at those pixels: an axis-aligned resampling of the working canvas
+        to_working = np.array([[step_x, 0, at_col[start]], [0, step_y, at_row[top]]])
+        shift = cv2.warpAffine(
+            field,
+            to_working,
+            (stop - start, bottom - top),
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        at_x = shift[..., 0] + np.arange(start, stop, dtype=np.float32)
+        at_y = shift[..., 1] + np.arange(top, bottom, dtype=np.float32)[:, None]
+        if cam.shift:
+            at_x = np.mod(at_x, width)
+        part_x, part_y = (
+            cv2.remap(m, at_x, at_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+            for m in (map_x, map_y)
+        )
+        invalid = ~(np.isfinite(part_x) & np.isfinite(part_y))
+        part_x[invalid] = np.nan
+        part_y[invalid] = np.nan
+        parts.append(((slice(top, bottom), slice(start, stop)), part_x, part_y))
+    for region, part_x, part_y in parts:  # written after all are sampled: d may reach across the wrap
+        map_x[region], map_y[region] = part_x, part_y
+    return map_x, map_y

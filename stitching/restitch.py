@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from chatstitch.stitching.canvas import mask_box
+from chatstitch.stitching.canvas import mask_box, true_runs
 from chatstitch.stitching.composition import gain_table
 
 NO_SAMPLE = -10.0  # atlas coordinates far outside every tile: black, like a NaN map
@@ -91,7 +91,7 @@ class Restitcher:
             used = band[mine]
             x = np.nan_to_num(mx.ravel()[used] + left, nan=NO_SAMPLE).astype(np.float32)
             y = np.nan_to_num(my.ravel()[used] + top, nan=NO_SAMPLE).astype(np.float32)
-            samples = BandSamples(_runs(mine), _as_block(x), _as_block(y), weight.ravel()[used])
+            samples = BandSamples(true_runs(mine), _as_block(x), _as_block(y), weight.ravel()[used])
             band_samples.append(samples)
         # Float maps, not cv2.convertMaps' fixed point: with OpenCV 5 the float path is the faster
         # one, and fixed point moves edges by up to 1/32 pixel (the restitched frame must equal the
@@ -146,12 +146,6 @@ def _atlas_layout(sizes: list[tuple[int, int]]) -> tuple[list[tuple[int, int]], 
         rows_used = max(rows_used, row)
         column_width = max(column_width, width + 2 * TILE_PAD)
     return origins, (rows_used, column + column_width)
-
-
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """[start, stop) ranges of the True entries of a (B,) bool mask."""
-    edges = np.flatnonzero(np.diff(np.concatenate([[False], mask, [False]]).astype(np.int8)))
-    return [(int(start), int(stop)) for start, stop in zip(edges[::2], edges[1::2])]
 
 
 def _as_block(values: np.ndarray) -> np.ndarray:

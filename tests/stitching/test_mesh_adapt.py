@@ -46,3 +46,73 @@ def test_adaptation_is_deterministic_and_keeps_the_anchor(parallax_rig):
     base = stitch(parallax_rig, images, "calibrated")
     centre = len(images) // 2
     assert np.array_equal(first.maps[centre][0], base.maps[centre][0], equal_nan=True)
+
+
+def test_grid_adam_takes_torch_adams_steps():
+    import torch
+
+    from chatstitch.stitching.mesh_adapt import GridAdam
+
+    target = torch.linspace(-2, 3, 2 * 5 * 5).reshape(1, 2, 5, 5)
+    ours = torch.zeros(1, 2, 5, 5, requires_grad=True)
+    theirs = torch.zeros(1, 2, 5, 5, requires_grad=True)
+    optimizer, reference = GridAdam(ours, lr=0.3), torch.optim.Adam([theirs], lr=0.3)
+    for _ in range(50):
+        ((ours - target) ** 2 + ours.abs()).sum().backward()
+        optimizer.step()
+        assert ours.grad is None
+        reference.zero_grad()
+        ((theirs - target) ** 2 + theirs.abs()).sum().backward()
+        reference.step()
+    assert torch.equal(ours, theirs)
+
+
+def _apply_everywhere(full, cam, grid, scale, work_w):
+    """The plain definition: d upsampled over the whole canvas, every pixel resampled."""
+    import cv2
+
+    from chatstitch.stitching.mesh_adapt import _displacement
+
+    map_x, map_y = full
+    height, width = map_x.shape
+    field = np.zeros((max(8, round(height * scale)), work_w, 2), np.float32)
+    field[cam.r0 : cam.r1, cam.c0 : cam.c1] = _displacement(grid, cam.size)[0].numpy()
+    field = cv2.resize(np.roll(field, -cam.shift, axis=1), (width, height)) / scale
+    xs, ys = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
+    at_x, at_y = np.mod(xs + field[..., 0], width), ys + field[..., 1]
+    out = [cv2.remap(m, at_x, at_y, cv2.INTER_LINEAR, borderValue=np.nan) for m in (map_x, map_y)]
+    invalid = ~(np.isfinite(out[0]) & np.isfinite(out[1]))
+    out[0][invalid] = out[1][invalid] = np.nan
+    return out
+
+
+@pytest.mark.parametrize("wrapped", [False, True])
+def test_applying_a_mesh_resamples_only_the_cameras_footprint(wrapped):
+    import torch
+
+    from chatstitch.stitching.mesh_adapt import _Camera, _apply, _roll_for, _sample_full
+
+    height, width, scale = 240, 960, 0.25
+    work_w = round(width * scale)
+    columns = np.arange(width)
+    inside = (columns < 180) | (columns >= 840) if wrapped else (columns >= 300) & (columns < 620)
+    map_x = np.where(inside[None, :], columns[None, :] * 0.7 + 5.0, np.nan).repeat(height, 0).astype(np.float32)
+    map_y = np.where(inside[None, :], np.arange(height)[:, None] * 1.1 + 0.0 * columns, np.nan).astype(np.float32)
+    map_x[:20], map_y[:20] = np.nan, np.nan  # a hole along the top
+    low = [_sample_full(m, scale, round(height * scale), work_w) for m in (map_x, map_y)]
+    valid_columns = np.nonzero(np.isfinite(low[0]).any(axis=0))[0]
+    cam = _Camera(*low, shift=_roll_for(valid_columns, work_w, wraps=wrapped))
+    grid = torch.linspace(-1.5, 2.0, 2 * 7 * 7).reshape(1, 2, 7, 7)
+    expected = _apply_everywhere((map_x, map_y), cam, grid, scale, work_w)
+    got = _apply((map_x.copy(), map_y.copy()), cam, grid, scale, work_w)
+    for want, have, before in zip(expected, got, (map_x, map_y)):
+        both = np.isfinite(want) & np.isfinite(have)
+        assert both.sum() > 0.8 * np.isfinite(before).sum()
+        # the field is sampled with remap's 1/32-pixel weights instead of resize's: within 0.05 px
+        assert np.abs(want[both] - have[both]).max() < 0.05
+        assert not (np.isfinite(want) & ~np.isfinite(have)).any()  # valid wherever the plain one is
+        # beyond the footprint's reach (a working pixel of upsampling, plus the displacement) the
+        # map is the one given
+        near = np.logical_or.reduce([np.roll(inside, k) for k in range(-12, 13)])
+        assert np.array_equal(have[:, ~near], before[:, ~near], equal_nan=True)
+        assert not np.array_equal(have[:, inside], before[:, inside], equal_nan=True)
