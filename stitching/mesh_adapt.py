@@ -16,6 +16,7 @@ the same to estimate and the image is still sampled once.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -23,7 +24,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from chatstitch.stitching.canvas import true_runs
 from chatstitch.stitching.mesh_losses import fold_loss, regular_mesh, shape_loss, size_loss, smoothness_loss
@@ -113,15 +113,15 @@ class _Camera:
     def warp(
         self, source: torch.Tensor, displacement: torch.Tensor, window: Window | None = None
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Warped source, hard validity and soft coverage, each (1, 1, h, w), for a (1, h, w, 2) displacement.
+        """Warped source, hard validity and soft coverage, each (1, 1, h, w), for a (1, h, w, 2) displacement
+        (of the block, or of ``window`` when one is given).
 
         The soft coverage is differentiable in the displacement: it lets the loss see a camera
         pulling away from its neighbour (which would shrink the overlap instead of aligning it).
         ``window`` (rows, cols of the block) limits the work to where the loss can look.
         """
-        at = self.base + displacement
-        if window is not None:
-            at = at[:, window[0], window[1]]
+        base = self.base if window is None else self.base[:, window[0], window[1]]
+        at = base + displacement
         coords = sample_at(self.map, at).permute(0, 2, 3, 1)
         coverage = sample_at(self.valid, at)
         return sample_at(source, coords), (coverage > 0.999).float(), coverage
@@ -133,10 +133,30 @@ class _Camera:
         return out
 
 
-def _displacement(grid: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    """(1, 2, U+1, V+1) control displacements -> (1, h, w, 2) dense, bilinear between controls."""
-    dense = F.interpolate(grid, size=size, mode="bilinear", align_corners=True)
-    return dense.permute(0, 2, 3, 1)
+def _displacement(grid: torch.Tensor, size: tuple[int, int], window: Window | None = None) -> torch.Tensor:
+    """(1, 2, U+1, V+1) control displacements -> (1, h, w, 2) dense over a (h, w) block, bilinear
+    between controls (the corners of the block are the corner controls); or only over ``window``.
+
+    Separable: two small interpolation matrices, so a window costs its own size, forward and
+    backward (upsampling the whole block and cutting the window out was a fifth of a step).
+    """
+    rows = _interpolation(size[0], grid.shape[-2])
+    cols = _interpolation(size[1], grid.shape[-1])
+    if window is not None:
+        rows, cols = rows[window[0]], cols[window[1]]
+    return torch.einsum("yi,bcij,xj->byxc", rows, grid, cols)
+
+
+@functools.cache
+def _interpolation(pixels: int, controls: int) -> torch.Tensor:
+    """(pixels, controls) weights of linear interpolation, the end pixels on the end controls (>= 2)."""
+    at = torch.linspace(0.0, controls - 1.0, pixels)
+    left = at.floor().clamp(max=controls - 2).long()
+    weights = torch.zeros(pixels, controls)
+    index = torch.arange(pixels)
+    weights[index, left] = 1.0 - (at - left)
+    weights[index, left + 1] = at - left
+    return weights
 
 
 def _roll_for(valid_columns: np.ndarray, width: int, wraps: bool) -> int:
@@ -245,7 +265,7 @@ def _alignment(cam: _Camera, source: torch.Tensor, grid: torch.Tensor, reference
     """Mean absolute difference over the overlaps with the placed neighbours (0..1 intensity)."""
     window = _loss_window(references, margin=2)
     with torch.no_grad():
-        warped, valid, _ = cam.warp(source, _displacement(grid, cam.size), window)
+        warped, valid, _ = cam.warp(source, _displacement(grid, cam.size, window), window)
         total, area = 0.0, 0.0
         for image, mask in _cut(references, window):
             overlap = valid * mask
@@ -294,7 +314,7 @@ def _fit_level(
     window = _loss_window(references, margin=2)
     cut = _cut(references, window)
     for _ in range(config.steps):
-        warped, valid, coverage = cam.warp(source, _displacement(grid, cam.size), window)
+        warped, valid, coverage = cam.warp(source, _displacement(grid, cam.size, window), window)
         alignment = torch.zeros(())
         kept = torch.zeros(())
         for (image, mask), area in zip(cut, start_overlap):

@@ -90,14 +90,15 @@ def _apply_everywhere(full, cam, grid, scale, work_w):
 def test_applying_a_mesh_resamples_only_the_cameras_footprint(wrapped):
     import torch
 
-    from chatstitch.stitching.mesh_adapt import _Camera, _apply, _roll_for, _sample_full
+    from chatstitch.stitching.mesh_adapt import _apply, _Camera, _roll_for, _sample_full
 
     height, width, scale = 240, 960, 0.25
     work_w = round(width * scale)
     columns = np.arange(width)
     inside = (columns < 180) | (columns >= 840) if wrapped else (columns >= 300) & (columns < 620)
-    map_x = np.where(inside[None, :], columns[None, :] * 0.7 + 5.0, np.nan).repeat(height, 0).astype(np.float32)
-    map_y = np.where(inside[None, :], np.arange(height)[:, None] * 1.1 + 0.0 * columns, np.nan).astype(np.float32)
+    rows = np.arange(height)[:, None]
+    map_x = np.where(inside, columns * 0.7 + 5.0 + 0.0 * rows, np.nan).astype(np.float32)
+    map_y = np.where(inside, rows * 1.1 + 0.0 * columns, np.nan).astype(np.float32)
     map_x[:20], map_y[:20] = np.nan, np.nan  # a hole along the top
     low = [_sample_full(m, scale, round(height * scale), work_w) for m in (map_x, map_y)]
     valid_columns = np.nonzero(np.isfinite(low[0]).any(axis=0))[0]
@@ -116,3 +117,17 @@ def test_applying_a_mesh_resamples_only_the_cameras_footprint(wrapped):
         near = np.logical_or.reduce([np.roll(inside, k) for k in range(-12, 13)])
         assert np.array_equal(have[:, ~near], before[:, ~near], equal_nan=True)
         assert not np.array_equal(have[:, inside], before[:, inside], equal_nan=True)
+
+
+@pytest.mark.parametrize("size", [(150, 233), (9, 5), (2, 2)])
+def test_the_separable_displacement_is_bilinear_upsampling(size):
+    import torch
+    import torch.nn.functional as F
+
+    from chatstitch.stitching.mesh_adapt import _displacement
+
+    grid = torch.linspace(-3, 4, 2 * 13 * 13).reshape(1, 2, 13, 13).sin()
+    plain = F.interpolate(grid, size=size, mode="bilinear", align_corners=True).permute(0, 2, 3, 1)
+    assert torch.allclose(_displacement(grid, size), plain, atol=1e-5)
+    window = (slice(1, size[0]), slice(0, max(1, size[1] // 3)))
+    assert torch.allclose(_displacement(grid, size, window), plain[:, window[0], window[1]], atol=1e-5)
