@@ -3,7 +3,8 @@
 The initial motion comes from a baseline (the calibrated cylinder when the rig has cam2ego,
 features + RANSAC otherwise). Each camera then gets a (U+1) x (V+1) mesh of displacements on the
 panorama, found by a few Adam steps of an unsupervised loss on the input set itself: overlap
-alignment with the cameras already placed, plus smoothness and the paper's rectangular
+alignment with the cameras already placed (after matching each overlap's mean brightness, since
+real cameras expose differently), plus smoothness and the paper's rectangular
 constraints (shape, size, fold) so the warp stays close to a rectangle. The centre camera is the
 anchor; cameras are adapted outwards from it, so each residual sits on top of its neighbour's
 (the paper's propagation: residuals add along the chain); on a closed ring the last camera meets
@@ -46,6 +47,7 @@ class AdaptConfig:
     size: float = 1.0
     fold: float = 10.0
     keep_overlap: float = 0.5  # weight of the overlap a camera loses against where it started
+    match_exposure: bool = True  # compare overlaps after matching their mean brightness
     patience: int = 40  # steps without improvement before stopping a level early
     tolerance: float = 1e-4
     seed: int = 0
@@ -219,11 +221,11 @@ def adapt_maps(
         references = {
             blur: [_block(placed_warp(k, blur, cam.shift), cam) for k in refs] for blur in config.blur_px
         }
-        report.loss_before[j] = _alignment(cam, sources[finest][j], grid, references[finest])
+        report.loss_before[j] = _alignment(cam, sources[finest][j], grid, references[finest], config)
         for blur in config.blur_px:
             report.steps += _fit_level(cam, sources[blur][j], grid, references[blur], config)
         grids[j] = grid.detach()
-        report.loss_after[j] = _alignment(cam, sources[finest][j], grids[j], references[finest])
+        report.loss_after[j] = _alignment(cam, sources[finest][j], grids[j], references[finest], config)
         placed.add(j)
     adapted = [_apply(maps[j], cameras[j], grids.get(j), scale, work_w) for j in range(count)]
     report.seconds = time.perf_counter() - start
@@ -261,16 +263,35 @@ def _block(placed: tuple[torch.Tensor, torch.Tensor], cam: _Camera) -> Reference
     return image[..., cam.r0 : cam.r1, cam.c0 : cam.c1], mask[..., cam.r0 : cam.r1, cam.c0 : cam.c1]
 
 
-def _alignment(cam: _Camera, source: torch.Tensor, grid: torch.Tensor, references: list[Reference]) -> float:
+def _difference(
+    warped: torch.Tensor, image: torch.Tensor, overlap: torch.Tensor, match_exposure: bool
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(sum of absolute differences, area) of a warped camera against a neighbour over their overlap.
+
+    With ``match_exposure`` the warped camera is first scaled by the gain that matches the two
+    overlaps' mean brightness (held constant in the gradient): real cameras expose differently,
+    and an offset of 0.1 in intensity would otherwise swamp the misalignment the mesh can fix.
+    """
+    area = overlap.sum()
+    if match_exposure:
+        with torch.no_grad():
+            gain = (image * overlap).sum() / (warped * overlap).sum().clamp(min=1e-6)
+        warped = warped * gain
+    return ((warped - image).abs() * overlap).sum(), area
+
+
+def _alignment(
+    cam: _Camera, source: torch.Tensor, grid: torch.Tensor, references: list[Reference], config: AdaptConfig
+) -> float:
     """Mean absolute difference over the overlaps with the placed neighbours (0..1 intensity)."""
     window = _loss_window(references, margin=2)
     with torch.no_grad():
         warped, valid, _ = cam.warp(source, _displacement(grid, cam.size, window), window)
         total, area = 0.0, 0.0
         for image, mask in _cut(references, window):
-            overlap = valid * mask
-            total += float(((warped - image).abs() * overlap).sum())
-            area += float(overlap.sum())
+            difference, overlap_area = _difference(warped, image, valid * mask, config.match_exposure)
+            total += float(difference)
+            area += float(overlap_area)
     return total / max(area, 1.0)
 
 
@@ -318,8 +339,8 @@ def _fit_level(
         alignment = torch.zeros(())
         kept = torch.zeros(())
         for (image, mask), area in zip(cut, start_overlap):
-            overlap = valid * mask
-            alignment = alignment + ((warped - image).abs() * overlap).sum() / overlap.sum().clamp(min=1.0)
+            difference, overlap_area = _difference(warped, image, valid * mask, config.match_exposure)
+            alignment = alignment + difference / overlap_area.clamp(min=1.0)
             kept = kept + torch.relu(area - (coverage * mask).sum()) / max(area, 1.0)
         mesh = base_mesh - grid.permute(0, 2, 3, 1)
         rectangular = (

@@ -82,6 +82,7 @@ ABLATIONS: dict[str, Method] = {
             ("overlap-keeping", "keep_overlap"),
         )
     },
+    "svudis-no-exposure-matching": Method(_SVUDIS, adapt=replace(DEFAULT_ADAPTATION, match_exposure=False)),
     **{
         f"svudis-steps-{n}": Method(_SVUDIS, adapt=replace(DEFAULT_ADAPTATION, steps=n))
         for n in ADAPTATION_STEPS

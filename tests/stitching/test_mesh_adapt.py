@@ -131,3 +131,20 @@ def test_the_separable_displacement_is_bilinear_upsampling(size):
     assert torch.allclose(_displacement(grid, size), plain, atol=1e-5)
     window = (slice(1, size[0]), slice(0, max(1, size[1] // 3)))
     assert torch.allclose(_displacement(grid, size, window), plain[:, window[0], window[1]], atol=1e-5)
+
+
+def test_exposure_matching_sees_through_a_brightness_gain():
+    import torch
+
+    from chatstitch.stitching.mesh_adapt import _difference
+
+    image = torch.linspace(0.1, 0.6, 400).reshape(1, 1, 20, 20)
+    overlap = torch.zeros_like(image)
+    overlap[..., 5:15, :] = 1.0
+    darker = image * 0.7  # the same view, exposed darker
+    matched, area = _difference(darker, image, overlap, match_exposure=True)
+    plain, _ = _difference(darker, image, overlap, match_exposure=False)
+    assert float(area) == 200.0
+    assert float(matched) < 1e-4 * float(plain)
+    shifted = torch.roll(image, 3, dims=-1) * 0.7  # misaligned too: still measured
+    assert float(_difference(shifted, image, overlap, match_exposure=True)[0]) > 0.05 * float(plain)
