@@ -14,6 +14,11 @@ after a ``gc.collect()`` (so a collection of earlier garbage does not land in on
 The overhead is taken from the best of the repetitions (the least disturbed by other jobs on a
 shared machine), on wall time and on process CPU time; the medians are shown too. The first,
 cold, repetition is not counted.
+
+3. LangGraph's own floor for each round: a graph with the same state schema and checkpointer whose
+   nodes do nothing, run for as many steps as the round takes (each step a node and a conditional
+   edge). What is left of the overhead above it is the agents' bookkeeping, the model calls and
+   langchain's tool and model machinery.
 """
 
 from __future__ import annotations
@@ -119,6 +124,35 @@ def _percent(graph: float, direct: float) -> float:
     return (graph - direct) / direct * 100 if direct > 0 else float("nan")
 
 
+def langgraph_floor(steps: int, repeat: int) -> float:
+    """Best seconds of one turn of ``steps`` empty nodes with the graph's state, checkpointer and
+    durability."""
+    from langgraph.checkpoint.memory import InMemorySaver
+    from langgraph.graph import END, START, StateGraph
+
+    from chatstitch.graph.state import InputState, OutputState, State
+
+    builder = StateGraph(State, input_schema=InputState, output_schema=OutputState)
+    names = [f"step{i}" for i in range(steps)]
+    for i, name in enumerate(names):
+        builder.add_node(name, lambda state, i=i: {"attempts": i})
+        after = names[i + 1] if i + 1 < steps else END
+        builder.add_conditional_edges(name, lambda state, after=after: after, [after])
+    builder.add_edge(START, names[0])
+    graph = builder.compile(checkpointer=InMemorySaver())
+    best = float("inf")
+    for index in range(repeat + 1):
+        config = {"configurable": {"thread_id": f"floor-{index}"}}
+        # so a checkpoint is loaded; one checkpoint per turn, as build_graph's default durability
+        graph.invoke({"messages": [("user", "a first turn")]}, config, durability="exit")
+        gc.collect()
+        start = time.perf_counter()
+        graph.invoke({"messages": [("user", "the timed turn")]}, config, durability="exit")
+        if index > 0:
+            best = min(best, time.perf_counter() - start)
+    return best
+
+
 def _direct(graph_tools, env, scene, calls):
     """Run the tool functions directly on a scene, merge their patches, compose the image."""
     from chatstitch.graph.compose import compose
@@ -168,20 +202,27 @@ def main(argv: list[str] | None = None) -> None:
     stitch_s = time.perf_counter() - t0
     base_scene = first["scene"]
 
-    rows = []
+    def prepare(label: str, config: dict):
+        """The thread a round starts from: the stitched scene (+ car 7, or the sample partners)."""
+        graph.invoke({"messages": [("user", "Stitch the surround view from the sample street")]}, config)
+        if label.startswith("see-through"):
+            graph.invoke({"messages": [("user", "load the sample partners")]}, config)
+        elif label != ROUNDS[0][0] and "load" not in label:
+            graph.invoke({"messages": [("user", DEFINE)]}, config)
+        else:
+            return base_scene
+        return graph.get_state(config).values["scene"]
+
+    rows, floors = [], {}
     for label, command, calls in ROUNDS:
+        counting = {"configurable": {"thread_id": f"{label}-steps"}}
+        prepare(label, counting)
+        updates = graph.stream({"messages": [("user", command)]}, counting, stream_mode="updates")
+        steps = sum(1 for _ in updates)  # one update per node run
         timings = Timings()
         for index in range(args.rounds + 1):
             config = {"configurable": {"thread_id": f"{label}-{index}"}}
-            # each round starts from the stitched scene (+ car 7 for the follow-ups)
-            graph.invoke({"messages": [("user", "Stitch the surround view from the sample street")]}, config)
-            start_scene = base_scene
-            if label.startswith("see-through"):
-                graph.invoke({"messages": [("user", "load the sample partners")]}, config)
-                start_scene = graph.get_state(config).values["scene"]
-            elif label != ROUNDS[0][0] and "load" not in label:
-                graph.invoke({"messages": [("user", DEFINE)]}, config)
-                start_scene = graph.get_state(config).values["scene"]
+            start_scene = prepare(label, config)
 
             def run_graph(config=config, label=label, command=command) -> None:
                 out = graph.invoke({"messages": [("user", command)]}, config)
@@ -194,6 +235,7 @@ def main(argv: list[str] | None = None) -> None:
             # the first repetition is cold (imports, caches): not kept
             timings.pair(index, run_graph, run_direct, keep=index > 0, before=lambda: _cold(artifacts))
         rows.append(timings.row(label))
+        floors[label] = (steps, langgraph_floor(steps, args.rounds))
 
     # a round whose tools do real work: stitching into an empty store (no cached panorama)
     timings = Timings()
@@ -226,13 +268,18 @@ def main(argv: list[str] | None = None) -> None:
         f"best (median) of {args.rounds} rounds each, graph and direct calls in alternating order; "
         "rules model; InMemorySaver; overhead from the best times",
         "",
-        "| round | graph.invoke (s) | same tools directly (s) | graph overhead, wall | graph overhead, CPU |",
-        "|---|---:|---:|---:|---:|",
+        "| round | graph.invoke (s) | same tools directly (s) | graph overhead, wall | graph overhead, CPU "
+        "| LangGraph's floor: the same steps, empty |",
+        "|---|---:|---:|---:|---:|---:|",
     ]
     for label, g, g_med, d, d_med, wall, cpu in rows:
+        floor = "-"
+        if label in floors:
+            steps, seconds = floors[label]
+            floor = f"{steps} steps: {seconds * 1000:.1f} ms ({_percent(d + seconds, d):+.0f} %)"
         lines.append(
             f"| {label} | {g:.3f} ({g_med:.3f}) | {d:.3f} ({d_med:.3f}) | "
-            f"{wall:+.0f} % ({(g - d) * 1000:.0f} ms) | {cpu:+.0f} % |"
+            f"{wall:+.0f} % ({(g - d) * 1000:.0f} ms) | {cpu:+.0f} % | {floor} |"
         )
     worst = max(g for label, g, *_ in rows if not label.startswith("stitch"))
     light = max(wall for label, *_, wall, _ in rows if not label.startswith("stitch"))

@@ -309,8 +309,10 @@ class GridAdam:
         self.count = 0
 
     def step(self) -> None:
-        """One update from ``param.grad``, which is then cleared."""
+        """One update from ``param.grad``, which is then cleared (no gradient: no step)."""
         grad = self.param.grad
+        if grad is None:
+            return
         beta1, beta2 = self.betas
         self.count += 1
         with torch.no_grad():
