@@ -15,8 +15,8 @@ The overhead is taken from the best of the repetitions (the least disturbed by o
 shared machine), on wall time and on process CPU time; the medians are shown too. The first,
 cold, repetition is not counted.
 
-3. LangGraph's own floor for each round: a graph with the same state schema and checkpointer whose
-   nodes do nothing, run for as many steps as the round takes (each step a node and a conditional
+3. LangGraph's own floor for each round: a graph with the same state schema, checkpointer and
+   durability whose nodes do nothing, run for as many steps as the round takes (each step a node and a conditional
    edge). What is left of the overhead above it is the agents' bookkeeping, the model calls and
    langchain's tool and model machinery.
 """
