@@ -16,9 +16,9 @@ shared machine), on wall time and on process CPU time; the medians are shown too
 cold, repetition is not counted.
 
 3. LangGraph's own floor for each round: a graph with the same state schema, checkpointer and
-   durability whose nodes do nothing, run for as many steps as the round takes (each step a node and a conditional
-   edge). What is left of the overhead above it is the agents' bookkeeping, the model calls and
-   langchain's tool and model machinery.
+   durability whose nodes do nothing, run for as many steps as the round takes (each step a node
+   and a conditional edge). What is left of the overhead above it is the agents' bookkeeping, the
+   model calls and langchain's tool and model machinery.
 """
 
 from __future__ import annotations

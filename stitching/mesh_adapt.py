@@ -36,7 +36,7 @@ Window = tuple[slice, slice]
 
 @dataclass(frozen=True)
 class AdaptConfig:
-    grid: int = 12  # U = V cells over each camera's footprint
+    grid: int = 20  # U = V cells over each camera's footprint (12, the network's, aligns less: ablation)
     working_width: int = 1024  # pixels of the optimisation canvas
     steps: int = 150  # Adam steps per camera and pyramid level, at most
     blur_px: tuple[float, ...] = (2.0, 0.8)  # coarse-to-fine smoothing of the images, working pixels
