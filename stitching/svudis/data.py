@@ -69,7 +69,15 @@ def cylinder_image(
     height, width = image_bgr.shape[:2]
     map_x, map_y, valid = cylinder_maps(K, width, height)
     cylinder = cv2.remap(image_bgr, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-    small = cv2.resize(cylinder, size, interpolation=cv2.INTER_AREA)[:, :, ::-1].astype(np.float32) / 255.0
+    return resized_view(cylinder, valid, size)
+
+
+def resized_view(
+    image_bgr: np.ndarray, valid: np.ndarray, size: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """A (h, w, 3) uint8 BGR image and its (h, w) valid mask at ``size`` (W, H): RGB float32 in 0..1
+    and a float32 mask, 1 where the whole resized pixel is valid."""
+    small = cv2.resize(image_bgr, size, interpolation=cv2.INTER_AREA)[:, :, ::-1].astype(np.float32) / 255.0
     mask = cv2.resize(valid.astype(np.float32), size, interpolation=cv2.INTER_AREA)
     return small, (mask > 0.99).astype(np.float32)
 

@@ -34,7 +34,7 @@ from chatstitch.stitching.baselines import (
 )
 from chatstitch.stitching.rig import Rig
 from chatstitch.stitching.svudis.checkpoint import load_network
-from chatstitch.stitching.svudis.data import cylinder_image
+from chatstitch.stitching.svudis.data import resized_view
 from chatstitch.stitching.svudis.network import SVUDISNet
 from chatstitch.stitching.warps import (
     CylinderHomographyWarp,
@@ -74,15 +74,15 @@ class PairEstimator:
         self.views: list[dict[str, tuple[torch.Tensor, torch.Tensor]]] = []
         self.to_fine: list[np.ndarray] = []
         self.grays: list[tuple[np.ndarray, np.ndarray]] = []  # fine gray view and mask, for agreement()
-        for camera, image in zip(rig.ordered, images):
+        # full-resolution (cylinder) images and masks, which the features' motion matches too
+        self.sources = (
+            cylinder_images(rig, images)
+            if cylindrical
+            else [(im, np.ones(im.shape[:2], bool)) for im in images]
+        )
+        for image, (source, valid) in zip(images, self.sources):
             height, width = image.shape[:2]
-            if cylindrical:
-                picture, mask = cylinder_image(image, camera.intrinsics, fine)
-            else:
-                picture = (
-                    cv2.resize(image, fine, interpolation=cv2.INTER_AREA)[:, :, ::-1].astype(np.float32) / 255
-                )
-                mask = np.ones(fine[::-1], np.float32)
+            picture, mask = resized_view(source, valid, fine)
             big = (
                 torch.from_numpy(np.ascontiguousarray(picture)).permute(2, 0, 1)[None],
                 torch.from_numpy(mask)[None, None],
@@ -133,9 +133,9 @@ class PairEstimator:
 class PairMotions:
     """The motion of each (target, reference) pair: the network's, or the better of it and the features'."""
 
-    def __init__(self, estimator: PairEstimator, images: list[np.ndarray], with_features: bool):
+    def __init__(self, estimator: PairEstimator, with_features: bool):
         self.estimator = estimator
-        self.cylinders = cylinder_images(estimator.rig, images) if with_features else None
+        self.cylinders = estimator.sources if with_features else None  # features match cylinder images
         self.choices: list[str] = []
 
     def __call__(self, target: int, reference: int) -> np.ndarray:
@@ -179,7 +179,7 @@ def network_warps(
     ``with_features`` (cylindrical only) lets each pair take the features' motion where it agrees better.
     """
     estimator = PairEstimator(rig, images, load_network(checkpoint), cylindrical)
-    motion = PairMotions(estimator, images, with_features and cylindrical)
+    motion = PairMotions(estimator, with_features and cylindrical)
     source = "network motion" if motion.cylinders is None else "per pair the network's or features' motion"
     cameras = rig.ordered
     count = len(cameras)

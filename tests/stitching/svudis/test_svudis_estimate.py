@@ -72,7 +72,7 @@ def test_each_pair_takes_the_motion_that_agrees_better(weir_small):
     rig = rig_from_folder(weir_small, 60.0)
     images, _ = load_images(rig)
     estimator = PairEstimator(rig, images, load_network())
-    motions = PairMotions(estimator, images, with_features=True)
+    motions = PairMotions(estimator, with_features=True)
     H = motions(target=1, reference=0)
     (choice,) = motions.choices
     scores = dict(part.rsplit(" ", 1) for part in choice.split("(ZNCC ")[1].rstrip(")").split(", "))
@@ -91,7 +91,7 @@ def test_a_pair_neither_motion_can_place_is_refused_with_both_reasons(weir_small
     rig = rig_from_folder(weir_small, 60.0)
     images, _ = load_images(rig)
     blank = [images[0], np.zeros_like(images[1]), images[2]]
-    motions = PairMotions(PairEstimator(rig, blank, load_network()), blank, with_features=True)
+    motions = PairMotions(PairEstimator(rig, blank, load_network()), with_features=True)
     with pytest.raises(StitchingError, match="network found .* and "):
         motions(target=1, reference=0)
 
@@ -104,4 +104,4 @@ def test_a_motion_that_does_not_line_the_views_up_is_refused(weir_small, monkeyp
     monkeypatch.setattr(estimator, "motion", lambda target, reference: away)
     assert estimator.agreement(1, 0, away) < MIN_AGREEMENT
     with pytest.raises(StitchingError, match=r"no motion lines their overlap up .*--method mesh"):
-        PairMotions(estimator, images, with_features=False)(target=1, reference=0)
+        PairMotions(estimator, with_features=False)(target=1, reference=0)
