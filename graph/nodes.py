@@ -73,7 +73,6 @@ class ModelError(ChatStitchError):
     """The LLM did not answer (timeout, network, provider error)."""
 
 
-@functools.lru_cache(maxsize=16)
 @functools.cache
 def load_prompt(agent: str) -> str:
     return (resources.files("chatstitch.prompts") / f"{agent}.md").read_text(encoding="utf-8")

@@ -69,7 +69,8 @@ def make_tools(env: Env) -> list:
         scene = env.draft(runtime)
         fields = colour_fields(colour)
         ops, changes = [], []
-        for partner in targets(scene, partner_id):
+        chosen = targets(scene, partner_id)
+        for partner in chosen:
             entry = env.bank(runtime).get(partner.asset) if partner.asset is not None else None
             ops.append(put_partner(updated(partner, **fields)))
             if entry is not None and not entry.recolourable:  # say so in the change itself, not after it
@@ -79,7 +80,6 @@ def make_tools(env: Env) -> list:
                 )
             else:
                 changes.append(f"car {partner.id} is now {fields['color']}")
-        chosen = targets(scene, partner_id)
         focus = [focus_op(chosen[0].id)] if len(chosen) == 1 else []
         return "; ".join(changes), patch(*ops, *focus, changes=changes)
 
