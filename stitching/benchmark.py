@@ -11,10 +11,8 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 import time
-from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -23,7 +21,7 @@ from tqdm import tqdm
 
 from chatstitch.errors import ChatStitchError, InputError
 from chatstitch.stitching.canvas import MAX_CANVAS_FACTOR
-from chatstitch.stitching.metrics import score_set
+from chatstitch.stitching.metrics import mean_or_none, score_set
 from chatstitch.stitching.rig import Rig, load_images, load_rig, rig_from_folder
 from chatstitch.stitching.stitcher import available_methods, stitch
 
@@ -84,6 +82,7 @@ class Row:
     gpsnr: float | None = None
     ssim: float | None = None
     overlap_frac: float | None = None
+    artefact: float | None = None  # mean seam artefact of the composite (our methods only)
     canvas: list[int] | None = None
     detail: str = ""
 
@@ -204,7 +203,10 @@ def run_one(bench_set: BenchSet, images: list[np.ndarray], method: str) -> Row:
         return Row(**base, success=False, seconds=time.perf_counter() - start, error=str(failure))
     seconds = time.perf_counter() - start
     scores = score_set(list(zip(panorama.warped, panorama.warp_masks)), closed=panorama.closed)
-    return _scored_row(base, seconds, list(panorama.size), input_area, scores, None, complete=True)
+    row = _scored_row(base, seconds, list(panorama.size), input_area, scores, None, complete=True)
+    if row.success:
+        row.artefact = panorama.report["mean_seam_artefact"]
+    return row
 
 
 def _scored_row(base, seconds, canvas, input_area, scores, error, complete) -> Row:
@@ -248,11 +250,6 @@ def run_benchmark(config: BenchConfig, out_dir: Path, progress: bool = False) ->
     return table
 
 
-def _mean(values: Iterable[float | None]) -> float | None:
-    kept = [v for v in values if v is not None and math.isfinite(v)]
-    return float(np.mean(kept)) if kept else None
-
-
 def _fmt(value: float | None, digits: int = 2) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
 
@@ -261,7 +258,7 @@ def splits(values: list[float]) -> list[float | None]:
     """Means of the Easy / Moderate / Hard thirds of values sorted best first (30% / 60% cuts)."""
     ordered = sorted(values, reverse=True)
     count = len(ordered)
-    return [_mean(ordered[int(round(lo * count)) : int(round(hi * count))]) for _, lo, hi in SPLITS]
+    return [mean_or_none(ordered[int(round(lo * count)) : int(round(hi * count))]) for _, lo, hi in SPLITS]
 
 
 def render_tables(rows: list[Row], methods: list[str]) -> str:
@@ -284,10 +281,10 @@ def _family_table(family: str, rows: list[Row], methods: list[str]) -> str:
     header = (
         f"### {family} ({set_count} set{'s' if set_count != 1 else ''})\n\n"
         "| method | success | PSNR easy | PSNR moderate | PSNR hard | PSNR mean | gain-norm. PSNR | "
-        "SSIM easy | SSIM moderate | SSIM hard | SSIM mean | overlap frac | PSNR / identity | time s |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "SSIM easy | SSIM moderate | SSIM hard | SSIM mean | overlap frac | seam artefact | "
+        "PSNR / identity | time s |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     )
-    identity_psnr = _mean(r.psnr for r in rows if r.method == "identity" and r.success)
+    identity_psnr = mean_or_none(r.psnr for r in rows if r.method == "identity" and r.success)
     lines = [header]
     for method in methods:
         mine = [r for r in rows if r.method == method]
@@ -298,14 +295,15 @@ def _family_table(family: str, rows: list[Row], methods: list[str]) -> str:
         ssims = [r.ssim for r in ok if r.ssim is not None]
         p_e, p_m, p_h = splits(psnrs) if psnrs else (None, None, None)
         s_e, s_m, s_h = splits(ssims) if ssims else (None, None, None)
-        mean_psnr = _mean(psnrs)
+        mean_psnr = mean_or_none(psnrs)
         ratio = mean_psnr / identity_psnr if mean_psnr is not None and identity_psnr else None
         lines.append(
             f"| {method} | {len(ok)}/{len(mine)} | {_fmt(p_e)} | {_fmt(p_m)} | {_fmt(p_h)} | "
             f"{_fmt(mean_psnr)} | "
-            f"{_fmt(_mean(r.gpsnr for r in ok))} | {_fmt(s_e, 3)} | {_fmt(s_m, 3)} | {_fmt(s_h, 3)} | "
-            f"{_fmt(_mean(ssims), 3)} | {_fmt(_mean(r.overlap_frac for r in ok), 3)} | {_fmt(ratio, 3)} | "
-            f"{_fmt(_mean(r.seconds for r in mine))} |"
+            f"{_fmt(mean_or_none(r.gpsnr for r in ok))} | {_fmt(s_e, 3)} | {_fmt(s_m, 3)} | {_fmt(s_h, 3)} | "
+            f"{_fmt(mean_or_none(ssims), 3)} | {_fmt(mean_or_none(r.overlap_frac for r in ok), 3)} | "
+            f"{_fmt(mean_or_none(r.artefact for r in ok))} | {_fmt(ratio, 3)} | "
+            f"{_fmt(mean_or_none(r.seconds for r in mine))} |"
         )
     errors = sorted({f"{r.method}: {r.error}" for r in rows if r.error and len(rows) <= 40})
     if errors:
@@ -328,7 +326,7 @@ def _per_n_table(rows: list[Row], methods: list[str]) -> str:
                 cells.append("-")
                 continue
             ok = [r for r in mine if r.success]
-            cells.append(f"{_fmt(_mean(r.psnr for r in ok))} ({len(ok)}/{len(mine)})")
+            cells.append(f"{_fmt(mean_or_none(r.psnr for r in ok))} ({len(ok)}/{len(mine)})")
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -348,7 +346,7 @@ def plot(rows: list[Row], methods: list[str], path: Path) -> None:
         for group in groups:
             mine = [r for r in rows if r.group == group and r.method == method]
             ok = [r for r in mine if r.success]
-            psnr.append(_mean(r.psnr for r in ok) or 0.0)
+            psnr.append(mean_or_none(r.psnr for r in ok) or 0.0)
             success.append(len(ok) / len(mine) if mine else 0.0)
         xs = np.arange(len(groups)) + index * width
         top.bar(xs, psnr, width, label=method)

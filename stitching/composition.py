@@ -1,8 +1,9 @@
 """Multi-image composition: which camera owns each panorama pixel, and a blend that hides seams.
 
 Ownership goes to the camera whose warp mask is deepest at that pixel (largest distance to its
-own border), which puts each seam in the middle of its overlap. The blend feathers each
-ownership mask over ``FEATHER_PX`` pixels, limited to where the camera has data, and normalises.
+own border), which puts each seam in the middle of its overlap (``seams`` can instead cut each
+overlap where its two images agree). The blend feathers each ownership mask over ``FEATHER_PX``
+pixels, limited to where the camera has data, and normalises.
 """
 
 from __future__ import annotations
@@ -18,8 +19,8 @@ FEATHER_PX = 31
 OWNER_FLOOR = np.float32(1e-3)  # the least weight an owner keeps on its own pixels
 
 
-def ownership_masks(warp_masks: Sequence[np.ndarray]) -> list[np.ndarray]:
-    """(H, W) bool warp masks -> (H, W) uint8 composition masks (255 where the camera is used)."""
+def midline_owner(warp_masks: Sequence[np.ndarray]) -> np.ndarray:
+    """(H, W) bool warp masks -> (H, W) owner index per pixel (``len(warp_masks)`` where none covers)."""
     shape = warp_masks[0].shape
     deepest = np.zeros(shape, np.float32)
     # The first camera of the deepest wins a tie (argmax's rule); cameras <= 255 fit uint8 owners.
@@ -33,7 +34,17 @@ def ownership_masks(warp_masks: Sequence[np.ndarray]) -> list[np.ndarray]:
         deeper = depth > deepest[box]
         owner[box][deeper] = index
         np.maximum(deepest[box], depth, out=deepest[box])
-    return [cv2.compare(owner, index, cv2.CMP_EQ) for index in range(len(warp_masks))]
+    return owner
+
+
+def owner_masks(owner: np.ndarray, count: int) -> list[np.ndarray]:
+    """(H, W) owner indices -> ``count`` (H, W) uint8 composition masks (255 where the camera is used)."""
+    return [cv2.compare(owner, index, cv2.CMP_EQ) for index in range(count)]
+
+
+def ownership_masks(warp_masks: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """(H, W) bool warp masks -> (H, W) uint8 composition masks split along the overlaps' midlines."""
+    return owner_masks(midline_owner(warp_masks), len(warp_masks))
 
 
 def blend_weights(composition_masks: Sequence[np.ndarray], warp_masks: Sequence[np.ndarray]) -> np.ndarray:

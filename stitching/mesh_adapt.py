@@ -38,7 +38,7 @@ Window = tuple[slice, slice]
 class AdaptConfig:
     grid: int = 20  # U = V cells over each camera's footprint (12, the network's, aligns less: ablation)
     working_width: int = 1024  # pixels of the optimisation canvas
-    steps: int = 150  # Adam steps per camera and pyramid level, at most
+    steps: int = 100  # Adam steps per camera and pyramid level, at most (150: +0.2 dB on rings, ~30 % slower)
     blur_px: tuple[float, ...] = (2.0, 0.8)  # coarse-to-fine smoothing of the images, working pixels
     lr: float = 0.3  # working pixels per step: larger steps overshoot the photometric basin
     smoothness: float = 0.01

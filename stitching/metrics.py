@@ -16,6 +16,7 @@ Conventions (identical to ``shared/tools/seam_metrics.py`` so outside checks agr
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 
 import cv2
@@ -23,6 +24,7 @@ import numpy as np
 from skimage.metrics import structural_similarity
 
 from chatstitch.stitching.canvas import box_overlap, mask_box
+from chatstitch.stitching.composition import apply_gain
 
 MSE_FLOOR = 1e-10
 PSNR_CAP_DB = 10 * math.log10(255.0**2 / MSE_FLOOR)
@@ -49,8 +51,7 @@ class SetScore:
         return [s for s in self.seams if s.psnr is not None]
 
     def _mean(self, name: str) -> float | None:
-        values = [getattr(s, name) for s in self.scored if getattr(s, name) is not None]
-        return float(np.mean(values)) if values else None
+        return mean_or_none(getattr(s, name) for s in self.scored)
 
     @property
     def psnr(self) -> float | None:
@@ -77,6 +78,12 @@ class SetScore:
             "seams_without_overlap": len(self.seams) - len(self.scored),
             "seams": [{**asdict(s), "pair": list(s.pair)} for s in self.seams],
         }
+
+
+def mean_or_none(values: Iterable[float | None]) -> float | None:
+    """The mean of the finite values, None when there are none."""
+    kept = [v for v in values if v is not None and math.isfinite(v)]
+    return float(np.mean(kept)) if kept else None
 
 
 def mean_squared_error(a: np.ndarray, b: np.ndarray) -> float:
@@ -145,3 +152,55 @@ def score_set(warped: list[tuple[np.ndarray, np.ndarray]], closed: bool = False)
     return SetScore(
         [seam_score(*warped[i], *warped[j], pair=(i, j)) for i, j in adjacent_pairs(len(warped), closed)]
     )
+
+
+# Composition quality: how much the composite's edges differ, around each seam, from those of
+# whichever camera seen there they are closer to. Where the composite shows one camera the difference
+# is zero; a seam through disagreeing content, or a feather band mixing misaligned images
+# (ghosting), makes edges no camera has. The zone is the pair's overlap grown by ``ARTEFACT_REACH_PX``
+# (the blend's feather reaches past the overlap's border), the same whatever the seams: grey levels
+# per pixel (Sobel 3x3), lower is better.
+ARTEFACT_REACH_PX = 20  # more than the feather's half width (composition.FEATHER_PX // 2)
+ARTEFACT_MARGIN_PX = 2  # a camera's pixels this close to its mask border read remap's black edge
+
+
+def seam_artefact(
+    composite: np.ndarray,
+    sources: tuple[np.ndarray, np.ndarray],
+    masks: tuple[np.ndarray, np.ndarray],
+    gains: np.ndarray,
+) -> float | None:
+    """Mean over the seam's zone of min_k |grad composite - grad (gain_k source_k)| over the cameras k
+    that see the pixel; None for a tiny overlap.
+
+    composite: (H, W, 3) uint8; sources: the pair's warped (H, W, 3) uint8 images; masks: their
+    (H, W) bool warp masks; gains: (2, 3) the exposure gains the composite applied to them.
+    """
+    box = box_overlap(mask_box(masks[0]), mask_box(masks[1]))
+    if box is None or np.count_nonzero(masks[0][box] & masks[1][box]) < MIN_OVERLAP_PX:
+        return None
+    height, width = masks[0].shape
+    rows, cols = box
+    box = (
+        slice(max(0, rows.start - ARTEFACT_REACH_PX), min(height, rows.stop + ARTEFACT_REACH_PX)),
+        slice(max(0, cols.start - ARTEFACT_REACH_PX), min(width, cols.stop + ARTEFACT_REACH_PX)),
+    )
+    side = 2 * ARTEFACT_MARGIN_PX + 1
+    seen = [
+        cv2.erode(m[box].astype(np.uint8), np.ones((side, side), np.uint8), borderValue=0) > 0 for m in masks
+    ]
+    reach = 2 * ARTEFACT_REACH_PX + 1
+    near = cv2.dilate((masks[0][box] & masks[1][box]).astype(np.uint8), np.ones((reach, reach), np.uint8)) > 0
+    zone = near & (seen[0] | seen[1])
+    composite_edges = _edges(composite[box])
+    distances = [
+        np.where(visible, np.hypot(*(composite_edges - _edges(apply_gain(source[box], gain)))), np.inf)[zone]
+        for source, gain, visible in zip(sources, gains, seen)
+    ]
+    return float(np.minimum(*distances).mean())
+
+
+def _edges(image: np.ndarray) -> np.ndarray:
+    """(h, w, 3) uint8 -> (2, h, w) float32 horizontal and vertical Sobel gradients of its grey."""
+    gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY).astype(np.float32)
+    return np.stack([cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3)])

@@ -1,7 +1,7 @@
 """``stitch(rig, images, method)``: the recipe every method shares.
 
-warps (method) -> canvas -> per-camera maps [-> adapted maps] -> warped images -> composition masks
--> exposure gains -> blend (one atlas remap plus the seam bands) -> scores
+warps (method) -> canvas -> per-camera maps [-> adapted maps] -> warped images -> exposure gains
+-> seams (composition masks) -> blend (one atlas remap plus the seam bands) -> scores
 """
 
 from __future__ import annotations
@@ -16,12 +16,13 @@ import numpy as np
 from chatstitch.errors import InputError
 from chatstitch.stitching import baselines
 from chatstitch.stitching.canvas import build_maps, fit_canvas
-from chatstitch.stitching.composition import blend_weights, exposure_gains, ownership_masks
+from chatstitch.stitching.composition import blend_weights, exposure_gains, owner_masks
 from chatstitch.stitching.mesh_adapt import AdaptConfig, adapt_maps
-from chatstitch.stitching.metrics import adjacent_pairs, score_set
+from chatstitch.stitching.metrics import adjacent_pairs, mean_or_none, score_set, seam_artefact
 from chatstitch.stitching.panorama import Panorama, remap
 from chatstitch.stitching.restitch import Restitcher
 from chatstitch.stitching.rig import Rig
+from chatstitch.stitching.seams import DEFAULT_SEAM_FINDER, SeamFinder, find_owner
 
 DEFAULT_METHOD = "svudis"
 DEFAULT_ADAPTATION = AdaptConfig()
@@ -31,10 +32,11 @@ InitialMotion = Literal["auto", "network", "calibration", "features"]
 
 @dataclass(frozen=True)
 class Method:
-    """A method: its initial warps and, optionally, the adaptation of the sampled maps."""
+    """A method: its initial warps, optionally the adaptation of the sampled maps, and its seams."""
 
     warps: MethodFn
     adapt: AdaptConfig | None = None
+    seams: SeamFinder = DEFAULT_SEAM_FINDER
 
 
 def _initial_motion(rig: Rig, images: list[np.ndarray]) -> baselines.WarpSet:
@@ -66,7 +68,7 @@ METHODS: dict[str, Method] = {
 # The paper's ablations (the benchmark's --methods may name them): where the initial motion comes
 # from, cylindrical projection, test-time adaptation and its number of steps, each loss term.
 _SVUDIS = svudis_initial()
-ADAPTATION_STEPS = (10, 25, 50, 100)  # and 0: svudis-no-adaptation
+ADAPTATION_STEPS = (10, 25, 50, 150)  # and 0: svudis-no-adaptation; the default is 100
 ABLATIONS: dict[str, Method] = {
     "svudis-network": Method(svudis_initial("network"), adapt=DEFAULT_ADAPTATION),
     "svudis-network-no-adaptation": Method(svudis_initial("network")),
@@ -84,6 +86,7 @@ ABLATIONS: dict[str, Method] = {
     },
     "svudis-no-exposure-matching": Method(_SVUDIS, adapt=replace(DEFAULT_ADAPTATION, match_exposure=False)),
     "svudis-grid-12": Method(_SVUDIS, adapt=replace(DEFAULT_ADAPTATION, grid=12)),
+    "svudis-dp-seams": Method(_SVUDIS, adapt=DEFAULT_ADAPTATION, seams="dp"),
     **{
         f"svudis-steps-{n}": Method(_SVUDIS, adapt=replace(DEFAULT_ADAPTATION, steps=n))
         for n in ADAPTATION_STEPS
@@ -95,7 +98,7 @@ def available_methods(with_ablations: bool = False) -> dict[str, Method]:
     return {**METHODS, **(ABLATIONS if with_ablations else {})}
 
 
-STAGES = ("estimate", "maps", "adapt", "warp", "compose", "score")
+STAGES = ("estimate", "maps", "adapt", "warp", "seams", "compose", "score")
 
 
 def stitch(
@@ -129,6 +132,7 @@ def stitch(
     sizes = [im.shape[:2] for im in images]
     chosen = methods[method]
     warp_set = chosen.warps(rig, images)
+    wraps = warp_set.period is not None
     lap("estimate")
     canvas = fit_canvas(warp_set.warps, sizes, warp_set.period)
     maps = build_maps(canvas, warp_set.warps, sizes)
@@ -139,20 +143,27 @@ def stitch(
             maps,
             images,
             closed=rig.closed,
-            wraps=warp_set.period is not None,
+            wraps=wraps,
             config=adapt_config or chosen.adapt,
         )
     lap("adapt")
     warped = [remap(image, mx, my) for image, (mx, my) in zip(images, maps)]
     warp_masks = [np.isfinite(mx) for mx, _ in maps]
     lap("warp")
-    masks = ownership_masks(warp_masks)
+    pairs = adjacent_pairs(len(images), rig.closed)
+    gains = exposure_gains(warped, warp_masks, pairs)
+    owner = find_owner(warped, warp_masks, gains, pairs, wraps=wraps, finder=chosen.seams)
+    masks = owner_masks(owner, len(images))
+    lap("seams")
     weights = blend_weights(masks, warp_masks)
-    gains = exposure_gains(warped, warp_masks, adjacent_pairs(len(images), rig.closed))
     restitcher = Restitcher.build(maps, weights, sizes)
     image = restitcher(images, gains)
     lap("compose")
     scores = score_set(list(zip(warped, warp_masks)), closed=rig.closed)
+    artefacts = [
+        seam_artefact(image, (warped[i], warped[j]), (warp_masks[i], warp_masks[j]), gains[[i, j]])
+        for i, j in pairs
+    ]
     lap("score")
     timings["total"] = round(sum(timings.values()), 4)
     report = {
@@ -160,7 +171,10 @@ def stitch(
         "timings_s": timings,
         "notes": list(warp_set.notes),
         "exposure_gains": np.round(gains, 4).tolist(),
+        "seam_finder": chosen.seams,
         **scores.as_dict(),
+        "mean_seam_artefact": mean_or_none(artefacts),
+        "seam_artefacts": artefacts,
     }
     if adapt_report is not None:
         report["adaptation"] = adapt_report.as_dict()
@@ -172,7 +186,7 @@ def stitch(
         source_sizes=sizes,
         method=method,
         closed=rig.closed,
-        wraps=warp_set.period is not None,
+        wraps=wraps,
         warped=warped,
         report=report,
         rig=rig,

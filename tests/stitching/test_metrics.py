@@ -80,3 +80,42 @@ def test_pairs_of_open_and_closed_sets(photo):
     mask = np.ones(photo.shape[:2], bool)
     result = score_set([(photo, mask)] * 3, closed=True)
     assert len(result.seams) == 3 and result.psnr == pytest.approx(PSNR_CAP_DB)
+
+
+def test_seam_artefact_is_zero_for_aligned_cameras_and_grows_with_ghosting(photo):
+    from chatstitch.stitching.metrics import seam_artefact
+
+    height, width = 200, 300
+    scene = photo[:height, :width]
+    masks = (np.zeros((height, width), bool), np.zeros((height, width), bool))
+    masks[0][:, :200], masks[1][:, 100:] = True, True
+
+    def cameras(shift: int) -> tuple[np.ndarray, np.ndarray]:
+        right = np.roll(scene, shift, axis=1)  # the same scene, misaligned by ``shift`` pixels
+        return tuple(np.where(m[..., None], im, 0).astype(np.uint8) for m, im in zip(masks, (scene, right)))
+
+    def composite(sources, right_weight: np.ndarray) -> np.ndarray:
+        mixed = sources[0] * (1 - right_weight[None, :, None]) + sources[1] * right_weight[None, :, None]
+        return mixed.round().astype(np.uint8)
+
+    columns = np.arange(width)
+    hard_cut = (columns >= 150).astype(np.float64)
+    whole_overlap = np.clip((columns - 100) / 100, 0, 1)  # a feather as wide as the overlap
+    unit = np.ones((2, 3))
+    aligned = cameras(0)
+    assert seam_artefact(composite(aligned, hard_cut), aligned, masks, unit) == pytest.approx(0.0)
+    assert seam_artefact(composite(aligned, whole_overlap), aligned, masks, unit) == pytest.approx(
+        0.0, abs=0.3
+    )
+    misaligned = cameras(6)
+    cut = seam_artefact(composite(misaligned, hard_cut), misaligned, masks, unit)
+    ghost = seam_artefact(composite(misaligned, whole_overlap), misaligned, masks, unit)
+    assert 0.3 < cut < ghost / 3  # one broken column of edges is less than a whole overlap of double edges
+    # the sources are compared after the composite's exposure gains
+    even = aligned[0] // 2 * 2, aligned[1] // 2 * 2
+    halved = even[0], even[1] // 2
+    brighter = np.array([[1.0, 1.0, 1.0], [2.0, 2.0, 2.0]])
+    assert seam_artefact(composite(even, hard_cut), halved, masks, brighter) == pytest.approx(0.0)
+    tiny = (masks[0], np.zeros_like(masks[1]))
+    tiny[1][:5, 195:205] = True
+    assert seam_artefact(aligned[0], aligned, tiny, unit) is None
