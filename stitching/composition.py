@@ -9,11 +9,12 @@ pixels, limited to where the camera has data, and normalises.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from chatstitch.stitching.canvas import box_overlap, mask_box
+from chatstitch.stitching.canvas import Box, box_overlap, mask_box
 
 FEATHER_PX = 31
 OWNER_FLOOR = np.float32(1e-3)  # the least weight an owner keeps on its own pixels
@@ -47,34 +48,67 @@ def ownership_masks(warp_masks: Sequence[np.ndarray]) -> list[np.ndarray]:
     return owner_masks(midline_owner(warp_masks), len(warp_masks))
 
 
-def blend_weights(composition_masks: Sequence[np.ndarray], warp_masks: Sequence[np.ndarray]) -> np.ndarray:
-    """(N, H, W) float32 weights summing to 1 wherever any camera has data."""
-    weights = np.zeros((len(composition_masks), *composition_masks[0].shape), np.float32)
-    total = np.zeros(composition_masks[0].shape, np.float32)
-    boxes = []
-    for weight, owned, valid in zip(weights, composition_masks, warp_masks):
+@dataclass(frozen=True)
+class BlendWeights:
+    """Each camera's normalised blend weight on the block of the canvas its feather reaches (zero
+    outside it): a camera covers a fraction of the canvas, so the weights of N cameras take far
+    less memory than N whole canvases."""
+
+    shape: tuple[int, int]  # (H, W) of the canvas
+    boxes: list[Box | None]  # per camera; None for a camera that owns no pixel
+    blocks: list[np.ndarray | None]  # per camera, (h, w) float32 on its box
+
+    def full(self) -> np.ndarray:
+        """(N, H, W) float32 weights on the whole canvas."""
+        out = np.zeros((len(self.blocks), *self.shape), np.float32)
+        for weight, box, block in zip(out, self.boxes, self.blocks):
+            if box is not None:
+                weight[box] = block
+        return out
+
+    def at(self, camera: int, flat: np.ndarray) -> np.ndarray:
+        """(P,) float32 weights of one camera at (P,) flat canvas indices (zero outside its block)."""
+        out = np.zeros(flat.shape, np.float32)
+        box, block = self.boxes[camera], self.blocks[camera]
+        if box is None:
+            return out
+        rows, cols = np.divmod(flat, self.shape[1])
+        inside = (rows >= box[0].start) & (rows < box[0].stop) & (cols >= box[1].start) & (cols < box[1].stop)
+        out[inside] = block[rows[inside] - box[0].start, cols[inside] - box[1].start]
+        return out
+
+
+def blend_weights(composition_masks: Sequence[np.ndarray], warp_masks: Sequence[np.ndarray]) -> BlendWeights:
+    """Per camera, weights summing to 1 (over the cameras) wherever any camera has data."""
+    shape = composition_masks[0].shape
+    total = np.zeros(shape, np.float32)
+    boxes, blocks = [], []
+    for owned, valid in zip(composition_masks, warp_masks):
         # The feather reaches FEATHER_PX // 2 beyond the owned block; one more pixel of margin and
         # the blur's reflected border sees only zeros: the block gives what the whole canvas would.
         box = mask_box(owned, margin=FEATHER_PX // 2 + 1)
         boxes.append(box)
         if box is None:
+            blocks.append(None)
             continue
         mine = owned[box] > 0
         feathered = cv2.blur(mine.astype(np.float32), (FEATHER_PX, FEATHER_PX)) * valid[box]
         # A pixel that one camera sees only outside every feather band still needs its owner's weight.
-        weight[box] = np.maximum(feathered, mine * OWNER_FLOOR)
-        total[box] += weight[box]
-    for weight, box in zip(weights, boxes):
+        block = np.maximum(feathered, mine * OWNER_FLOOR).astype(np.float32, copy=False)
+        blocks.append(block)
+        total[box] += block
+    for box, block in zip(boxes, blocks):
         if box is not None:
-            np.divide(weight[box], total[box], out=weight[box], where=total[box] > 0)
-    return weights
+            np.divide(block, total[box], out=block, where=total[box] > 0)
+    return BlendWeights(shape, boxes, blocks)
 
 
-def blend(warped: Sequence[np.ndarray], weights: np.ndarray) -> np.ndarray:
-    """Weighted sum of (H, W, 3) uint8 warped images with (N, H, W) weights -> (H, W, 3) uint8."""
+def blend(warped: Sequence[np.ndarray], weights: BlendWeights) -> np.ndarray:
+    """Weighted sum of (H, W, 3) uint8 warped images -> (H, W, 3) uint8."""
     out = np.zeros(warped[0].shape, np.float32)
-    for image, weight in zip(warped, weights):
-        out += image.astype(np.float32) * weight[..., None]
+    for image, box, block in zip(warped, weights.boxes, weights.blocks):
+        if box is not None:
+            out[box] += image[box].astype(np.float32) * block[..., None]
     return np.clip(out + 0.5, 0, 255).astype(np.uint8)
 
 

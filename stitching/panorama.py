@@ -27,7 +27,7 @@ import numpy as np
 
 from chatstitch.errors import InputError
 from chatstitch.stitching.canvas import mask_box
-from chatstitch.stitching.composition import blend_weights
+from chatstitch.stitching.composition import BlendWeights, blend_weights
 from chatstitch.stitching.ego_projection import MapInverse, Projection, project_points
 from chatstitch.stitching.restitch import Restitcher
 from chatstitch.stitching.rig import Rig, load_rig
@@ -71,7 +71,7 @@ class Panorama:
     rig: Rig | None = None
     gains: np.ndarray | None = None  # (N, 3) exposure gains of the composite; None: all ones
     wraps: bool = False  # the canvas is exactly one turn wide and its columns wrap around
-    _weights: np.ndarray | None = field(default=None, repr=False)
+    _weights: BlendWeights | None = field(default=None, repr=False)
     _inverses: list[MapInverse] | None = field(default=None, repr=False)
     _restitcher: Restitcher | None = field(default=None, repr=False)
 
@@ -91,8 +91,9 @@ class Panorama:
         return np.ones((len(self.maps), 3)) if self.gains is None else np.asarray(self.gains)
 
     @property
-    def weights(self) -> np.ndarray:
-        """(N, H, W) float32 blend weights, derived from the composition masks once and cached."""
+    def weights(self) -> BlendWeights:
+        """The blend weights (per camera, on its block; ``.full()``: (N, H, W)), derived from the
+        composition masks once and cached."""
         if self._weights is None:
             self._weights = blend_weights(self.masks, self.warp_masks)
         return self._weights

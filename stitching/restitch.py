@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from chatstitch.stitching.canvas import mask_box, true_runs
-from chatstitch.stitching.composition import gain_table
+from chatstitch.stitching.canvas import true_runs
+from chatstitch.stitching.composition import BlendWeights, gain_table
 
 NO_SAMPLE = -10.0  # atlas coordinates far outside every tile: black, like a NaN map
 
@@ -62,36 +62,35 @@ class Restitcher:
 
     @classmethod
     def build(
-        cls, maps: list[tuple[np.ndarray, np.ndarray]], weights: np.ndarray, sizes: list[tuple[int, int]]
+        cls, maps: list[tuple[np.ndarray, np.ndarray]], weights: BlendWeights, sizes: list[tuple[int, int]]
     ) -> Restitcher:
-        """maps: per camera (H, W) float32 with NaN holes; weights: (N, H, W); sizes: (h, w) per camera."""
+        """maps: per camera (H, W) float32 with NaN holes; weights: the blend's; sizes: (h, w) per camera."""
         origins, atlas_shape = _atlas_layout(sizes)
-        map_x = np.full(weights.shape[1:], NO_SAMPLE, np.float32)
+        map_x = np.full(weights.shape, NO_SAMPLE, np.float32)
         map_y = np.full_like(map_x, NO_SAMPLE)
-        sole = np.zeros(weights.shape[1:], bool)  # one camera has (almost) all the weight
+        sole = np.zeros(weights.shape, bool)  # one camera has (almost) all the weight
         shared = np.zeros_like(sole)  # some camera has part of the weight
-        for weight, (mx, my), (top, left) in zip(weights, maps, origins):
-            box = mask_box(weight > 0)
+        for box, weight, (mx, my), (top, left) in zip(weights.boxes, weights.blocks, maps, origins):
             if box is None:
                 continue
-            mine = weight[box] >= FULL_WEIGHT
+            mine = weight >= FULL_WEIGHT
             map_x[box][mine] = mx[box][mine] + left
             map_y[box][mine] = my[box][mine] + top
             sole[box] |= mine
-            shared[box] |= (weight[box] > 0) & ~mine
+            shared[box] |= (weight > 0) & ~mine
         band = np.flatnonzero(shared & ~sole)
         # Band pixels sorted by the set of cameras that weigh them (stable, so row-major within a
         # set): the sets of a chain are its seams, so each camera weighs a run or two of the band
         # and the blend adds slices instead of scattering.
-        contributes = weights.reshape(len(weights), -1)[:, band] > 0
+        contributes = np.stack([weights.at(camera, band) > 0 for camera in range(len(maps))])
         order = np.lexsort(~contributes[::-1])
         band, contributes = band[order], contributes[:, order]
         band_samples = []
-        for weight, (mx, my), (top, left), mine in zip(weights, maps, origins, contributes):
+        for camera, ((mx, my), (top, left), mine) in enumerate(zip(maps, origins, contributes)):
             used = band[mine]
             x = np.nan_to_num(mx.ravel()[used] + left, nan=NO_SAMPLE).astype(np.float32)
             y = np.nan_to_num(my.ravel()[used] + top, nan=NO_SAMPLE).astype(np.float32)
-            samples = BandSamples(true_runs(mine), _as_block(x), _as_block(y), weight.ravel()[used])
+            samples = BandSamples(true_runs(mine), _as_block(x), _as_block(y), weights.at(camera, used))
             band_samples.append(samples)
         # Float maps, not cv2.convertMaps' fixed point: with OpenCV 5 the float path is the faster
         # one, and fixed point moves edges by up to 1/32 pixel (the restitched frame must equal the

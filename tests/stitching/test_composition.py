@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from chatstitch.stitching.composition import apply_gain, exposure_gains, ownership_masks
+from chatstitch.stitching.composition import apply_gain, blend_weights, exposure_gains, ownership_masks
 
 
 def _pair(darker: float):
@@ -49,7 +49,7 @@ def test_block_wise_composition_equals_the_whole_canvas_formula():
     """Ownership and weights are computed on each camera's block; the whole canvas must give the same."""
     import cv2
 
-    from chatstitch.stitching.composition import FEATHER_PX, blend_weights
+    from chatstitch.stitching.composition import FEATHER_PX
 
     height, width = 90, 400
     rng = np.random.default_rng(2)
@@ -73,4 +73,17 @@ def test_block_wise_composition_equals_the_whole_canvas_formula():
     weights = np.maximum(weights, np.stack([m > 0 for m in masks]).astype(np.float32) * 1e-3)
     total = weights.sum(axis=0, keepdims=True)
     expected = np.divide(weights, total, out=np.zeros_like(weights), where=total > 0)
-    assert np.array_equal(blend_weights(masks, warp_masks), expected)
+    assert np.array_equal(blend_weights(masks, warp_masks).full(), expected)
+
+
+def test_blend_weights_read_at_canvas_indices_match_the_whole_canvas():
+    _, masks = _pair(darker=1.0)
+    extra = np.zeros_like(masks[0])  # a camera that owns nothing has no block and weighs zero
+    cameras = [*masks, extra]
+    weights = blend_weights(ownership_masks(cameras), cameras)
+    full = weights.full()
+    assert weights.boxes[2] is None and not full[2].any()
+    flat = np.random.default_rng(3).integers(0, full[0].size, 500)
+    for camera in range(3):
+        assert np.array_equal(weights.at(camera, flat), full[camera].ravel()[flat])
+    assert np.allclose(full.sum(axis=0), 1.0, atol=1e-6)
