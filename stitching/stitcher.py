@@ -49,12 +49,13 @@ def svudis_initial(initial: InitialMotion = "auto", cylindrical: bool = True) ->
     the better of the network's and the features' motion (``svudis.estimate``)."""
 
     def warps(rig: Rig, images: list[np.ndarray]) -> baselines.WarpSet:
-        from chatstitch.stitching.svudis.estimate import network_warps
-
         if initial == "calibration" or (initial == "auto" and rig.has_extrinsics and cylindrical):
             return baselines.calibrated(rig, images)
         if initial == "features":
             return baselines.homography(rig, images)
+        # Imported here: the network's modules take 0.17 s to import, which a calibrated rig never needs.
+        from chatstitch.stitching.svudis.estimate import network_warps
+
         return network_warps(rig, images, cylindrical=cylindrical, with_features=initial == "auto")
 
     return warps
