@@ -53,8 +53,16 @@ def mask_box(mask: np.ndarray, margin: int = 0) -> Box | None:
     x, y, width, height = cv2.boundingRect(mask.view(np.uint8))
     if width == 0:
         return None
-    rows = slice(max(0, y - margin), min(mask.shape[0], y + height + margin))
-    return rows, slice(max(0, x - margin), min(mask.shape[1], x + width + margin))
+    return grown_box((slice(y, y + height), slice(x, x + width)), margin, mask.shape)
+
+
+def grown_box(box: Box, margin: int, shape: tuple[int, ...]) -> Box:
+    """A block grown by ``margin`` pixels on every side, clipped to an (H, W, ...) canvas."""
+    rows, cols = box
+    return (
+        slice(max(0, rows.start - margin), min(shape[0], rows.stop + margin)),
+        slice(max(0, cols.start - margin), min(shape[1], cols.stop + margin)),
+    )
 
 
 def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:

@@ -227,7 +227,7 @@ def adapt_maps(
         grids[j] = grid.detach()
         report.loss_after[j] = _alignment(cam, sources[finest][j], grids[j], references[finest], config)
         placed.add(j)
-    adapted = [_apply(maps[j], cameras[j], grids.get(j), scale, work_w) for j in range(count)]
+    adapted = [_apply(maps[j], cameras[j], grids.get(j), scale, (work_h, work_w)) for j in range(count)]
     report.seconds = time.perf_counter() - start
     return adapted, report
 
@@ -372,7 +372,11 @@ def _fit_level(
 
 
 def _apply(
-    full: tuple[np.ndarray, np.ndarray], cam: _Camera, grid: torch.Tensor | None, scale: float, work_w: int
+    full: tuple[np.ndarray, np.ndarray],
+    cam: _Camera,
+    grid: torch.Tensor | None,
+    scale: float,
+    work_size: tuple[int, int],
 ) -> tuple[np.ndarray, np.ndarray]:
     """new_map(x) = map(x + d(x)) at full resolution, d upsampled from the working canvas.
 
@@ -386,7 +390,7 @@ def _apply(
     if grid is None or not torch.any(grid != 0):
         return map_x, map_y
     height, width = map_x.shape
-    work_h = max(8, round(height * scale))  # as adapt_maps sizes the working canvas
+    work_h, work_w = work_size  # the working canvas, (rows, cols)
     field = np.zeros((work_h, work_w, 2), np.float32)  # on the camera's rolled working canvas
     field[cam.r0 : cam.r1, cam.c0 : cam.c1] = _displacement(grid, cam.size)[0].numpy() / scale
     step_y, step_x = work_h / height, work_w / width  # working pixels per full pixel

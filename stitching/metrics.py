@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 from skimage.metrics import structural_similarity
 
-from chatstitch.stitching.canvas import box_overlap, mask_box
+from chatstitch.stitching.canvas import box_overlap, grown_box, mask_box
 from chatstitch.stitching.composition import apply_gain
 
 MSE_FLOOR = 1e-10
@@ -179,12 +179,7 @@ def seam_artefact(
     box = box_overlap(mask_box(masks[0]), mask_box(masks[1]))
     if box is None or np.count_nonzero(masks[0][box] & masks[1][box]) < MIN_OVERLAP_PX:
         return None
-    height, width = masks[0].shape
-    rows, cols = box
-    box = (
-        slice(max(0, rows.start - ARTEFACT_REACH_PX), min(height, rows.stop + ARTEFACT_REACH_PX)),
-        slice(max(0, cols.start - ARTEFACT_REACH_PX), min(width, cols.stop + ARTEFACT_REACH_PX)),
-    )
+    box = grown_box(box, ARTEFACT_REACH_PX, masks[0].shape)
     side = 2 * ARTEFACT_MARGIN_PX + 1
     seen = [
         cv2.erode(m[box].astype(np.uint8), np.ones((side, side), np.uint8), borderValue=0) > 0 for m in masks

@@ -105,7 +105,7 @@ def test_applying_a_mesh_resamples_only_the_cameras_footprint(wrapped):
     cam = _Camera(*low, shift=_roll_for(valid_columns, work_w, wraps=wrapped))
     grid = torch.linspace(-1.5, 2.0, 2 * 7 * 7).reshape(1, 2, 7, 7)
     expected = _apply_everywhere((map_x, map_y), cam, grid, scale, work_w)
-    got = _apply((map_x.copy(), map_y.copy()), cam, grid, scale, work_w)
+    got = _apply((map_x.copy(), map_y.copy()), cam, grid, scale, (round(height * scale), work_w))
     for want, have, before in zip(expected, got, (map_x, map_y)):
         both = np.isfinite(want) & np.isfinite(have)
         assert both.sum() > 0.8 * np.isfinite(before).sum()
