@@ -87,3 +87,16 @@ def test_blend_weights_read_at_canvas_indices_match_the_whole_canvas():
     for camera in range(3):
         assert np.array_equal(weights.at(camera, flat), full[camera].ravel()[flat])
     assert np.allclose(full.sum(axis=0), 1.0, atol=1e-6)
+
+
+def test_apply_gain_rounds_the_product_at_every_level_into_a_given_buffer():
+    levels = np.arange(256, dtype=np.uint8).reshape(16, 16, 1).repeat(3, axis=2)
+    rng = np.random.default_rng(7)
+    for gain in rng.uniform(0.4, 2.5, (20, 3)):
+        buffer = np.empty_like(levels)
+        out = apply_gain(levels, gain, out=buffer)
+        exact = np.clip(np.rint(levels * gain), 0, 255)  # ties to even, as cv2 rounds
+        assert out is buffer or np.shares_memory(out, buffer)
+        assert np.array_equal(out, exact.astype(np.uint8))
+    # a tie goes to the even level, not always up
+    assert apply_gain(np.full((1, 1, 3), 3, np.uint8), np.array([1.5, 0.5, 1.0]))[0, 0].tolist() == [4, 2, 3]

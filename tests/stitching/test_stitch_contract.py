@@ -170,6 +170,34 @@ def test_fast_restitch_equals_remap_and_blend(synth_rig, method):
     assert np.abs(panorama.restitch(frames).astype(int) - expected.astype(int)).max() <= 1
 
 
+def test_restitch_reads_only_the_sampled_blocks_and_forgets_the_last_frame(synth_rig):
+    """Pixels outside the block a camera's maps read change nothing, and a frame after another
+    gives what a fresh restitcher gives (the atlas keeps no trace of the earlier frame)."""
+    from chatstitch.stitching.restitch import Restitcher
+
+    images, _ = load_images(synth_rig)
+    panorama = stitch(synth_rig, images, "calibrated")
+    sampled = panorama._restitcher.sampled  # noqa: SLF001 - built by the stitch
+    assert any(
+        block is not None and block[1].stop - block[1].start < im.shape[1]
+        for block, im in zip(sampled, images)
+    )  # the rig leaves some columns unread
+    rng = np.random.default_rng(3)
+    noise = [rng.integers(0, 256, im.shape, dtype=np.uint8) for im in images]
+    frames = []
+    for image, junk, block in zip(images, noise, sampled):
+        frame = junk.copy()
+        frame[block] = image[block]
+        frames.append(frame)
+    assert np.array_equal(
+        panorama.restitch(noise),
+        Restitcher.build(panorama.maps, panorama.weights, panorama.source_sizes)(
+            noise, panorama.exposure_gains
+        ),
+    )
+    assert np.array_equal(panorama.restitch(frames), panorama.image)
+
+
 def test_restitch_handles_wide_bands_and_tall_atlases(monkeypatch, synth_rig):
     """Many band pixels and tiles beyond remap's side limit: laid out in blocks and columns."""
     from chatstitch.stitching import restitch
@@ -183,3 +211,22 @@ def test_restitch_handles_wide_bands_and_tall_atlases(monkeypatch, synth_rig):
     assert fresh.atlas_shape[1] > max(im.shape[1] for im in images) + 2 * restitch.TILE_PAD
     gained = [apply_gain(im, g) for im, g in zip(images, panorama.exposure_gains)]
     assert np.abs(fresh(gained).astype(int) - panorama.image.astype(int)).max() <= 1
+
+
+def test_restitch_works_in_a_forked_child(synth_rig):
+    """The helper thread does not survive a fork; the child starts its own instead of waiting on it."""
+    import multiprocessing
+
+    images, _ = load_images(synth_rig)
+    panorama = stitch(synth_rig, images, "calibrated")  # the parent's helper thread now exists
+    context = multiprocessing.get_context("fork")
+    results = context.Queue()
+    child = context.Process(
+        target=lambda: results.put(np.array_equal(panorama.restitch(images), panorama.image))
+    )
+    child.start()
+    child.join(timeout=60)
+    if child.is_alive():
+        child.kill()
+    assert child.exitcode == 0, "the forked child hung or failed"
+    assert results.get(timeout=5)
