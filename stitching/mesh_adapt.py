@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from chatstitch.stitching.canvas import true_runs
-from chatstitch.stitching.mesh_losses import fold_loss, regular_mesh, shape_loss, size_loss, smoothness_loss
+from chatstitch.stitching.mesh_losses import rectangular_loss, regular_mesh, smoothness_loss
 from chatstitch.stitching.svudis.warping import sample_at
 
 Maps = list[tuple[np.ndarray, np.ndarray]]
@@ -345,11 +345,7 @@ def _fit_level(
             alignment = alignment + difference / overlap_area.clamp(min=1.0)
             kept = kept + torch.relu(area - (coverage * mask).sum()) / max(area, 1.0)
         mesh = base_mesh - grid.permute(0, 2, 3, 1)
-        rectangular = (
-            config.shape * shape_loss(mesh, block_w, block_h)
-            + config.size * size_loss(mesh, block_w, block_h)
-            + config.fold * fold_loss(mesh)
-        )
+        rectangular = rectangular_loss(mesh, block_w, block_h, config.shape, config.size, config.fold)
         loss = (
             alignment
             + config.keep_overlap * kept

@@ -6,7 +6,8 @@ close to a rectangle:
 
 - ``shape_loss`` (l_shape): horizontal edges stay horizontal, vertical edges vertical;
 - ``size_loss`` (l_size): edges keep their length (a cell is W/V wide and H/U high);
-- ``fold_loss`` (l_fold): no edge flips its orientation (a ReLU on the reversed direction).
+- ``fold_loss`` (l_fold): no edge flips its orientation (a ReLU on the reversed direction);
+- ``rectangular_loss``: the three, weighted (the network's training and the test-time adaptation).
 
 ``smoothness_loss`` penalises the second differences of the displacement, the bending part of
 UDIS2's distortion term: neighbouring cells move alike unless the images ask otherwise.
@@ -42,6 +43,17 @@ def fold_loss(mesh: torch.Tensor) -> torch.Tensor:
     """l_fold: horizontal edges must point right (+x) and vertical edges down (+y)."""
     horizontal, vertical = _edges(mesh)
     return torch.relu(-horizontal[..., 0]).mean() + torch.relu(-vertical[..., 1]).mean()
+
+
+def rectangular_loss(
+    mesh: torch.Tensor, width: float, height: float, shape: float = 1.0, size: float = 1.0, fold: float = 1.0
+) -> torch.Tensor:
+    """The paper's rectangular constraints, g1 l_shape + g2 l_size + g3 l_fold, with their weights."""
+    return (
+        shape * shape_loss(mesh, width, height)
+        + size * size_loss(mesh, width, height)
+        + fold * fold_loss(mesh)
+    )
 
 
 def smoothness_loss(displacement: torch.Tensor) -> torch.Tensor:

@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass
 import torch
 import torch.nn.functional as F
 
-from chatstitch.stitching.mesh_losses import fold_loss, shape_loss, size_loss, smoothness_loss
+from chatstitch.stitching.mesh_losses import rectangular_loss, smoothness_loss
 from chatstitch.stitching.svudis.network import Motion
 from chatstitch.stitching.svudis.warping import warp_target, warped_mesh
 
@@ -73,11 +73,7 @@ def warp_loss(
     # In units of one cell, so the three terms weigh the same at any network size.
     rows, cols = mesh.shape[1] - 1, mesh.shape[2] - 1
     cells = mesh / mesh.new_tensor([(width - 1) / cols, (height - 1) / rows])
-    rectangular = (
-        weights.shape * shape_loss(cells, cols, rows)
-        + weights.size * size_loss(cells, cols, rows)
-        + weights.fold * fold_loss(cells)
-    )
+    rectangular = rectangular_loss(cells, cols, rows, weights.shape, weights.size, weights.fold)
     total = weights.alpha * alignment + weights.beta * distortion + weights.gamma * rectangular
     parts = {
         "loss": float(total.detach()),

@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import torch
 
-from chatstitch.stitching.mesh_losses import fold_loss, regular_mesh, shape_loss, size_loss, smoothness_loss
+from chatstitch.stitching.mesh_losses import (
+    fold_loss,
+    rectangular_loss,
+    regular_mesh,
+    shape_loss,
+    size_loss,
+    smoothness_loss,
+)
 
 
 def test_a_regular_grid_costs_nothing():
@@ -36,3 +43,16 @@ def test_smoothness_ignores_translation_but_not_bending():
     bump = torch.zeros(1, 5, 5, 2)
     bump[:, 2, 2] = 4.0
     assert smoothness_loss(bump) > 1.0
+
+
+def test_rectangular_loss_weighs_each_constraint():
+    mesh = regular_mesh(4, 5, 60.0, 40.0)
+    bent = mesh.clone()
+    bent[0, 2, 3] += torch.tensor([-20.0, 7.0])  # shears, stretches and folds edges around it
+    parts = shape_loss(bent, 60.0, 40.0), size_loss(bent, 60.0, 40.0), fold_loss(bent)
+    assert all(part > 0 for part in parts)
+    assert torch.isclose(
+        rectangular_loss(bent, 60.0, 40.0, 2.0, 3.0, 5.0), 2 * parts[0] + 3 * parts[1] + 5 * parts[2]
+    )
+    assert torch.isclose(rectangular_loss(bent, 60.0, 40.0, 0.0, 1.0, 0.0), parts[1])
+    assert rectangular_loss(mesh, 60.0, 40.0) < 1e-6
