@@ -95,13 +95,23 @@ class PairEstimator:
             self.grays.append((cv2.cvtColor(picture, cv2.COLOR_RGB2GRAY), mask))
             self.to_fine.append(_to_network(fine[0] / width, fine[1] / height))
         self.between = _to_network(REFINE_SCALE, REFINE_SCALE)  # network pixels -> fine pixels
+        # each camera's masked features per view: a camera is in two pairs (three on a ring's ends)
+        self._features: dict[tuple[int, str], tuple[torch.Tensor, torch.Tensor]] = {}
+
+    def features(self, camera: int, view: str) -> tuple[torch.Tensor, torch.Tensor]:
+        """(1/8, 1/16) masked features of a camera's "network" or "fine" view, computed once."""
+        if (camera, view) not in self._features:
+            with torch.no_grad():
+                self._features[camera, view] = self.network.features(*self.views[camera][view])
+        return self._features[camera, view]
 
     def motion(self, target: int, reference: int) -> np.ndarray:
         """3x3 H: target's full-resolution (cylinder) pixels -> reference's; StitchingError if unsupported."""
         (ref, ref_valid), (tgt, tgt_valid) = self.views[reference]["network"], self.views[target]["network"]
         (ref_f, ref_valid_f), (tgt_f, tgt_valid_f) = self.views[reference]["fine"], self.views[target]["fine"]
         with torch.no_grad():
-            motion = self.network(ref, tgt, ref_valid, tgt_valid)
+            features = (*self.features(reference, "network"), *self.features(target, "network"))
+            motion = self.network(ref, tgt, ref_valid, tgt_valid, features=features)
             names = self.rig.ordered[target].name, self.rig.ordered[reference].name
             if float(motion.support[0]) < MIN_SUPPORT:
                 raise StitchingError(
@@ -111,7 +121,10 @@ class PairEstimator:
                 )
             between = torch.from_numpy(self.between).float()
             coarse = between @ motion.homography[0] @ torch.linalg.inv(between)
-            refined = self.network.refine(ref_f, tgt_f, ref_valid_f, tgt_valid_f, coarse[None])[0]
+            fine = self.features(reference, "fine")[0], self.features(target, "fine")[0]
+            refined = self.network.refine(
+                ref_f, tgt_f, ref_valid_f, tgt_valid_f, coarse[None], features=fine
+            )[0]
         H = np.linalg.inv(self.to_fine[reference]) @ refined.double().numpy() @ self.to_fine[target]
         return H / H[2, 2]
 

@@ -22,7 +22,12 @@ from kornia.geometry.transform import get_perspective_transform
 from torch import nn
 
 from chatstitch.stitching.svudis.backbone import make_backbone, normalise
-from chatstitch.stitching.svudis.correlation import Correlation, cell_coordinates, contextual_correlation
+from chatstitch.stitching.svudis.correlation import (
+    Correlation,
+    cell_coordinates,
+    contextual_correlation,
+    local_correlation,
+)
 from chatstitch.stitching.svudis.warping import sample_at, transform_points
 
 DISTINCT_MARGIN = 0.02  # a match counts as support only if it beats the runner-up by this much
@@ -154,7 +159,7 @@ class SVUDISNet(nn.Module):
         at = in_reference.view(batch, height, width, 2)
         warped_ref = sample_at(ref8, at)
         warped_valid = sample_at(_pooled(reference_valid, ref8), at)
-        return contextual_correlation(
+        return local_correlation(
             tgt8,
             warped_ref,
             warped_valid,
@@ -192,11 +197,15 @@ class SVUDISNet(nn.Module):
         target_valid: torch.Tensor,
         homography: torch.Tensor,
         rounds: int = 2,
+        features: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """H (B, 3, 3) in these images' pixels (any size, multiples of 16), corrected by affine fits
-        to the local 1/8 mutual matches: at a larger size than the network's, a finer motion."""
-        ref8, _ = self.features(reference, reference_valid)
-        tgt8, _ = self.features(target, target_valid)
+        to the local 1/8 mutual matches: at a larger size than the network's, a finer motion.
+
+        ``features`` (ref 1/8, target 1/8) from ``features()`` skip the backbone."""
+        if features is None:
+            features = self.features(reference, reference_valid)[0], self.features(target, target_valid)[0]
+        ref8, tgt8 = features
         batch, _, height, width = tgt8.shape
         stride = target.shape[-1] / width
         cells = cell_coordinates(height, width, tgt8.device)[None].expand(batch, -1, -1)

@@ -9,7 +9,7 @@ import torch
 from chatstitch.errors import InputError
 from chatstitch.stitching.mesh_losses import regular_mesh
 from chatstitch.stitching.svudis.backbone import make_backbone
-from chatstitch.stitching.svudis.correlation import contextual_correlation
+from chatstitch.stitching.svudis.correlation import contextual_correlation, local_correlation
 from chatstitch.stitching.svudis.losses import masked_l1, warp_loss
 from chatstitch.stitching.svudis.network import Motion
 from chatstitch.stitching.svudis.warping import warp_target, warped_mesh
@@ -51,6 +51,28 @@ def test_correlation_finds_a_shift_and_is_confident_only_where_a_match_exists():
     assert bool(mutual[:, :9].all())
     confidence = result.confidence.view(6, 12)
     assert float(confidence[:, :9].min()) > 0.9
+
+
+@pytest.mark.parametrize("radius", [0.5, 1.0, 3.0, 3.5])
+def test_local_correlation_gives_the_dense_layer_within_its_radius(radius):
+    """Values and gradients as the dense (P x Q) layer with the same radius, masks included."""
+    torch.manual_seed(1)
+    target = torch.randn(2, 8, 9, 14, requires_grad=True)
+    reference = torch.randn(2, 8, 9, 14)
+    target_valid = (torch.rand(2, 1, 9, 14) > 0.2).float()
+    reference_valid = (torch.rand(2, 1, 9, 14) > 0.2).float()
+    dense = contextual_correlation(target, reference, reference_valid, target_valid, 20.0, radius)
+    local = local_correlation(target, reference, reference_valid, target_valid, 20.0, radius)
+    assert torch.allclose(local.flow, dense.flow, atol=1e-4)
+    assert torch.allclose(local.confidence, dense.confidence, atol=1e-5)
+    assert torch.equal(local.mutual, dense.mutual) and bool(dense.mutual.any())
+    assert torch.allclose(local.margin, dense.margin, atol=1e-5)
+    reachable = dense.confidence.flatten(1) > 0  # elsewhere the best match means nothing in either
+    assert torch.equal(local.matched[reachable], dense.matched[reachable])
+    assert torch.allclose(local.similarity[reachable], dense.similarity[reachable], atol=1e-6)
+    (dense_grad,) = torch.autograd.grad(dense.flow.sum() + dense.confidence.sum(), target)
+    (local_grad,) = torch.autograd.grad(local.flow.sum() + local.confidence.sum(), target)
+    assert torch.allclose(local_grad, dense_grad, atol=1e-4)
 
 
 def test_warp_identity_and_integer_shift():
