@@ -87,7 +87,9 @@ def stitch(
         typer.Option(
             "--method",
             help="svudis (default: network or calibration + test-time mesh adaptation) | identity | "
-            "calibrated | homography | mesh, or an ablation such as svudis-no-adaptation",
+            "calibrated | homography | mesh | svudis-best-start (an open calibrated chain may start from "
+            "features + RANSAC where they agree better; slower) | svudis-features, or an ablation such as "
+            "svudis-no-adaptation",
         ),
     ] = "svudis",
     adapt_steps: Annotated[

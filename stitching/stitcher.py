@@ -13,12 +13,12 @@ from typing import Literal
 
 import numpy as np
 
-from chatstitch.errors import InputError
+from chatstitch.errors import InputError, StitchingError
 from chatstitch.stitching import baselines
 from chatstitch.stitching.canvas import build_maps, fit_canvas
 from chatstitch.stitching.composition import blend_weights, exposure_gains, owner_masks
-from chatstitch.stitching.mesh_adapt import AdaptConfig, adapt_maps
-from chatstitch.stitching.metrics import adjacent_pairs, mean_or_none, score_set, seam_artefact
+from chatstitch.stitching.mesh_adapt import AdaptConfig, Maps, adapt_maps
+from chatstitch.stitching.metrics import SetScore, adjacent_pairs, mean_or_none, score_set, seam_artefact
 from chatstitch.stitching.panorama import Panorama, remap
 from chatstitch.stitching.restitch import Restitcher
 from chatstitch.stitching.rig import Rig
@@ -27,7 +27,10 @@ from chatstitch.stitching.seams import DEFAULT_SEAM_FINDER, SeamFinder, find_own
 DEFAULT_METHOD = "svudis"
 DEFAULT_ADAPTATION = AdaptConfig()
 MethodFn = Callable[[Rig, list[np.ndarray]], baselines.WarpSet]
-InitialMotion = Literal["auto", "network", "calibration", "features"]
+InitialMotion = Literal["auto", "network", "calibration", "features", "best"]
+# "best" keeps the features' start over the calibration's only at no less than this share of the
+# calibration's overlap: a start must not win by shrinking its seams.
+BEST_START_MIN_OVERLAP = 0.9
 
 
 @dataclass(frozen=True)
@@ -46,9 +49,12 @@ def _initial_motion(rig: Rig, images: list[np.ndarray]) -> baselines.WarpSet:
 
 def svudis_initial(initial: InitialMotion = "auto", cylindrical: bool = True) -> MethodFn:
     """SV-UDIS's initial motion; ``auto``: the calibration when the rig has cam2ego, else per pair
-    the better of the network's and the features' motion (``svudis.estimate``)."""
+    the better of the network's and the features' motion (``svudis.estimate``); ``best``: as
+    ``auto``, but an open calibrated chain also tries features + RANSAC (see ``better_start``)."""
 
     def warps(rig: Rig, images: list[np.ndarray]) -> baselines.WarpSet:
+        if initial == "best" and rig.has_extrinsics and cylindrical:
+            return better_start(rig, images)
         if initial == "calibration" or (initial == "auto" and rig.has_extrinsics and cylindrical):
             return baselines.calibrated(rig, images)
         if initial == "features":
@@ -56,9 +62,61 @@ def svudis_initial(initial: InitialMotion = "auto", cylindrical: bool = True) ->
         # Imported here: the network's modules take 0.17 s to import, which a calibrated rig never needs.
         from chatstitch.stitching.svudis.estimate import network_warps
 
-        return network_warps(rig, images, cylindrical=cylindrical, with_features=initial == "auto")
+        return network_warps(rig, images, cylindrical=cylindrical, with_features=initial in ("auto", "best"))
 
     return warps
+
+
+def better_start(rig: Rig, images: list[np.ndarray]) -> baselines.WarpSet:
+    """The calibration's start, or the features' homography chain where its seams agree better
+    before any adaptation (mean seam PSNR of the warped images, at no less than
+    ``BEST_START_MIN_OVERLAP`` of the calibration's overlap).
+
+    Calibration ignores the cameras' offsets (parallax); a chain fitted to the images' own
+    features can hold the scene's dominant depth better. A closed ring keeps the calibration: an
+    open chain cannot wrap around. Costs the features and one more warp of every image.
+    """
+    calibrated = baselines.calibrated(rig, images)
+    if rig.closed:
+        return calibrated
+    cal = _initial_score(calibrated, images)
+    try:
+        features = baselines.homography(rig, images)
+        feat = _initial_score(features, images)
+    except StitchingError as error:
+        return replace(
+            calibrated, notes=(*calibrated.notes, f"start: calibration (features failed: {error})")
+        )
+    described = (
+        f"seam PSNR before adaptation: calibration {_db(cal.psnr)}, features {_db(feat.psnr)}; "
+        f"overlap {cal.overlap_frac or 0:.3f} / {feat.overlap_frac or 0:.3f}"
+    )
+    better = (
+        feat.psnr is not None
+        and (cal.psnr is None or feat.psnr > cal.psnr)
+        and (feat.overlap_frac or 0.0) >= BEST_START_MIN_OVERLAP * (cal.overlap_frac or 0.0)
+    )
+    chosen, name = (features, "features") if better else (calibrated, "calibration")
+    return replace(chosen, notes=(*chosen.notes, f"start: {name} ({described})"))
+
+
+def _db(value: float | None) -> str:
+    return "-" if value is None else f"{value:.2f} dB"
+
+
+def _sampled_maps(warp_set: baselines.WarpSet, sizes: list[tuple[int, int]]) -> Maps:
+    return build_maps(fit_canvas(warp_set.warps, sizes, warp_set.period), warp_set.warps, sizes)
+
+
+def _warp_images(images: list[np.ndarray], maps: Maps) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The warped images and their valid masks."""
+    warped = [remap(image, mx, my) for image, (mx, my) in zip(images, maps)]
+    return warped, [np.isfinite(mx) for mx, _ in maps]
+
+
+def _initial_score(warp_set: baselines.WarpSet, images: list[np.ndarray]) -> SetScore:
+    warped, masks = _warp_images(images, _sampled_maps(warp_set, [im.shape[:2] for im in images]))
+    return score_set(list(zip(warped, masks)), closed=False)  # better_start scores open chains only
 
 
 METHODS: dict[str, Method] = {
@@ -73,6 +131,8 @@ ADAPTATION_STEPS = (10, 25, 50, 150)  # and 0: svudis-no-adaptation; the default
 ABLATIONS: dict[str, Method] = {
     "svudis-network": Method(svudis_initial("network"), adapt=DEFAULT_ADAPTATION),
     "svudis-network-no-adaptation": Method(svudis_initial("network")),
+    "svudis-features": Method(svudis_initial("features"), adapt=DEFAULT_ADAPTATION),
+    "svudis-best-start": Method(svudis_initial("best"), adapt=DEFAULT_ADAPTATION),
     "svudis-no-cylinder": Method(svudis_initial("network", cylindrical=False), adapt=DEFAULT_ADAPTATION),
     "svudis-no-adaptation": Method(_SVUDIS),
     **{
@@ -135,8 +195,7 @@ def stitch(
     warp_set = chosen.warps(rig, images)
     wraps = warp_set.period is not None
     lap("estimate")
-    canvas = fit_canvas(warp_set.warps, sizes, warp_set.period)
-    maps = build_maps(canvas, warp_set.warps, sizes)
+    maps = _sampled_maps(warp_set, sizes)
     lap("maps")
     adapt_report = None
     if chosen.adapt is not None:
@@ -148,8 +207,7 @@ def stitch(
             config=adapt_config or chosen.adapt,
         )
     lap("adapt")
-    warped = [remap(image, mx, my) for image, (mx, my) in zip(images, maps)]
-    warp_masks = [np.isfinite(mx) for mx, _ in maps]
+    warped, warp_masks = _warp_images(images, maps)
     lap("warp")
     pairs = adjacent_pairs(len(images), rig.closed)
     gains = exposure_gains(warped, warp_masks, pairs)
