@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import os
 import threading
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 
 import cv2
@@ -154,7 +154,10 @@ class Restitcher:
             self._scratch = (np.empty(largest * 3, np.uint8), np.empty(largest * 3, np.uint8))
         cameras = [camera for camera, block in enumerate(self.sampled) if block is not None]
         helper = _worker().submit(self._fill_tiles, images, gains, cameras[1::2], self._scratch[1])
-        self._fill_tiles(images, gains, cameras[::2], self._scratch[0])
+        try:
+            self._fill_tiles(images, gains, cameras[::2], self._scratch[0])
+        finally:
+            wait([helper])  # never leave the helper writing into the atlas after the lock is released
         helper.result()
         return self._atlas
 
