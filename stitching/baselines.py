@@ -16,7 +16,7 @@ import numpy as np
 
 from chatstitch.errors import InputError, StitchingError
 from chatstitch.stitching.cylinder import cylinder_maps
-from chatstitch.stitching.features import match_homography
+from chatstitch.stitching.features import Features, detect, match_features, match_homography
 from chatstitch.stitching.rig import Rig
 from chatstitch.stitching.warps import CylinderHomographyWarp, GlobalCylinderWarp, PlacementWarp, Warp
 
@@ -60,13 +60,27 @@ def calibrated(rig: Rig, images: list[np.ndarray]) -> WarpSet:
     return WarpSet(warps, period, notes=("rotation-only: camera translation (parallax) is ignored",))
 
 
-def cylinder_images(rig: Rig, images: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+class Cylinders(list[tuple[np.ndarray, np.ndarray]]):
+    """Per camera: its image on its own cylinder (full resolution) and the mask of valid pixels;
+    each camera's features over its whole mask are detected once, for all the pairs it is in."""
+
+    def __init__(self, items: list[tuple[np.ndarray, np.ndarray]]) -> None:
+        super().__init__(items)
+        self._features: dict[int, Features] = {}
+
+    def features(self, camera: int) -> Features:
+        if camera not in self._features:
+            self._features[camera] = detect(*self[camera])
+        return self._features[camera]
+
+
+def cylinder_images(rig: Rig, images: list[np.ndarray]) -> Cylinders:
     """Per camera: its image on its own cylinder (full resolution) and the mask of valid pixels."""
     cylinders = []
     for camera, image in zip(rig.ordered, images):
         map_x, map_y, valid = cylinder_maps(camera.intrinsics, image.shape[1], image.shape[0])
         cylinders.append((cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR), valid))
-    return cylinders
+    return Cylinders(cylinders)
 
 
 def chain_to_centre(count: int, pair_motion: Callable[[int, int], np.ndarray]) -> list[np.ndarray]:
@@ -96,7 +110,7 @@ def homography(rig: Rig, images: list[np.ndarray]) -> WarpSet:
     )
 
 
-def feature_pair(cylinders, cameras, target: int, reference: int) -> tuple[np.ndarray, int]:
+def feature_pair(cylinders: Cylinders, cameras, target: int, reference: int) -> tuple[np.ndarray, int]:
     """H (target cylinder pixels -> reference's) and its inlier count, from features + RANSAC.
 
     Match the whole images first; if that fails, only the halves that face each other.
@@ -107,7 +121,7 @@ def feature_pair(cylinders, cameras, target: int, reference: int) -> tuple[np.nd
     (image_t, mask_t), (image_r, mask_r) = cylinders[target], cylinders[reference]
     label = f"cameras {cameras[target].name} -> {cameras[reference].name}"
     try:
-        return match_homography(image_t, image_r, mask_t, mask_r, label=label)
+        return match_features(cylinders.features(target), cylinders.features(reference), label=label)
     except StitchingError:
         target_is_right = target > reference
         return match_homography(

@@ -6,6 +6,8 @@ features off the black borders of cylinder images.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import cv2
 import numpy as np
 
@@ -18,7 +20,11 @@ MIN_INLIERS = 12
 MASK_ERODE_PX = 5
 
 
-def _detect(image: np.ndarray, mask: np.ndarray | None) -> tuple[list, np.ndarray | None]:
+Features = tuple[Sequence[cv2.KeyPoint], np.ndarray | None]  # keypoints and their descriptors
+
+
+def detect(image: np.ndarray, mask: np.ndarray | None = None) -> Features:
+    """SIFT keypoints and descriptors of an (H, W, 3) uint8 image, where the (H, W) bool mask allows."""
     gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
     if mask is not None:
         mask = cv2.erode(mask.astype(np.uint8) * 255, np.ones((MASK_ERODE_PX, MASK_ERODE_PX), np.uint8))
@@ -37,8 +43,12 @@ def match_homography(
     target, reference: (H, W, 3) uint8; masks: (H, W) bool, where features may be taken.
     Raises StitchingError when the two images do not match well enough.
     """
-    kp_t, desc_t = _detect(target, target_mask)
-    kp_r, desc_r = _detect(reference, reference_mask)
+    return match_features(detect(target, target_mask), detect(reference, reference_mask), label)
+
+
+def match_features(target: Features, reference: Features, label: str = "pair") -> tuple[np.ndarray, int]:
+    """``match_homography`` from features already detected (a camera in two pairs is detected once)."""
+    (kp_t, desc_t), (kp_r, desc_r) = target, reference
     if desc_t is None or desc_r is None or len(kp_t) < MIN_INLIERS or len(kp_r) < MIN_INLIERS:
         raise StitchingError(f"{label}: too few features to match (textureless or tiny images?)")
     knn = cv2.BFMatcher(cv2.NORM_L2).knnMatch(desc_t, desc_r, k=2)
