@@ -16,7 +16,7 @@ def test_a_chain_detects_each_camera_once_and_matches_as_before(monkeypatch, tmp
     cylinders = baselines.cylinder_images(rig, images)
     # each pair matched from scratch, as the chain did before the cache
     expected = [
-        features.match_homography(*cylinders[t][:1], *cylinders[r][:1], cylinders[t][1], cylinders[r][1])[0]
+        features.match_homography(cylinders[t][0], cylinders[r][0], cylinders[t][1], cylinders[r][1])[0]
         for t, r in ((0, 1), (2, 1))
     ]
     calls = []
