@@ -74,7 +74,7 @@ def better_start(rig: Rig, images: list[np.ndarray]) -> baselines.WarpSet:
 
     Calibration ignores the cameras' offsets (parallax); a chain fitted to the images' own
     features can hold the scene's dominant depth better. A closed ring keeps the calibration: an
-    open chain cannot wrap around. Costs the features and one more warp of every image.
+    open chain cannot wrap around. Costs the features, and a warp and a score of both starts.
     """
     calibrated = baselines.calibrated(rig, images)
     if rig.closed:
