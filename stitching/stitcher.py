@@ -78,7 +78,8 @@ def better_start(rig: Rig, images: list[np.ndarray]) -> baselines.WarpSet:
     """
     calibrated = baselines.calibrated(rig, images)
     if rig.closed:
-        return calibrated
+        reason = "start: calibration (a closed ring: an open chain of homographies cannot wrap around)"
+        return replace(calibrated, notes=(*calibrated.notes, reason))
     cal = _initial_score(calibrated, images)
     try:
         features = baselines.homography(rig, images)

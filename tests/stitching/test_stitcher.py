@@ -72,7 +72,7 @@ def test_a_closed_ring_and_failed_features_keep_the_calibration(monkeypatch, cha
     assert ring.closed
     ring_images, _ = load_images(ring)
     kept = stitcher.better_start(ring, ring_images)
-    assert kept.period is not None and not any(note.startswith("start:") for note in kept.notes)
+    assert kept.period is not None and kept.notes[-1].startswith("start: calibration (a closed ring")
 
     rig, images = chain
 
