@@ -43,11 +43,6 @@ def owner_masks(owner: np.ndarray, count: int) -> list[np.ndarray]:
     return [cv2.compare(owner, index, cv2.CMP_EQ) for index in range(count)]
 
 
-def ownership_masks(warp_masks: Sequence[np.ndarray]) -> list[np.ndarray]:
-    """(H, W) bool warp masks -> (H, W) uint8 composition masks split along the overlaps' midlines."""
-    return owner_masks(midline_owner(warp_masks), len(warp_masks))
-
-
 @dataclass(frozen=True)
 class BlendWeights:
     """Each camera's normalised blend weight on the block of the canvas its feather reaches (zero

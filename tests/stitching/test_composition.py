@@ -5,7 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from chatstitch.stitching.composition import apply_gain, blend_weights, exposure_gains, ownership_masks
+from chatstitch.stitching.composition import (
+    apply_gain,
+    blend_weights,
+    exposure_gains,
+    midline_owner,
+    owner_masks,
+)
+
+
+def ownership_masks(warp_masks):
+    """The stitcher's default composition: the midline owners as uint8 masks."""
+    return owner_masks(midline_owner(warp_masks), len(warp_masks))
 
 
 def _pair(darker: float):
