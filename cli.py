@@ -31,7 +31,7 @@ def _register_sub_apps() -> None:
     from chatstitch.graph.cli import chat
     from chatstitch.graph.demo import demo_command
     from chatstitch.rendering.cli import composite_command, render_command, video_command
-    from chatstitch.stitching.svudis.cli import train_command
+    from chatstitch.stitching.svudis.cli import train_command, train_composition_command
 
     app.add_typer(assets_app, name="assets", help="The 3D asset bank: list, show, add vehicle models.")
     app.command("composite")(composite_command)
@@ -40,6 +40,7 @@ def _register_sub_apps() -> None:
     app.command("chat")(chat)
     app.command("demo")(demo_command)
     app.command("train")(train_command)
+    app.command("train-composition")(train_composition_command)
 
 
 def _warn(message: str) -> None:

@@ -158,6 +158,13 @@ class Panorama:
         if len(images) != len(self.maps):
             raise InputError(f"restitch needs {len(self.maps)} images (one per camera), got {len(images)}")
         for name, image, (height, width) in zip(self.names, images, self.source_sizes):
+            if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.shape[2:] != (3,):
+                got = (
+                    f"{image.dtype} of shape {image.shape}"
+                    if isinstance(image, np.ndarray)
+                    else type(image).__name__
+                )
+                raise InputError(f"restitch: camera {name} image must be (h, w, 3) uint8 BGR, got {got}")
             if image.shape[:2] != (height, width):
                 raise InputError(
                     f"restitch: camera {name} image is {image.shape[1]}x{image.shape[0]}, "

@@ -9,17 +9,23 @@ pair's overlap, between the two cameras only (a pixel a third camera owns stays 
 of pairwise masks wherever overlaps are pairwise, and no pixel left unowned where three meet. The
 cut is searched on each overlap's bounding block (plus a margin) scaled to at most
 ``SEAM_MEGAPIX`` and scaled back; the blend's feather (``composition.FEATHER_PX``) softens either.
+``network`` decides the same blocks with the paper's learned composition masks
+(``svudis.composition_net``, a UNet trained unsupervised with UDIS2's boundary and smoothness
+terms by ``chatstitch train-composition``): the first camera where its predicted share is at
+least one half.
 
 Why the midline is the default: on the benchmark (the ``seam artefact`` column,
 ``metrics.seam_artefact``, with ``svudis-dp-seams`` in the ablation) the cut was a few per cent
 better on three of the four set families and worse on weir, and narrower feathers changed the
-ranking; it is not a clear win for its cost.
+ranking; it is not a clear win for its cost. The network, better than the midline on its own
+training loss, scored 0.5-2 % worse than the midline on every set family.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Literal
 
 import cv2
@@ -28,12 +34,29 @@ import numpy as np
 from chatstitch.stitching.canvas import true_runs
 from chatstitch.stitching.composition import midline_owner
 
-SeamFinder = Literal["midline", "dp"]
+SeamFinder = Literal["midline", "dp", "network"]
 DEFAULT_SEAM_FINDER: SeamFinder = "midline"
 SEAM_MEGAPIX = 0.05  # the overlap block the cut is searched on
 SEAM_COST = "COLOR_GRAD"  # DpSeamFinder's cost: it scored better than "COLOR" and the graph cuts in a sweep
 MIN_SEAM_SIDE = 4  # an overlap block thinner than this (after scaling) keeps its midline
 SEAM_MARGIN_PX = 4  # pixels (after scaling) of the cameras' own areas around the overlap block
+
+
+@dataclass(frozen=True)
+class OverlapBlock:
+    """A pair's overlap on the canvas, cut out with a margin and scaled for a seam finder.
+
+    ``rows`` and ``columns`` index the canvas (columns may run across a wrapping canvas's edge);
+    ``overlap`` is the (h, w) bool overlap there, at full resolution; ``images`` the pair's two
+    (sh, sw, 3) float32 exposure-compensated crops and ``masks`` their (sh, sw) uint8 (0 or 255)
+    warp masks, at the finder's scale.
+    """
+
+    rows: slice
+    columns: np.ndarray
+    overlap: np.ndarray
+    images: tuple[np.ndarray, np.ndarray]
+    masks: tuple[np.ndarray, np.ndarray]
 
 
 def find_owner(
@@ -53,30 +76,46 @@ def find_owner(
     owner = midline_owner(warp_masks)
     if finder == "midline":
         return owner
+    cut = dp_cut if finder == "dp" else _network_cut
     for i, j in pairs:
-        _cut_pair(owner, warped, warp_masks, gains, i, j, wraps)
+        block = overlap_block(warped, warp_masks, gains, i, j, wraps)
+        if block is not None:
+            _decide(owner, block, cut(block), i, j)
     return owner
 
 
-def _cut_pair(
-    owner: np.ndarray,
+def dp_cut(block: OverlapBlock) -> np.ndarray:
+    """(sh, sw) bool: where OpenCV's DP seam finder gives the block to the pair's first camera."""
+    masks = [cv2.UMat(mask) for mask in block.masks]
+    cut = cv2.detail_DpSeamFinder(SEAM_COST).find(list(block.images), [(0, 0), (0, 0)], masks)
+    return cut[0].get() >= 128
+
+
+def _network_cut(block: OverlapBlock) -> np.ndarray:
+    """(sh, sw) bool: where the composition network gives the block to the pair's first camera."""
+    from chatstitch.stitching.svudis.composition_net import composition_mask, load_composition_net
+
+    return composition_mask(load_composition_net(), block.images, block.masks) >= 0.5
+
+
+def overlap_block(
     warped: Sequence[np.ndarray],
     warp_masks: Sequence[np.ndarray],
     gains: np.ndarray,
     i: int,
     j: int,
     wraps: bool,
-) -> None:
-    """Re-decide, in place, the pixels of the (i, j) overlap that i or j owns."""
+) -> OverlapBlock | None:
+    """The (i, j) overlap's block for a seam finder; None where there is no overlap or it is too thin."""
     overlap = warp_masks[i] & warp_masks[j]
     rows = np.flatnonzero(overlap.any(axis=1))
     if rows.size == 0:
-        return
+        return None
     columns = _overlap_columns(overlap[rows[0] : rows[-1] + 1].any(axis=0), wraps)
     height, width = rows[-1] + 1 - rows[0], columns.size
     scale = min(1.0, float(np.sqrt(SEAM_MEGAPIX * 1e6 / (height * width))))
     if min(height, width) * scale < MIN_SEAM_SIDE:
-        return
+        return None
     # Pixels around the overlap that only one camera sees tell the finder which side is whose (a
     # block of overlap alone could go wholly to either camera at no cost).
     margin = math.ceil(SEAM_MARGIN_PX / scale)
@@ -91,15 +130,21 @@ def _cut_pair(
         crop = cv2.resize(crop, small, interpolation=cv2.INTER_AREA).astype(np.float32)
         images.append(crop * gains[k].astype(np.float32))
         mask = np.take(warp_masks[k][rows], columns, axis=1).astype(np.uint8) * 255
-        masks.append(cv2.UMat(cv2.resize(mask, small, interpolation=cv2.INTER_NEAREST)))
-    cut = cv2.detail_DpSeamFinder(SEAM_COST).find(images, [(0, 0), (0, 0)], masks)
-    i_wins = cv2.resize(cut[0].get(), (width, height), interpolation=cv2.INTER_LINEAR) >= 128
-    owned = np.take(owner[rows], columns, axis=1)
-    decided = block & ((owned == i) | (owned == j))
+        masks.append(cv2.resize(mask, small, interpolation=cv2.INTER_NEAREST))
+    return OverlapBlock(rows, columns, block, (images[0], images[1]), (masks[0], masks[1]))
+
+
+def _decide(owner: np.ndarray, block: OverlapBlock, i_wins_small: np.ndarray, i: int, j: int) -> None:
+    """Re-decide, in place, the pixels of the block's overlap that i or j owns: i where it wins."""
+    height, width = block.overlap.shape
+    small = i_wins_small.astype(np.uint8) * 255
+    i_wins = cv2.resize(small, (width, height), interpolation=cv2.INTER_LINEAR) >= 128
+    owned = np.take(owner[block.rows], block.columns, axis=1)
+    decided = block.overlap & ((owned == i) | (owned == j))
     owned[decided & i_wins] = i
     owned[decided & ~i_wins] = j
-    owner_rows = owner[rows]  # a view: writing its columns writes the owner
-    owner_rows[:, columns] = owned
+    owner_rows = owner[block.rows]  # a view: writing its columns writes the owner
+    owner_rows[:, block.columns] = owned
 
 
 def _grown(columns: np.ndarray, margin: int, width: int, wraps: bool) -> np.ndarray:

@@ -149,6 +149,7 @@ ABLATIONS: dict[str, Method] = {
     "svudis-no-exposure-matching": Method(_SVUDIS, adapt=replace(DEFAULT_ADAPTATION, match_exposure=False)),
     "svudis-grid-12": Method(_SVUDIS, adapt=replace(DEFAULT_ADAPTATION, grid=12)),
     "svudis-dp-seams": Method(_SVUDIS, adapt=DEFAULT_ADAPTATION, seams="dp"),
+    "svudis-network-seams": Method(_SVUDIS, adapt=DEFAULT_ADAPTATION, seams="network"),
     **{
         f"svudis-steps-{n}": Method(_SVUDIS, adapt=replace(DEFAULT_ADAPTATION, steps=n))
         for n in ADAPTATION_STEPS

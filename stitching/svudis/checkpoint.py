@@ -27,12 +27,15 @@ def default_checkpoint() -> Path:
     return Path(os.environ.get(CHECKPOINT_ENV) or BUNDLED_CHECKPOINT)
 
 
-def save_checkpoint(network: SVUDISNet, path: Path, training: dict) -> Path:
+def save_checkpoint(
+    network: torch.nn.Module, path: Path, training: dict, fmt: str = FORMAT, version: int = VERSION
+) -> Path:
+    """Write ``network`` (with its ``config.as_dict()``) and its training record, atomically."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
-        "format": FORMAT,
-        "version": VERSION,
+        "format": fmt,
+        "version": version,
         "network": network.config.as_dict(),
         "state": {k: v.detach().cpu() for k, v in network.state_dict().items()},
         "training": training,
@@ -43,36 +46,61 @@ def save_checkpoint(network: SVUDISNet, path: Path, training: dict) -> Path:
     return path
 
 
-def read_checkpoint(path: Path) -> dict:
-    """The checkpoint's payload, validated; an ``InputError`` for anything that is not ours."""
+def read_checkpoint(
+    path: Path,
+    fmt: str = FORMAT,
+    version: int = VERSION,
+    what: str = "SV-UDIS network",
+    train_hint: str = "chatstitch train",
+    env: str = CHECKPOINT_ENV,
+) -> dict:
+    """The checkpoint's payload, validated; an ``InputError`` for anything that is not a ``fmt`` file
+    of ``version`` (``what`` names the kind in the message, ``train_hint`` the command that makes one)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(
-            f"no SV-UDIS checkpoint at {path}; train one with `chatstitch train --out {path}` "
-            f"or unset {CHECKPOINT_ENV}"
+            f"no checkpoint of the {what} at {path}; "
+            f"train one with `{train_hint} --out {path}` or unset {env}"
         )
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for a corrupt or foreign file
-        raise InputError(f"{path}: not a readable SV-UDIS checkpoint ({type(exc).__name__}: {exc})") from exc
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise InputError(
-            f"{path}: not an SV-UDIS checkpoint (format {payload.get('format')!r})"
+            f"{path}: not a readable checkpoint of the {what} ({type(exc).__name__}: {exc})"
+        ) from exc
+    if not isinstance(payload, dict) or payload.get("format") != fmt:
+        raise InputError(
+            f"{path}: not a checkpoint of the {what} (format {payload.get('format')!r})"
             if isinstance(payload, dict)
-            else f"{path}: not an SV-UDIS checkpoint"
+            else f"{path}: not a checkpoint of the {what}"
         )
-    if payload.get("version") != VERSION:
+    if payload.get("version") != version:
         raise InputError(
-            f"{path}: checkpoint version {payload.get('version')} but this ChatStitch reads {VERSION}"
+            f"{path}: checkpoint version {payload.get('version')} but this ChatStitch reads {version}"
         )
     return payload
 
 
+def check_state(path: Path | str, own: dict, state: dict, what: str) -> None:
+    """An ``InputError`` unless ``state`` has exactly the network's keys, with the same shapes."""
+    wrong = sorted(k for k in own if k not in state or state[k].shape != own[k].shape)
+    extra = sorted(set(state) - set(own))
+    if wrong or extra:
+        raise InputError(
+            f"{path}: weights do not fit the {what} "
+            f"({len(wrong)} missing or mis-shaped, {len(extra)} unexpected, e.g. {(wrong + extra)[0]})"
+        )
+
+
+def file_key(path: Path) -> tuple[str, int]:
+    """(resolved path, modification time) of a checkpoint: a cache key that a retrained file changes."""
+    resolved = Path(path).resolve()
+    return str(resolved), resolved.stat().st_mtime_ns if resolved.is_file() else 0
+
+
 def load_network(path: Path | None = None) -> SVUDISNet:
     """The trained network (eval mode) from ``path`` or the default checkpoint, cached per file."""
-    resolved = Path(path or default_checkpoint()).resolve()
-    stamp = resolved.stat().st_mtime_ns if resolved.is_file() else 0
-    return _load(str(resolved), stamp)
+    return _load(*file_key(path or default_checkpoint()))
 
 
 @lru_cache(maxsize=4)
@@ -83,14 +111,6 @@ def _load(path: str, stamp: int) -> SVUDISNet:
     except TypeError as exc:
         raise InputError(f"{path}: network configuration does not fit this ChatStitch: {exc}") from exc
     network = SVUDISNet(config, pretrained=False)
-    own = network.state_dict()
-    state = payload["state"]
-    wrong = sorted(k for k in own if k not in state or state[k].shape != own[k].shape)
-    extra = sorted(set(state) - set(own))
-    if wrong or extra:
-        raise InputError(
-            f"{path}: weights do not fit the {config.backbone} network "
-            f"({len(wrong)} missing or mis-shaped, {len(extra)} unexpected, e.g. {(wrong + extra)[0]})"
-        )
-    network.load_state_dict(state)
+    check_state(path, network.state_dict(), payload["state"], f"{config.backbone} network")
+    network.load_state_dict(payload["state"])
     return network.eval()

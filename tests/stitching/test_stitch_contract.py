@@ -139,6 +139,14 @@ def test_load_round_trip_and_restitch(synth_rig, tmp_path):
     assert np.abs(again.astype(int) - panorama.image.astype(int)).max() <= 1
     with pytest.raises(InputError, match="needs 5 images"):
         loaded.restitch(images[:2])
+    for wrong, got in [
+        (images[0][..., 0], r"uint8 of shape \(\d+, \d+\)"),  # grey
+        (images[0].astype(np.float32), "float32"),
+        (np.dstack([images[0], images[0][..., :1]]), r"shape \(\d+, \d+, 4\)"),  # BGRA
+        (None, "NoneType"),  # a frame that failed to load
+    ]:
+        with pytest.raises(InputError, match=f"camera .* must be \\(h, w, 3\\) uint8 BGR, got .*{got}"):
+            loaded.restitch([wrong, *images[1:]])
 
 
 def test_save_replaces_a_result_but_never_a_foreign_folder(synth_rig, tmp_path):

@@ -41,11 +41,11 @@ def test_missing_foreign_and_mismatched_checkpoints_are_refused(tmp_path):
         load_network(tmp_path / "none.pt")
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"\x00not torch")
-    with pytest.raises(InputError, match="not a readable SV-UDIS checkpoint"):
+    with pytest.raises(InputError, match="not a readable checkpoint of the SV-UDIS network"):
         load_network(garbage)
     foreign = tmp_path / "foreign.pt"
     torch.save({"state_dict": {}}, foreign)
-    with pytest.raises(InputError, match="not an SV-UDIS checkpoint"):
+    with pytest.raises(InputError, match="not a checkpoint of the SV-UDIS network"):
         load_network(foreign)
     network = SVUDISNet(SMALL)
     path = save_checkpoint(network, tmp_path / "old.pt", {})
