@@ -89,8 +89,9 @@ def stitch(
             "--method",
             help="svudis (default: network or calibration + test-time mesh adaptation) | identity | "
             "calibrated | homography | mesh | svudis-best-start (an open calibrated chain may start from "
-            "features + RANSAC where they agree better; slower) | svudis-features, or an ablation such as "
-            "svudis-no-adaptation",
+            "features + RANSAC where they agree better; slower) | svudis-features | svudis-dp-seams or "
+            "svudis-network-seams (seams by OpenCV's DP cut or by the composition network), or an ablation "
+            "such as svudis-no-adaptation",
         ),
     ] = "svudis",
     adapt_steps: Annotated[

@@ -17,8 +17,9 @@ least one half.
 Why the midline is the default: on the benchmark (the ``seam artefact`` column,
 ``metrics.seam_artefact``, with ``svudis-dp-seams`` in the ablation) the cut was a few per cent
 better on three of the four set families and worse on weir, and narrower feathers changed the
-ranking; it is not a clear win for its cost. The network, better than the midline on its own
-training loss, scored 0.5-2 % worse than the midline on every set family.
+ranking; it is not a clear win for its cost. The network learned to keep the midline (its cut
+leaves the midline of the cut-out block on 0.025 % of the overlap) and scored 0.5-2 % worse than
+the canvas's midline on every set family.
 """
 
 from __future__ import annotations
