@@ -77,7 +77,10 @@ def find_owner(
     owner = midline_owner(warp_masks)
     if finder == "midline":
         return owner
-    cut = dp_cut if finder == "dp" else _network_cut
+    cuts = {"dp": dp_cut, "network": _network_cut}
+    if finder not in cuts:
+        raise ValueError(f"unknown seam finder {finder!r}; choose one of midline, {', '.join(cuts)}")
+    cut = cuts[finder]
     for i, j in pairs:
         block = overlap_block(warped, warp_masks, gains, i, j, wraps)
         if block is not None:
@@ -93,10 +96,12 @@ def dp_cut(block: OverlapBlock) -> np.ndarray:
 
 
 def _network_cut(block: OverlapBlock) -> np.ndarray:
-    """(sh, sw) bool: where the composition network gives the block to the pair's first camera."""
-    from chatstitch.stitching.svudis.composition_net import composition_mask, load_composition_net
+    """(sh, sw) bool: where the composition network gives the block to the pair's first camera
+    (outside the overlap each camera keeps its own pixels: ``_decide``'s upsampling would carry the
+    untrained share there into the overlap's border)."""
+    from chatstitch.stitching.svudis.composition_net import cut_block, load_composition_net
 
-    return composition_mask(load_composition_net(), block.images, block.masks) >= 0.5
+    return cut_block(load_composition_net(), block.images, block.masks)
 
 
 def overlap_block(

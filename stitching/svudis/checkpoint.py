@@ -22,9 +22,14 @@ BUNDLED_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "svudis_m
 CHECKPOINT_ENV = "CHATSTITCH_SVUDIS_CHECKPOINT"
 
 
+def default_path(env: str, bundled: Path) -> Path:
+    """``$env`` if set, else the checkpoint shipped with the package."""
+    return Path(os.environ.get(env) or bundled)
+
+
 def default_checkpoint() -> Path:
     """``$CHATSTITCH_SVUDIS_CHECKPOINT`` if set, else the checkpoint shipped with the package."""
-    return Path(os.environ.get(CHECKPOINT_ENV) or BUNDLED_CHECKPOINT)
+    return default_path(CHECKPOINT_ENV, BUNDLED_CHECKPOINT)
 
 
 def save_checkpoint(
@@ -59,8 +64,8 @@ def read_checkpoint(
     path = Path(path)
     if not path.is_file():
         raise InputError(
-            f"no checkpoint of the {what} at {path}; "
-            f"train one with `{train_hint} --out {path}` or unset {env}"
+            f"no checkpoint of the {what} at {path}; train one with `{train_hint} --out {path}`"
+            + (f" or unset {env}" if os.environ.get(env) else "")
         )
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)

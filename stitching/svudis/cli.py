@@ -90,7 +90,7 @@ def train_command(
 def train_composition_command(
     out: Annotated[Path, typer.Option("--out", help="checkpoint file to write")] = COMPOSITION_CHECKPOINT,
     steps: Annotated[int, typer.Option("--steps", min=1, help="optimiser steps (one overlap each)")] = 1500,
-    lr: Annotated[float, typer.Option("--lr", min=0.0, help="Adam learning rate")] = 1e-3,
+    lr: Annotated[float, typer.Option("--lr", min=1e-8, help="Adam learning rate")] = 1e-3,
     rings: Annotated[
         int, typer.Option("--rings", min=5, help="synthetic training rings to stitch (4 held out)")
     ] = 40,

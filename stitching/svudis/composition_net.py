@@ -18,15 +18,15 @@ ask for it. Steps between a covered pixel and an uncovered one are not counted: 
 covered area is no seam.
 
 The stitcher uses it as a seam finder (``seams.find_owner(..., finder="network")``): each pair's
-overlap block goes to the first camera where the share is at least one half; the per-image masks
-are then the product of the pairwise ones, as the paper says, and the blend feathers the seam.
+overlap goes to the first camera where the share is at least one half. Each pair decides between its
+own two cameras only, which is the paper's product of pairwise masks wherever overlaps are
+pairwise (see ``seams``); the blend feathers the seam. Training and inference run on the CPU.
 
 Shapes: images (B, 3, H, W) in [0, 1], masks (B, 1, H, W) in {0, 1}; the share (B, 1, H, W).
 """
 
 from __future__ import annotations
 
-import os
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -38,7 +38,13 @@ from torch import nn
 
 from chatstitch.errors import InputError
 from chatstitch.stitching.composition import midline_owner
-from chatstitch.stitching.svudis.checkpoint import check_state, file_key, read_checkpoint, save_checkpoint
+from chatstitch.stitching.svudis.checkpoint import (
+    check_state,
+    default_path,
+    file_key,
+    read_checkpoint,
+    save_checkpoint,
+)
 
 FORMAT = "chatstitch-composition"
 VERSION = 1
@@ -234,9 +240,18 @@ def composition_mask(
     return share[0, 0, :height, :width].numpy()
 
 
+def cut_block(
+    network: CompositionNet, images: tuple[np.ndarray, np.ndarray], masks: tuple[np.ndarray, np.ndarray]
+) -> np.ndarray:
+    """(h, w) bool: where the first camera shows, the stitcher's rule: in the overlap where its share
+    is at least one half, elsewhere where it sees (the share there is untrained)."""
+    first, second = masks[0] > 0, masks[1] > 0
+    return np.where(first & second, composition_mask(network, images, masks) >= 0.5, first)
+
+
 def default_composition_checkpoint() -> Path:
     """``$CHATSTITCH_COMPOSITION_CHECKPOINT`` if set, else the checkpoint shipped with the package."""
-    return Path(os.environ.get(CHECKPOINT_ENV) or BUNDLED_CHECKPOINT)
+    return default_path(CHECKPOINT_ENV, BUNDLED_CHECKPOINT)
 
 
 def save_composition_net(network: CompositionNet, path: Path, training: dict) -> Path:

@@ -23,7 +23,6 @@ import numpy as np
 import torch
 
 from chatstitch.errors import InputError
-from chatstitch.stitching.composition import midline_owner
 from chatstitch.stitching.metrics import adjacent_pairs
 from chatstitch.stitching.seams import OverlapBlock, dp_cut, overlap_block
 from chatstitch.stitching.svudis.composition_net import (
@@ -32,6 +31,9 @@ from chatstitch.stitching.svudis.composition_net import (
     CompositionWeights,
     block_tensors,
     composition_loss,
+    composition_mask,
+    cut_block,
+    midline_share,
     save_composition_net,
 )
 from chatstitch.stitching.svudis.data import generate_rings
@@ -82,13 +84,7 @@ def _augmented(sample: tuple[torch.Tensor, ...], rng: np.random.Generator) -> tu
     return first, second, first_mask, second_mask
 
 
-def _finder_share(block: OverlapBlock, finder: str) -> torch.Tensor:
-    """(1, 1, h, w) share of the first camera that a seam finder gives the block (0 or 1)."""
-    if finder == "dp":
-        wins = dp_cut(block)
-    else:
-        wins = midline_owner([block.masks[0] > 0, block.masks[1] > 0]) == 0
-    return torch.from_numpy(wins.astype(np.float32))[None, None]
+FINDERS = ("midline", "dp")
 
 
 def validate(
@@ -98,21 +94,26 @@ def validate(
     finder: str = "",
     cut: bool = False,
 ) -> dict[str, float]:
-    """Mean loss parts over ``blocks`` of the network's shares (``cut``: cut at one half, as the
-    stitcher uses them), or of a seam finder's (``finder``)."""
+    """Mean loss parts over ``blocks`` of the network's shares (``cut``: as the stitcher cuts them),
+    or, with no network, of a seam finder's cut (``finder``: midline or dp)."""
+    if network is None and finder not in FINDERS:
+        raise ValueError(f"unknown seam finder {finder!r}; choose one of {', '.join(FINDERS)}")
     totals: dict[str, float] = {}
-    multiple = network.config.multiple if network is not None else 1
     if network is not None:
         network.eval()
     with torch.no_grad():
         for block in blocks:
-            first, second, first_mask, second_mask = block_tensors(block.images, block.masks, multiple)
-            if network is not None:
-                share = network(first, second, first_mask, second_mask)
-                if cut:
-                    share = (share >= 0.5).float()
+            first, second, first_mask, second_mask = block_tensors(block.images, block.masks, 1)
+            if network is None and finder == "midline":
+                share = midline_share(first_mask, second_mask)
             else:
-                share = _finder_share(block, finder)
+                if network is None:
+                    share = dp_cut(block)
+                elif cut:
+                    share = cut_block(network, block.images, block.masks)
+                else:
+                    share = composition_mask(network, block.images, block.masks)
+                share = torch.from_numpy(share.astype(np.float32))[None, None]
             _, parts = composition_loss(share, first, second, first_mask, second_mask, weights)
             for key, value in parts.items():
                 totals[key] = totals.get(key, 0.0) + value
@@ -144,7 +145,7 @@ def train_composition(
     prepare_s = time.perf_counter() - start
     samples = [block_tensors(b.images, b.masks, network_config.multiple) for b in training]
     network = CompositionNet(network_config)
-    baselines = {finder: validate(None, validation, weights, finder) for finder in ("midline", "dp")}
+    baselines = {finder: validate(None, validation, weights, finder) for finder in FINDERS}
     before = validate(network, validation, weights)
     log(
         f"validation loss: untrained {before['loss']}, midline {baselines['midline']['loss']}, "
@@ -166,13 +167,16 @@ def train_composition(
         optimizer.step()
         scheduler.step()
         steps_done = step + 1
-        if steps_done % config.validate_every == 0 or steps_done == config.steps:
+        out_of_time = (
+            config.max_minutes is not None and time.perf_counter() - train_start > 60 * config.max_minutes
+        )
+        if steps_done % config.validate_every == 0 or steps_done == config.steps or out_of_time:
             soft = validate(network, validation, weights)["loss"]
             cut = validate(network, validation, weights, cut=True)["loss"]
             log(f"step {steps_done}/{config.steps}: validation loss {soft}, cut at one half {cut}")
             if cut < best_cut:  # the stitcher cuts the shares: keep the weights whose cut scores best
                 best_cut, best_step, best_state = cut, steps_done, copy.deepcopy(network.state_dict())
-        if config.max_minutes is not None and time.perf_counter() - train_start > 60 * config.max_minutes:
+        if out_of_time:
             log(f"stopping after {config.max_minutes} minutes")
             break
     network.load_state_dict(best_state)

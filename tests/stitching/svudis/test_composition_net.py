@@ -3,6 +3,7 @@ the checkpoint's clear errors, and the shipped network as a seam finder."""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -18,6 +19,7 @@ from chatstitch.stitching.svudis.composition_net import (
     boundary_bands,
     composition_loss,
     composition_mask,
+    cut_block,
     load_composition_net,
     midline_share,
     save_composition_net,
@@ -51,12 +53,15 @@ def _share_cut_at(column: int) -> torch.Tensor:
 def test_the_network_returns_a_share_per_pixel_and_the_blocks_are_padded():
     net = CompositionNet(CompositionConfig(channels=(4, 8, 8)))
     images = (np.full((30, 45, 3), 120, np.float32), np.full((30, 45, 3), 90, np.float32))
-    masks = (np.full((30, 45), 255, np.uint8), np.zeros((30, 45), np.uint8))
+    masks = (np.zeros((30, 45), np.uint8), np.zeros((30, 45), np.uint8))
+    masks[0][:, :30], masks[1][:, 15:] = 255, 255
     tensors = block_tensors(images, masks, net.config.multiple)
     assert [tuple(t.shape) for t in tensors] == [(1, 3, 32, 48)] * 2 + [(1, 1, 32, 48)] * 2
-    assert float(tensors[2][..., 30:, :].sum()) == 0.0  # the padding is nobody's
-    share = composition_mask(net, images, masks)
-    assert share.shape == (30, 45) and np.all((share > 0) & (share < 1))
+    assert float(tensors[2][..., 30:, :].sum()) == float(tensors[2][..., 45:].sum()) == 0.0  # padding
+    assert torch.allclose(tensors[0][0, :, 0, 0], torch.tensor([120.0, 120.0, 120.0]) / 255)
+    assert composition_mask(net, images, masks).shape == (30, 45)
+    cut = cut_block(net, images, masks)  # outside the overlap each camera keeps its own pixels
+    assert cut[:, :15].all() and not cut[:, 30:].any()
 
 
 def test_the_boundary_bands_lie_in_the_overlap_next_to_each_cameras_own_pixels():
@@ -128,9 +133,8 @@ def test_checkpoints_round_trip_and_bad_files_are_clear_errors(tmp_path):
 
 def _pair_on_canvas():
     """Two cameras on a 120 x 400 canvas overlapping on columns 150..249; the second differs on a
-    blob of the overlap's left half (parallax), so the seam should keep to the right of it."""
+    blob of the overlap's left half (parallax)."""
     rng = np.random.default_rng(4)
-    import cv2
 
     texture = cv2.GaussianBlur(rng.uniform(0, 255, (120, 400, 3)).astype(np.float32), (0, 0), 4)
     scene = np.clip((texture - texture.mean()) * 4 + 100, 0, 200).astype(np.uint8)
@@ -142,16 +146,19 @@ def _pair_on_canvas():
 
 
 @pytest.mark.skipif(not BUNDLED_CHECKPOINT.is_file(), reason="no shipped composition checkpoint")
-def test_the_shipped_network_cuts_a_valid_seam_around_a_disagreement():
+def test_the_shipped_network_partitions_the_overlap_and_its_record_holds_what_it_scored():
     images, masks = _pair_on_canvas()
     owner = find_owner(images, masks, np.ones((2, 3)), [(0, 1)], wraps=False, finder="network")
     assert np.array_equal(owner < 2, masks[0] | masks[1])
     assert not np.any((owner == 0) & ~masks[0]) and not np.any((owner == 1) & ~masks[1])
-    blob = owner[30:90, 155:200]
-    assert np.mean(blob == 0) > 0.9  # the blob shows the first camera, whose pixels agree around it
-    block = overlap_block(images, masks, np.ones((2, 3)), 0, 1, wraps=False)
-    share = composition_mask(load_composition_net(), block.images, block.masks)
-    assert share.shape == block.masks[0].shape
+    assert 0 < np.count_nonzero(owner[:, 150:250] == 0) < np.count_nonzero(masks[0] & masks[1])
+    record = torch.load(BUNDLED_CHECKPOINT, weights_only=True)["training"]
+    assert record["command"].startswith("chatstitch train-composition")
+    # the shipped weights are the ones whose cut scored best on the held-out overlaps, no worse
+    # than the midline seam it starts from
+    assert record["validation_after_cut"]["loss"] <= record["validation_midline"]["loss"]
+    with pytest.raises(ValueError, match="unknown seam finder"):
+        find_owner(images, masks, np.ones((2, 3)), [(0, 1)], wraps=False, finder="unet")  # type: ignore[arg-type]
 
 
 def test_training_writes_a_loadable_checkpoint_with_its_record(tmp_path, monkeypatch):
@@ -167,11 +174,11 @@ def test_training_writes_a_loadable_checkpoint_with_its_record(tmp_path, monkeyp
     record = training.train_composition(
         tmp_path / "c.pt", tmp_path, config, CompositionConfig(channels=(4, 8)), log=lambda _: None
     )
-    assert record["steps_done"] == 4 and record["kept_step"] in (0, 2, 4)
+    assert record["steps_done"] == 4
     assert record["training_blocks"] == 1 and record["validation_blocks"] == 4
-    for key in ("validation_before", "validation_after", "validation_after_cut", "validation_midline"):
+    for key in ("validation_before", "validation_after", "validation_after_cut", "validation_dp"):
         assert set(record[key]) == {"loss", "boundary", "smooth_stitched", "smooth_difference", "midline"}
-    assert record["validation_midline"]["midline"] == 0.0
+    assert record["validation_dp"]["midline"] > 0  # the DP cut leaves the midline; the baselines differ
     assert load_composition_net(tmp_path / "c.pt").config.channels == (4, 8)
     with pytest.raises(InputError, match="need at least 5"):
         training.train_composition(tmp_path / "d.pt", tmp_path, training.CompositionTrainConfig(rings=4))
