@@ -86,15 +86,26 @@ def read_checkpoint(
     return payload
 
 
-def check_state(path: Path | str, own: dict, state: dict, what: str) -> None:
-    """An ``InputError`` unless ``state`` has exactly the network's keys, with the same shapes."""
+def restore(path: Path | str, payload: dict, make_config, make_network, what) -> torch.nn.Module:
+    """The network of a read checkpoint (eval mode): ``make_config(**payload["network"])``, then
+    ``make_network(config)`` with the saved weights. An ``InputError`` if the configuration does not
+    fit, or unless the weights have exactly the network's keys with the same shapes; ``what(config)``
+    names the network in that message."""
+    try:
+        config = make_config(**payload["network"])
+    except TypeError as exc:
+        raise InputError(f"{path}: network configuration does not fit this ChatStitch: {exc}") from exc
+    network = make_network(config)
+    own, state = network.state_dict(), payload["state"]
     wrong = sorted(k for k in own if k not in state or state[k].shape != own[k].shape)
     extra = sorted(set(state) - set(own))
     if wrong or extra:
         raise InputError(
-            f"{path}: weights do not fit the {what} "
+            f"{path}: weights do not fit the {what(config)} "
             f"({len(wrong)} missing or mis-shaped, {len(extra)} unexpected, e.g. {(wrong + extra)[0]})"
         )
+    network.load_state_dict(state)
+    return network.eval()
 
 
 def file_key(path: Path) -> tuple[str, int]:
@@ -110,12 +121,10 @@ def load_network(path: Path | None = None) -> SVUDISNet:
 
 @lru_cache(maxsize=4)
 def _load(path: str, stamp: int) -> SVUDISNet:
-    payload = read_checkpoint(Path(path))
-    try:
-        config = NetworkConfig(**payload["network"])
-    except TypeError as exc:
-        raise InputError(f"{path}: network configuration does not fit this ChatStitch: {exc}") from exc
-    network = SVUDISNet(config, pretrained=False)
-    check_state(path, network.state_dict(), payload["state"], f"{config.backbone} network")
-    network.load_state_dict(payload["state"])
-    return network.eval()
+    return restore(
+        path,
+        read_checkpoint(Path(path)),
+        NetworkConfig,
+        lambda config: SVUDISNet(config, pretrained=False),
+        lambda config: f"{config.backbone} network",
+    )

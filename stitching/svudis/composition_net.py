@@ -36,13 +36,12 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from chatstitch.errors import InputError
 from chatstitch.stitching.composition import midline_owner
 from chatstitch.stitching.svudis.checkpoint import (
-    check_state,
     default_path,
     file_key,
     read_checkpoint,
+    restore,
     save_checkpoint,
 )
 
@@ -268,13 +267,4 @@ def _load(path: str, stamp: int) -> CompositionNet:
     payload = read_checkpoint(
         Path(path), FORMAT, VERSION, what="composition network", train_hint=TRAIN_COMMAND, env=CHECKPOINT_ENV
     )
-    try:
-        config = CompositionConfig(
-            **{k: tuple(v) if isinstance(v, list) else v for k, v in payload["network"].items()}
-        )
-    except TypeError as exc:
-        raise InputError(f"{path}: network configuration does not fit this ChatStitch: {exc}") from exc
-    network = CompositionNet(config)
-    check_state(path, network.state_dict(), payload["state"], "composition network")
-    network.load_state_dict(payload["state"])
-    return network.eval()
+    return restore(path, payload, CompositionConfig, CompositionNet, lambda config: "composition network")

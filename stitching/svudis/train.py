@@ -56,6 +56,12 @@ class TrainConfig:
         return asdict(self)
 
 
+def check_ring_count(rings: int) -> None:
+    """An ``InputError`` unless some rings are left to train on after the held-out ones."""
+    if rings < VALIDATION_RINGS + 1:
+        raise InputError(f"--rings {rings}: need at least {VALIDATION_RINGS + 1} (some are held out)")
+
+
 def _distributed() -> tuple[int, int, torch.device]:
     """(rank, world size, device), starting the process group under torchrun."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
@@ -119,8 +125,7 @@ def train(
     log: Callable[[str], None] = print,
 ) -> dict:
     """Train, validate and save a checkpoint at ``out``; returns the training record saved with it."""
-    if config.rings < VALIDATION_RINGS + 1:
-        raise InputError(f"--rings {config.rings}: need at least {VALIDATION_RINGS + 1} (some are held out)")
+    check_ring_count(config.rings)
     network_config = network_config or NetworkConfig()
     weights = weights or LossWeights()
     rank, world, device = _distributed()

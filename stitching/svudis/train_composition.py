@@ -37,7 +37,7 @@ from chatstitch.stitching.svudis.composition_net import (
     save_composition_net,
 )
 from chatstitch.stitching.svudis.data import generate_rings
-from chatstitch.stitching.svudis.train import VALIDATION_RINGS
+from chatstitch.stitching.svudis.train import VALIDATION_RINGS, check_ring_count
 
 
 @dataclass(frozen=True)
@@ -129,8 +129,7 @@ def train_composition(
     log: Callable[[str], None] = print,
 ) -> dict:
     """Train, validate and save a checkpoint at ``out``; returns the training record saved with it."""
-    if config.rings < VALIDATION_RINGS + 1:
-        raise InputError(f"--rings {config.rings}: need at least {VALIDATION_RINGS + 1} (some are held out)")
+    check_ring_count(config.rings)
     network_config = network_config or CompositionConfig()
     weights = weights or CompositionWeights()
     torch.manual_seed(config.seed)
