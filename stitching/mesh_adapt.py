@@ -25,10 +25,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from chatstitch.stitching.canvas import true_runs
 from chatstitch.stitching.mesh_losses import rectangular_loss, regular_mesh, smoothness_loss
-from chatstitch.stitching.svudis.warping import sample_at
+from chatstitch.stitching.svudis.warping import grid_coordinates
 
 Maps = list[tuple[np.ndarray, np.ndarray]]
 Window = tuple[slice, slice]
@@ -89,7 +90,7 @@ def _gray(image: np.ndarray, blur: float) -> torch.Tensor:
 class _Camera:
     """One camera on the working canvas (rolled so that its footprint does not cross the wrap)."""
 
-    def __init__(self, map_x: np.ndarray, map_y: np.ndarray, shift: int):
+    def __init__(self, map_x: np.ndarray, map_y: np.ndarray, shift: int, image_size: tuple[int, int]):
         self.shift = shift
         mx, my = np.roll(map_x, shift, axis=1), np.roll(map_y, shift, axis=1)
         valid = np.isfinite(mx) & np.isfinite(my)
@@ -97,9 +98,9 @@ class _Camera:
         self.r0, self.r1 = int(rows.min()), int(rows.max()) + 1
         self.c0, self.c1 = int(cols.min()), int(cols.max()) + 1
         block = (slice(self.r0, self.r1), slice(self.c0, self.c1))
-        self.map = torch.from_numpy(
-            np.stack([np.nan_to_num(mx[block], nan=-1e4), np.nan_to_num(my[block], nan=-1e4)])
-        )[None]
+        # The camera's image coordinates, already as grid_sample reads them: one normalisation less per step.
+        image_xy = np.stack([np.nan_to_num(mx[block], nan=-1e4), np.nan_to_num(my[block], nan=-1e4)], axis=-1)
+        self.map = grid_coordinates(torch.from_numpy(image_xy), *image_size).permute(2, 0, 1)[None]
         self.valid = torch.from_numpy(valid[block].astype(np.float32))[None, None]
         ys, xs = torch.meshgrid(
             torch.arange(self.r1 - self.r0, dtype=torch.float32),
@@ -123,16 +124,20 @@ class _Camera:
         ``window`` (rows, cols of the block) limits the work to where the loss can look.
         """
         base = self.base if window is None else self.base[:, window[0], window[1]]
-        at = base + displacement
-        coords = sample_at(self.map, at).permute(0, 2, 3, 1)
-        coverage = sample_at(self.valid, at)
-        return sample_at(source, coords), (coverage > 0.999).float(), coverage
+        at = grid_coordinates(base + displacement, *self.size)
+        coords = _sample(self.map, at).permute(0, 2, 3, 1)
+        coverage = _sample(self.valid, at)
+        return _sample(source, coords), (coverage > 0.999).float(), coverage
 
     def place(self, block: torch.Tensor, width: int, height: int, fill: float = 0.0) -> torch.Tensor:
         """A (1, C, h, w) block put back on the (rolled) working canvas -> (1, C, height, width)."""
         out = torch.full((1, block.shape[1], height, width), fill)
         out[..., self.r0 : self.r1, self.c0 : self.c1] = block
         return out
+
+
+def _sample(image: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
+    return F.grid_sample(image, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
 
 
 def _displacement(grid: torch.Tensor, size: tuple[int, int], window: Window | None = None) -> torch.Tensor:
@@ -198,7 +203,7 @@ def adapt_maps(
     cameras: dict[int, _Camera] = {}
     for j in range(count):
         columns = np.nonzero(np.isfinite(low[j][0]).any(axis=0))[0]
-        cameras[j] = _Camera(*low[j], shift=_roll_for(columns, work_w, wraps))
+        cameras[j] = _Camera(*low[j], _roll_for(columns, work_w, wraps), images[j].shape[:2])
     sources = {blur: [_gray(im, blur / scale) for im in images] for blur in config.blur_px}
 
     def placed_warp(k: int, blur: float, shift: int) -> tuple[torch.Tensor, torch.Tensor]:

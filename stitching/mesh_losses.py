@@ -11,56 +11,137 @@ close to a rectangle:
 
 ``smoothness_loss`` penalises the second differences of the displacement, the bending part of
 UDIS2's distortion term: neighbouring cells move alike unless the images ask otherwise.
+
+Each loss is written once, as its value and its gradient in closed form, and enters autograd as
+one node (``_ClosedForm``). Why: the test-time adaptation evaluates them on a 21 x 21 grid at
+every Adam step, where autograd's ~110 dispatched tensor ops cost a quarter of the step; on the
+CPU the same formulas run in NumPy (a few microseconds per op), on CUDA in torch. ``xp`` below is
+the array module, ``numpy`` or ``torch``: the formulas use only what the two share.
 """
 
 from __future__ import annotations
 
+import functools
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
 import torch
 
+Array = Any  # a NumPy array or a torch tensor, whichever ``xp`` makes
+Terms = Callable[[Any, Array], tuple[Array, Array]]
+Weights = tuple[float, float, float]  # shape, size, fold
 
-def _edges(mesh: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Horizontal (B, U+1, V, 2) and vertical (B, U, V+1, 2) edge vectors of a mesh."""
-    return mesh[:, :, 1:] - mesh[:, :, :-1], mesh[:, 1:] - mesh[:, :-1]
+
+class _ClosedForm(torch.autograd.Function):
+    """A scalar loss of one tensor from ``terms(xp, array) -> (value, d value / d array)``."""
+
+    @staticmethod
+    def forward(ctx: Any, tensor: torch.Tensor, terms: Terms) -> torch.Tensor:
+        if tensor.device.type == "cpu":
+            value, grad = terms(np, tensor.detach().numpy())
+            value, grad = torch.as_tensor(value, dtype=tensor.dtype), torch.from_numpy(grad)
+        else:
+            value, grad = terms(torch, tensor.detach())
+        ctx.save_for_backward(grad)
+        return value
+
+    @staticmethod
+    def backward(ctx: Any, grad_output: torch.Tensor) -> tuple[torch.Tensor, None]:
+        (grad,) = ctx.saved_tensors
+        return grad_output * grad, None
 
 
-def shape_loss(mesh: torch.Tensor, width: float, height: float) -> torch.Tensor:
-    """l_shape: the vertical part of horizontal edges and the horizontal part of vertical edges."""
-    horizontal, vertical = _edges(mesh)
+def _edge_terms(
+    xp: Any, edges: Array, along: int, shape_scale: float, size_scale: float, weights: Weights
+) -> tuple[Array, Array]:
+    """Weighted shape, size and fold terms of one set of edges (..., 2) and their gradient.
+
+    ``along`` is the component the edges should have (0 for horizontal edges, 1 for vertical);
+    ``shape_scale`` turns the other component and ``size_scale`` this one into cells.
+    """
+    shape, size, fold = weights
+    count = math.prod(edges.shape[:-1])
+    length, drift = edges[..., along], edges[..., 1 - along]
+    stretch = abs(length) * size_scale - 1
+    value = (
+        shape * shape_scale * abs(drift).mean()
+        + size * abs(stretch).mean()
+        + fold * (-length).clip(min=0).mean()
+    )
+    grad = xp.zeros_like(edges)
+    grad[..., 1 - along] = shape * shape_scale / count * xp.sign(drift)
+    sign = xp.sign(length)
+    grad[..., along] = (size * size_scale * xp.sign(stretch) * sign + fold * sign.clip(max=0)) / count
+    return value, grad
+
+
+def _rectangular_terms(
+    xp: Any, mesh: Array, width: float, height: float, weights: Weights
+) -> tuple[Array, Array]:
     rows, cols = mesh.shape[1] - 1, mesh.shape[2] - 1
-    return (horizontal[..., 1].abs() * cols / height).mean() + (vertical[..., 0].abs() * rows / width).mean()
+    horizontal = mesh[:, :, 1:] - mesh[:, :, :-1]  # (B, U+1, V, 2)
+    vertical = mesh[:, 1:] - mesh[:, :-1]  # (B, U, V+1, 2)
+    value_h, grad_h = _edge_terms(xp, horizontal, 0, cols / height, cols / width, weights)
+    value_v, grad_v = _edge_terms(xp, vertical, 1, rows / width, rows / height, weights)
+    grad = xp.zeros_like(mesh)
+    grad[:, :, 1:] += grad_h
+    grad[:, :, :-1] -= grad_h
+    grad[:, 1:] += grad_v
+    grad[:, :-1] -= grad_v
+    return value_h + value_v, grad
 
 
-def size_loss(mesh: torch.Tensor, width: float, height: float) -> torch.Tensor:
-    """l_size: each edge's length along its own axis, relative to a cell, stays 1."""
-    horizontal, vertical = _edges(mesh)
-    rows, cols = mesh.shape[1] - 1, mesh.shape[2] - 1
-    return (horizontal[..., 0].abs() * cols / width - 1).abs().mean() + (
-        vertical[..., 1].abs() * rows / height - 1
-    ).abs().mean()
+def _span(axis: int, start: int, stop: int | None) -> tuple[slice, ...]:
+    """An index taking ``start:stop`` along ``axis`` and everything before it."""
+    return (slice(None),) * axis + (slice(start, stop),)
 
 
-def fold_loss(mesh: torch.Tensor) -> torch.Tensor:
-    """l_fold: horizontal edges must point right (+x) and vertical edges down (+y)."""
-    horizontal, vertical = _edges(mesh)
-    return torch.relu(-horizontal[..., 0]).mean() + torch.relu(-vertical[..., 1]).mean()
+def _smoothness_terms(xp: Any, displacement: Array) -> tuple[Array, Array]:
+    grad = xp.zeros_like(displacement)
+    value = 0.0
+    for axis in (2, 1):  # along columns, then along rows
+        after, middle, before = _span(axis, 2, None), _span(axis, 1, -1), _span(axis, 0, -2)
+        bend = displacement[after] - 2 * displacement[middle] + displacement[before]
+        value = value + (bend * bend).mean()
+        bend_grad = bend * (2.0 / math.prod(bend.shape))
+        grad[after] += bend_grad
+        grad[middle] -= 2 * bend_grad
+        grad[before] += bend_grad
+    return value, grad
 
 
 def rectangular_loss(
     mesh: torch.Tensor, width: float, height: float, shape: float = 1.0, size: float = 1.0, fold: float = 1.0
 ) -> torch.Tensor:
-    """The paper's rectangular constraints, g1 l_shape + g2 l_size + g3 l_fold, with their weights."""
-    return (
-        shape * shape_loss(mesh, width, height)
-        + size * size_loss(mesh, width, height)
-        + fold * fold_loss(mesh)
-    )
+    """The paper's rectangular constraints, g1 l_shape + g2 l_size + g3 l_fold, with their weights.
+
+    mesh: (B, U+1, V+1, 2) control points over a width x height region -> a scalar, the mean over
+    the batch's edges.
+    """
+    terms = functools.partial(_rectangular_terms, width=width, height=height, weights=(shape, size, fold))
+    return _ClosedForm.apply(mesh, terms)
+
+
+def shape_loss(mesh: torch.Tensor, width: float, height: float) -> torch.Tensor:
+    """l_shape: the vertical part of horizontal edges and the horizontal part of vertical edges."""
+    return rectangular_loss(mesh, width, height, 1.0, 0.0, 0.0)
+
+
+def size_loss(mesh: torch.Tensor, width: float, height: float) -> torch.Tensor:
+    """l_size: each edge's length along its own axis, relative to a cell, stays 1."""
+    return rectangular_loss(mesh, width, height, 0.0, 1.0, 0.0)
+
+
+def fold_loss(mesh: torch.Tensor) -> torch.Tensor:
+    """l_fold: horizontal edges must point right (+x) and vertical edges down (+y)."""
+    return rectangular_loss(mesh, 1.0, 1.0, 0.0, 0.0, 1.0)
 
 
 def smoothness_loss(displacement: torch.Tensor) -> torch.Tensor:
     """Squared second differences of a (B, U+1, V+1, 2) displacement along rows and columns."""
-    along_cols = displacement[:, :, 2:] - 2 * displacement[:, :, 1:-1] + displacement[:, :, :-2]
-    along_rows = displacement[:, 2:] - 2 * displacement[:, 1:-1] + displacement[:, :-2]
-    return along_cols.pow(2).mean() + along_rows.pow(2).mean()
+    return _ClosedForm.apply(displacement, _smoothness_terms)
 
 
 def regular_mesh(rows: int, cols: int, width: float, height: float, batch: int = 1) -> torch.Tensor:

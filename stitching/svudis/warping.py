@@ -26,12 +26,15 @@ def pixel_grid(height: int, width: int, batch: int = 1, device: torch.device | N
     return torch.stack([xs, ys], dim=-1).expand(batch, -1, -1, -1)
 
 
+def grid_coordinates(coords: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """(..., 2) pixel coordinates in a (height, width) image -> grid_sample's [-1, 1], align_corners=False."""
+    scale = coords.new_tensor([2.0 / width, 2.0 / height])
+    return coords * scale + (scale / 2 - 1)
+
+
 def sample_at(image: torch.Tensor, coords: torch.Tensor, padding: str = "zeros") -> torch.Tensor:
     """Bilinear samples of (B, C, h, w) at (B, H, W, 2) pixel coordinates -> (B, C, H, W)."""
-    height, width = image.shape[-2:]
-    grid = torch.stack(
-        [(coords[..., 0] + 0.5) / width * 2 - 1, (coords[..., 1] + 0.5) / height * 2 - 1], dim=-1
-    )
+    grid = grid_coordinates(coords, *image.shape[-2:])
     return F.grid_sample(image, grid, mode="bilinear", padding_mode=padding, align_corners=False)
 
 

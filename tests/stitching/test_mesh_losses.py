@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from chatstitch.stitching.mesh_losses import (
+    _rectangular_terms,
+    _smoothness_terms,
     fold_loss,
     rectangular_loss,
     regular_mesh,
@@ -56,3 +59,34 @@ def test_rectangular_loss_weighs_each_constraint():
     )
     assert torch.isclose(rectangular_loss(bent, 60.0, 40.0, 0.0, 1.0, 0.0), parts[1])
     assert rectangular_loss(mesh, 60.0, 40.0) < 1e-6
+
+
+def _random_mesh(batch: int, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    generator = torch.Generator().manual_seed(batch)
+    mesh = regular_mesh(4, 5, 60.0, 40.0, batch).to(dtype)
+    return mesh + 6 * torch.randn(mesh.shape, generator=generator, dtype=dtype)  # some edges fold
+
+
+def test_closed_form_gradients_match_finite_differences():
+    mesh = _random_mesh(2, torch.float64).requires_grad_()
+    assert torch.autograd.gradcheck(lambda m: rectangular_loss(m, 60.0, 40.0, 1.0, 2.0, 3.0), (mesh,))
+    assert torch.autograd.gradcheck(smoothness_loss, (mesh,))
+
+
+def test_torch_formulas_used_on_cuda_agree_with_numpy_ones():
+    mesh = _random_mesh(3)
+    for terms in (
+        lambda xp, m: _rectangular_terms(xp, m, 60.0, 40.0, (1.0, 2.0, 3.0)),
+        lambda xp, m: _smoothness_terms(xp, m),
+    ):
+        value_np, grad_np = terms(np, mesh.numpy())
+        value_torch, grad_torch = terms(torch, mesh)
+        assert isinstance(grad_torch, torch.Tensor)
+        assert torch.isclose(value_torch, torch.tensor(float(value_np)), rtol=1e-6)
+        assert torch.allclose(grad_torch, torch.from_numpy(grad_np), rtol=1e-6, atol=1e-9)
+
+
+def test_a_batch_scores_the_mean_of_its_meshes():
+    batch = _random_mesh(2)
+    for loss in (lambda m: rectangular_loss(m, 60.0, 40.0, 1.0, 2.0, 3.0), smoothness_loss):
+        assert torch.isclose(loss(batch), (loss(batch[:1]) + loss(batch[1:])) / 2, rtol=1e-5)
