@@ -69,7 +69,7 @@ def main() -> None:
             readme = fill(
                 readme, name + "-real", real_table(json.loads((folder / "results.json").read_text()))
             )
-    for name in ("geometry", "speed", "graph", "video", "render"):
+    for name in ("geometry", "speed", "graph", "video", "render", "alignment_bound"):
         if (RESULTS / f"{name}.md").is_file():
             readme = fill(readme, name, (RESULTS / f"{name}.md").read_text().strip())
     README.write_text(readme)

@@ -1,0 +1,174 @@
+"""How much of a real set's seam error any warp could remove: each seam re-aligned by a dense flow.
+
+For each real set and method, every seam is scored as the benchmark scores it (``seam_score``: PSNR,
+gain-normalised PSNR and SSIM over the overlap of the two warped images), and again after the
+second image of the pair is moved onto the first by a dense optical flow inside their overlap
+(OpenCV's Farneback, estimated on grey images after matching their mean brightness): a per-pixel
+warp, far freer than any mesh. Where even that gains little, what is left of the seam error is
+photometric (exposure, vignetting, moving water), not alignment. The flow is an estimate, not a
+strict bound: where it mis-tracks (moving water, flat regions) it can lower the score, so the
+table shows both and the better of the two. Peer in the same run: the homography chain.
+
+    .venv/bin/python bench/alignment_bound.py [--sets weir,exposure_error,udisd_000001]
+        [--methods homography,svudis] [--out bench/results/alignment_bound.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from chatstitch.stitching import load_images, stitch
+from chatstitch.stitching.benchmark import BenchConfig, real_sets
+from chatstitch.stitching.canvas import mask_box
+from chatstitch.stitching.metrics import SeamScore, adjacent_pairs, seam_score
+from chatstitch.stitching.panorama import remap
+from chatstitch.stitching.rig import Rig
+
+# Farneback: a 5-level pyramid and a 21-pixel window follow motions of a few pixels on these images.
+FLOW_PARAMS = {
+    "pyr_scale": 0.5,
+    "levels": 5,
+    "winsize": 21,
+    "iterations": 5,
+    "poly_n": 7,
+    "poly_sigma": 1.5,
+    "flags": 0,
+}
+
+
+def _grey(image: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY).astype(np.float32)
+
+
+def flow_aligned(
+    a: np.ndarray, mask_a: np.ndarray, b: np.ndarray, mask_b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """b and its mask moved onto a by a dense flow over their overlap's box, the median flow (px)
+    and the ratio of a's mean brightness to b's over the overlap.
+
+    Inputs are the two warped images (H, W, 3) uint8 and their (H, W) bool masks in panorama
+    coordinates; outside the overlap's box b is returned unchanged.
+    """
+    overlap = mask_a & mask_b
+    rows, cols = mask_box(overlap)
+    grey_a, grey_b = _grey(a[rows, cols]), _grey(b[rows, cols])
+    inside = overlap[rows, cols]
+    gain = grey_a[inside].mean() / max(grey_b[inside].mean(), 1e-6)
+    flow = cv2.calcOpticalFlowFarneback(
+        np.clip(grey_a, 0, 255).astype(np.uint8),
+        np.clip(grey_b * gain, 0, 255).astype(np.uint8),
+        None,
+        **FLOW_PARAMS,
+    )
+    height, width = inside.shape
+    at_x = np.arange(width, dtype=np.float32)[None, :] + flow[..., 0]
+    at_y = np.arange(height, dtype=np.float32)[:, None] + flow[..., 1]
+    moved, moved_mask = b.copy(), mask_b.copy()
+    moved[rows, cols] = cv2.remap(
+        b[rows, cols], at_x, at_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
+    landed = cv2.remap(
+        mask_b[rows, cols].astype(np.uint8), at_x, at_y, cv2.INTER_NEAREST, borderValue=0
+    ).astype(bool)
+    moved_mask[rows, cols] = landed & mask_b[rows, cols]  # never more overlap than the warp had
+    return moved, moved_mask, float(np.median(np.linalg.norm(flow, axis=-1)[inside])), float(gain)
+
+
+Row = tuple[str, str, tuple[int, int], SeamScore, SeamScore, float, float]  # ..., flow px, brightness
+
+
+def set_rows(name: str, rig: Rig, method: str) -> list[Row]:
+    images, _ = load_images(rig)
+    panorama = stitch(rig, images, method)
+    warped = [remap(image, mx, my) for image, (mx, my) in zip(images, panorama.maps)]
+    masks = [np.isfinite(mx) for mx, _ in panorama.maps]
+    rows = []
+    for i, j in adjacent_pairs(len(images), rig.closed):
+        before = seam_score(warped[i], masks[i], warped[j], masks[j], (i, j))
+        moved, moved_mask = warped[j], masks[j]
+        median_flow = brightness = float("nan")
+        if before.psnr is not None:
+            moved, moved_mask, median_flow, brightness = flow_aligned(
+                warped[i], masks[i], warped[j], masks[j]
+            )
+        after = seam_score(warped[i], masks[i], moved, moved_mask, (i, j))
+        rows.append((name, method, (i, j), before, after, median_flow, brightness))
+    return rows
+
+
+def _num(value: float | None, digits: int = 2) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def table(rows: list[Row]) -> list[str]:
+    lines = [
+        "| set | method | seam | PSNR | after flow | gain-norm. PSNR | after flow | SSIM | after flow "
+        "| median flow px | brightness ratio |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name, method, (i, j), before, after, median_flow, brightness in rows:
+        lines.append(
+            f"| {name} | {method} | {i}-{j} | {_num(before.psnr)} | {_num(after.psnr)} | "
+            f"{_num(before.gpsnr)} | {_num(after.gpsnr)} | {_num(before.ssim, 3)} | {_num(after.ssim, 3)} | "
+            f"{median_flow:.2f} | {brightness:.2f} |"
+        )
+    lines += ["", "Set means (the better of before and after flow, per seam, in brackets):", ""]
+    lines += ["| set | method | PSNR | after flow (better) | gain-norm. PSNR | after flow (better) |"]
+    lines += ["|---|---|---:|---:|---:|---:|"]
+    for key in dict.fromkeys((r[0], r[1]) for r in rows):
+        mine = [r for r in rows if (r[0], r[1]) == key and r[3].psnr is not None]
+        if not mine:
+            lines.append(f"| {key[0]} | {key[1]} | failed | - | - | - |")
+            continue
+
+        def mean(values: list[float]) -> str:
+            return f"{np.mean(values):.2f}"
+
+        psnr_before = [r[3].psnr for r in mine]
+        psnr_after = [r[4].psnr for r in mine]
+        g_before = [r[3].gpsnr for r in mine]
+        g_after = [r[4].gpsnr for r in mine]
+        lines.append(
+            f"| {key[0]} | {key[1]} | {mean(psnr_before)} | {mean(psnr_after)} "
+            f"({mean(np.maximum(psnr_before, psnr_after))}) | {mean(g_before)} | {mean(g_after)} "
+            f"({mean(np.maximum(g_before, g_after))}) |"
+        )
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--sets", default="weir,exposure_error,udisd_000001", help="real sets, comma-separated"
+    )
+    parser.add_argument("--methods", default="homography,svudis", help="stitch methods, comma-separated")
+    parser.add_argument("--out", type=Path, default=Path("bench/results/alignment_bound.md"))
+    args = parser.parse_args()
+    wanted = args.sets.split(",")
+    known = {s.name: s for s in real_sets(BenchConfig())}
+    unknown = [name for name in wanted if name not in known]
+    if unknown:
+        raise SystemExit(f"unknown real sets {unknown}; choose from {', '.join(known)}")
+    rows = []
+    for name in wanted:
+        for method in args.methods.split(","):
+            print(f"{name}: {method} ...", flush=True)
+            rows += set_rows(name, known[name].rig, method)
+    lines = [
+        "Each seam as the benchmark scores it, and after a dense Farneback flow moved the second image "
+        "onto the first inside their overlap (`bench/alignment_bound.py`)",
+        "",
+        *table(rows),
+    ]
+    print("\n".join(lines))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print(f"\nwritten to {args.out}")
+
+
+if __name__ == "__main__":
+    main()
