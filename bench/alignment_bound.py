@@ -8,9 +8,11 @@ warp, far freer than any mesh. Where even that gains little, what is left of the
 photometric (exposure, vignetting, moving water), not alignment. The flow is an estimate, not a
 strict bound: where it mis-tracks (moving water, flat regions) it can lower the score, so the
 table shows both and the better of the two. Peer in the same run: the homography chain.
+``--synthetic-per-n K`` adds the benchmark's synthetic rings (K per N = 2..6; 8 gives the sets of
+``./bench/svudis.sh``), those on which every method stitches, as one row of means per method.
 
     .venv/bin/python bench/alignment_bound.py [--sets weir,exposure_error,udisd_000001]
-        [--methods homography,svudis] [--out bench/results/alignment_bound.md]
+        [--methods homography,svudis] [--synthetic-per-n 8] [--out bench/results/alignment_bound.md]
 """
 
 from __future__ import annotations
@@ -21,8 +23,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from chatstitch.errors import StitchingError
 from chatstitch.stitching import load_images, stitch
-from chatstitch.stitching.benchmark import BenchConfig, real_sets
+from chatstitch.stitching.benchmark import BenchConfig, real_sets, synthetic_sets
 from chatstitch.stitching.canvas import mask_box
 from chatstitch.stitching.metrics import SeamScore, adjacent_pairs, seam_score
 from chatstitch.stitching.panorama import remap
@@ -104,13 +107,19 @@ def _num(value: float | None, digits: int = 2) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
 
 
+def _synthetic(row: Row) -> bool:
+    return row[0].startswith("synth_")
+
+
 def table(rows: list[Row]) -> list[str]:
     lines = [
         "| set | method | seam | PSNR | after flow | gain-norm. PSNR | after flow | SSIM | after flow "
         "| median flow px | brightness ratio |",
         "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for name, method, (i, j), before, after, median_flow, brightness in rows:
+    for name, method, (i, j), before, after, median_flow, brightness in (
+        r for r in rows if not _synthetic(r)
+    ):
         lines.append(
             f"| {name} | {method} | {i}-{j} | {_num(before.psnr)} | {_num(after.psnr)} | "
             f"{_num(before.gpsnr)} | {_num(after.gpsnr)} | {_num(before.ssim, 3)} | {_num(after.ssim, 3)} | "
@@ -119,25 +128,45 @@ def table(rows: list[Row]) -> list[str]:
     lines += ["", "Set means (the better of before and after flow, per seam, in brackets):", ""]
     lines += ["| set | method | PSNR | after flow (better) | gain-norm. PSNR | after flow (better) |"]
     lines += ["|---|---|---:|---:|---:|---:|"]
-    for key in dict.fromkeys((r[0], r[1]) for r in rows):
-        mine = [r for r in rows if (r[0], r[1]) == key and r[3].psnr is not None]
-        if not mine:
-            lines.append(f"| {key[0]} | {key[1]} | failed | - | - | - |")
-            continue
-
-        def mean(values: list[float]) -> str:
-            return f"{np.mean(values):.2f}"
-
-        psnr_before = [r[3].psnr for r in mine]
-        psnr_after = [r[4].psnr for r in mine]
-        g_before = [r[3].gpsnr for r in mine]
-        g_after = [r[4].gpsnr for r in mine]
-        lines.append(
-            f"| {key[0]} | {key[1]} | {mean(psnr_before)} | {mean(psnr_after)} "
-            f"({mean(np.maximum(psnr_before, psnr_after))}) | {mean(g_before)} | {mean(g_after)} "
-            f"({mean(np.maximum(g_before, g_after))}) |"
+    real = [r for r in rows if not _synthetic(r)]
+    for name, method in dict.fromkeys((r[0], r[1]) for r in real):
+        lines.append(f"| {name} | {method} | {_means([r for r in real if (r[0], r[1]) == (name, method)])} |")
+    rings = sorted({r[0] for r in rows if _synthetic(r)})
+    for method in dict.fromkeys(r[1] for r in rows if _synthetic(r)):
+        per_set = [_set_means([r for r in rows if (r[0], r[1]) == (ring, method)]) for ring in rings]
+        cells = " | ".join(
+            _pair(
+                np.mean([m[k] for m in per_set]),
+                np.mean([m[k + 2] for m in per_set]),
+                np.mean([m[k + 1] for m in per_set]),
+            )
+            for k in (0, 3)
         )
+        lines.append(f"| synthetic rings ({len(rings)} where every method stitches) | {method} | {cells} |")
     return lines
+
+
+def _set_means(rows: list[Row]) -> tuple[float, ...]:
+    """A set's mean PSNR before, after and better-of, then the same for gain-normalised PSNR."""
+    scored = [r for r in rows if r[3].psnr is not None]
+    out: list[float] = []
+    for before, after in (
+        ([r[3].psnr for r in scored], [r[4].psnr for r in scored]),
+        ([r[3].gpsnr for r in scored], [r[4].gpsnr for r in scored]),
+    ):
+        out += [float(np.mean(before)), float(np.mean(after)), float(np.mean(np.maximum(before, after)))]
+    return tuple(out)
+
+
+def _pair(before: float, better: float, after: float) -> str:
+    return f"{before:.2f} | {after:.2f} ({better:.2f})"
+
+
+def _means(rows: list[Row]) -> str:
+    if not any(r[3].psnr is not None for r in rows):
+        return "failed | - | - | -"
+    m = _set_means(rows)
+    return f"{_pair(m[0], m[2], m[1])} | {_pair(m[3], m[5], m[4])}"
 
 
 def main() -> None:
@@ -146,6 +175,7 @@ def main() -> None:
         "--sets", default="weir,exposure_error,udisd_000001", help="real sets, comma-separated"
     )
     parser.add_argument("--methods", default="homography,svudis", help="stitch methods, comma-separated")
+    parser.add_argument("--synthetic-per-n", type=int, default=0, help="synthetic rings per N (0: none)")
     parser.add_argument("--out", type=Path, default=Path("bench/results/alignment_bound.md"))
     args = parser.parse_args()
     wanted = args.sets.split(",")
@@ -153,11 +183,20 @@ def main() -> None:
     unknown = [name for name in wanted if name not in known]
     if unknown:
         raise SystemExit(f"unknown real sets {unknown}; choose from {', '.join(known)}")
+    methods = args.methods.split(",")
     rows = []
     for name in wanted:
-        for method in args.methods.split(","):
+        for method in methods:
             print(f"{name}: {method} ...", flush=True)
             rows += set_rows(name, known[name].rig, method)
+    if args.synthetic_per_n > 0:
+        for ring in synthetic_sets(BenchConfig(synthetic_per_n=args.synthetic_per_n), progress=True):
+            try:
+                ring_rows = [row for method in methods for row in set_rows(ring.name, ring.rig, method)]
+            except StitchingError as error:  # a method fails this ring: it is left out for all
+                print(f"{ring.name}: left out ({error})", flush=True)
+                continue
+            rows += ring_rows
     lines = [
         "Each seam as the benchmark scores it, and after a dense Farneback flow moved the second image "
         "onto the first inside their overlap (`bench/alignment_bound.py`)",

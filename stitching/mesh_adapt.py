@@ -88,7 +88,11 @@ def _gray(image: np.ndarray, blur: float) -> torch.Tensor:
 
 
 class _Camera:
-    """One camera on the working canvas (rolled so that its footprint does not cross the wrap)."""
+    """One camera on the working canvas (rolled so that its footprint does not cross the wrap).
+
+    map_x, map_y: the camera's (H, W) working-canvas maps into its image, NaN where it has no
+    sample; shift: the roll; image_size: (rows, cols) of the image the maps point into.
+    """
 
     def __init__(self, map_x: np.ndarray, map_y: np.ndarray, shift: int, image_size: tuple[int, int]):
         self.shift = shift

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from torch.autograd.function import once_differentiable
 
 Array = Any  # a NumPy array or a torch tensor, whichever ``xp`` makes
 Terms = Callable[[Any, Array], tuple[Array, Array]]
@@ -48,22 +49,27 @@ class _ClosedForm(torch.autograd.Function):
         return value
 
     @staticmethod
+    @once_differentiable  # the gradient is a constant of the forward: no second derivative
     def backward(ctx: Any, grad_output: torch.Tensor) -> tuple[torch.Tensor, None]:
         (grad,) = ctx.saved_tensors
         return grad_output * grad, None
 
 
 def _edge_terms(
-    xp: Any, edges: Array, along: int, shape_scale: float, size_scale: float, weights: Weights
+    xp: Any, edges: Array, along: int, cells: int, extents: tuple[float, float], weights: Weights
 ) -> tuple[Array, Array]:
     """Weighted shape, size and fold terms of one set of edges (..., 2) and their gradient.
 
     ``along`` is the component the edges should have (0 for horizontal edges, 1 for vertical);
-    ``shape_scale`` turns the other component and ``size_scale`` this one into cells.
+    ``cells`` of them span ``extents`` = (the region's extent along them, across them).
     """
     shape, size, fold = weights
     count = math.prod(edges.shape[:-1])
     length, drift = edges[..., along], edges[..., 1 - along]
+    shape_scale, size_scale = cells / extents[1], cells / extents[0]
+    # 0 at an edge of one cell, the kink of |.|: there the rounded scale picks a side (either is a
+    # subgradient; rounding as |length| * cells / extent instead moves 9 of 44 benchmark sets by
+    # up to 0.12 dB, either way)
     stretch = abs(length) * size_scale - 1
     value = (
         shape * shape_scale * abs(drift).mean()
@@ -83,8 +89,8 @@ def _rectangular_terms(
     rows, cols = mesh.shape[1] - 1, mesh.shape[2] - 1
     horizontal = mesh[:, :, 1:] - mesh[:, :, :-1]  # (B, U+1, V, 2)
     vertical = mesh[:, 1:] - mesh[:, :-1]  # (B, U, V+1, 2)
-    value_h, grad_h = _edge_terms(xp, horizontal, 0, cols / height, cols / width, weights)
-    value_v, grad_v = _edge_terms(xp, vertical, 1, rows / width, rows / height, weights)
+    value_h, grad_h = _edge_terms(xp, horizontal, 0, cols, (width, height), weights)
+    value_v, grad_v = _edge_terms(xp, vertical, 1, rows, (height, width), weights)
     grad = xp.zeros_like(mesh)
     grad[:, :, 1:] += grad_h
     grad[:, :, :-1] -= grad_h

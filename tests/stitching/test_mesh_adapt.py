@@ -102,7 +102,8 @@ def test_applying_a_mesh_resamples_only_the_cameras_footprint(wrapped):
     map_x[:20], map_y[:20] = np.nan, np.nan  # a hole along the top
     low = [_sample_full(m, scale, round(height * scale), work_w) for m in (map_x, map_y)]
     valid_columns = np.nonzero(np.isfinite(low[0]).any(axis=0))[0]
-    cam = _Camera(*low, _roll_for(valid_columns, work_w, wraps=wrapped), (height, width))
+    image_size = (270, 680)  # the image the maps point into (x up to 677, y up to 263)
+    cam = _Camera(*low, _roll_for(valid_columns, work_w, wraps=wrapped), image_size)
     grid = torch.linspace(-1.5, 2.0, 2 * 7 * 7).reshape(1, 2, 7, 7)
     expected = _apply_everywhere((map_x, map_y), cam, grid, scale, work_w)
     got = _apply((map_x.copy(), map_y.copy()), cam, grid, scale, (round(height * scale), work_w))

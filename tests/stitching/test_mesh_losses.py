@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from chatstitch.stitching.mesh_losses import (
@@ -57,7 +58,6 @@ def test_rectangular_loss_weighs_each_constraint():
     assert torch.isclose(
         rectangular_loss(bent, 60.0, 40.0, 2.0, 3.0, 5.0), 2 * parts[0] + 3 * parts[1] + 5 * parts[2]
     )
-    assert torch.isclose(rectangular_loss(bent, 60.0, 40.0, 0.0, 1.0, 0.0), parts[1])
     assert rectangular_loss(mesh, 60.0, 40.0) < 1e-6
 
 
@@ -90,3 +90,59 @@ def test_a_batch_scores_the_mean_of_its_meshes():
     batch = _random_mesh(2)
     for loss in (lambda m: rectangular_loss(m, 60.0, 40.0, 1.0, 2.0, 3.0), smoothness_loss):
         assert torch.isclose(loss(batch), (loss(batch[:1]) + loss(batch[1:])) / 2, rtol=1e-5)
+
+
+def _autograd_reference(mesh: torch.Tensor, width: float, height: float, weights: tuple) -> torch.Tensor:
+    """The paper's terms written directly in torch ops, differentiated by autograd (the oracle)."""
+    horizontal, vertical = mesh[:, :, 1:] - mesh[:, :, :-1], mesh[:, 1:] - mesh[:, :-1]
+    rows, cols = mesh.shape[1] - 1, mesh.shape[2] - 1
+    shape = (horizontal[..., 1].abs() * cols / height).mean() + (vertical[..., 0].abs() * rows / width).mean()
+    size = (horizontal[..., 0].abs() * cols / width - 1).abs().mean() + (
+        vertical[..., 1].abs() * rows / height - 1
+    ).abs().mean()
+    fold = torch.relu(-horizontal[..., 0]).mean() + torch.relu(-vertical[..., 1]).mean()
+    return weights[0] * shape + weights[1] * size + weights[2] * fold
+
+
+def _bending_reference(displacement: torch.Tensor) -> torch.Tensor:
+    along_cols = displacement[:, :, 2:] - 2 * displacement[:, :, 1:-1] + displacement[:, :, :-2]
+    along_rows = displacement[:, 2:] - 2 * displacement[:, 1:-1] + displacement[:, :-2]
+    return along_cols.pow(2).mean() + along_rows.pow(2).mean()
+
+
+def _value_and_grad(loss, tensor: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    tensor = tensor.detach().requires_grad_()
+    value = loss(tensor)
+    (grad,) = torch.autograd.grad(value, tensor)
+    return value.detach(), grad
+
+
+def test_closed_form_agrees_with_autograd_of_the_plain_formulas():
+    one_cell = regular_mesh(4, 5, 60.0, 40.0)  # every edge one cell (exact here): l_size's kink
+    folded = one_cell.clone()
+    folded[0, 2, 3] += torch.tensor([-20.0, 7.0])
+    grid = torch.randn(1, 2, 5, 6, generator=torch.Generator().manual_seed(3))
+    cases = [one_cell, folded, _random_mesh(2), _random_mesh(3, torch.float64)]
+    cases.append(one_cell - grid.permute(0, 2, 3, 1))  # non-contiguous, as the adaptation passes it
+    for weights in ((1.0, 1.0, 10.0), (0.0, 1.0, 0.0), (2.0, 0.0, 3.0)):
+        for mesh in cases:
+            value, grad = _value_and_grad(lambda m, w=weights: rectangular_loss(m, 60.0, 40.0, *w), mesh)
+            want_value, want_grad = _value_and_grad(
+                lambda m, w=weights: _autograd_reference(m, 60.0, 40.0, w), mesh
+            )
+            assert grad.dtype == mesh.dtype and grad.shape == mesh.shape
+            assert torch.isclose(value, want_value, rtol=1e-5, atol=1e-7)
+            assert torch.allclose(grad, want_grad, rtol=1e-5, atol=1e-7)
+    for displacement in [*cases, grid.permute(0, 2, 3, 1)]:
+        value, grad = _value_and_grad(smoothness_loss, displacement)
+        want_value, want_grad = _value_and_grad(_bending_reference, displacement)
+        assert torch.isclose(value, want_value, rtol=1e-5) and torch.allclose(
+            grad, want_grad, rtol=1e-5, atol=1e-7
+        )
+
+
+def test_a_second_derivative_is_refused_not_silently_wrong():
+    mesh = _random_mesh(1).requires_grad_()
+    (grad,) = torch.autograd.grad(smoothness_loss(mesh), mesh, create_graph=True)
+    with pytest.raises(RuntimeError):
+        grad.sum().backward()
