@@ -69,7 +69,7 @@ def _edge_terms(
     shape_scale, size_scale = cells / extents[1], cells / extents[0]
     # 0 at an edge of one cell, the kink of |.|: there the rounded scale picks a side (either is a
     # subgradient; rounding as |length| * cells / extent instead moves 9 of 44 benchmark sets by
-    # up to 0.12 dB, either way)
+    # up to 0.13 dB, either way)
     stretch = abs(length) * size_scale - 1
     value = (
         shape * shape_scale * abs(drift).mean()
