@@ -12,7 +12,7 @@ table shows both and the better of the two. Peer in the same run: the homography
 ``./bench/svudis.sh``), those on which every method stitches, as one row of means per method.
 
     .venv/bin/python bench/alignment_bound.py [--sets weir,exposure_error,udisd_000001]
-        [--methods homography,svudis] [--synthetic-per-n 8] [--out bench/results/alignment_bound.md]
+        [--methods homography,svudis] [--synthetic-per-n 8] [--window 21] [--out FILE]
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from chatstitch.stitching.metrics import SeamScore, adjacent_pairs, seam_score
 from chatstitch.stitching.panorama import remap
 from chatstitch.stitching.rig import Rig
 
-# Farneback: a 5-level pyramid and a 21-pixel window follow motions of a few pixels on these images.
+# Farneback: a 5-level pyramid follows motions of a few pixels on these images (the window: --window).
 FLOW_PARAMS = {
     "pyr_scale": 0.5,
     "levels": 5,
@@ -48,7 +48,7 @@ def _grey(image: np.ndarray) -> np.ndarray:
 
 
 def flow_aligned(
-    a: np.ndarray, mask_a: np.ndarray, b: np.ndarray, mask_b: np.ndarray
+    a: np.ndarray, mask_a: np.ndarray, b: np.ndarray, mask_b: np.ndarray, window: int = 21
 ) -> tuple[np.ndarray, np.ndarray, float, float]:
     """b and its mask moved onto a by a dense flow over their overlap's box, the median flow (px)
     and the ratio of a's mean brightness to b's over the overlap.
@@ -65,7 +65,7 @@ def flow_aligned(
         np.clip(grey_a, 0, 255).astype(np.uint8),
         np.clip(grey_b * gain, 0, 255).astype(np.uint8),
         None,
-        **FLOW_PARAMS,
+        **{**FLOW_PARAMS, "winsize": window},
     )
     height, width = inside.shape
     at_x = np.arange(width, dtype=np.float32)[None, :] + flow[..., 0]
@@ -84,7 +84,7 @@ def flow_aligned(
 Row = tuple[str, str, tuple[int, int], SeamScore, SeamScore, float, float]  # ..., flow px, brightness
 
 
-def set_rows(name: str, rig: Rig, method: str) -> list[Row]:
+def set_rows(name: str, rig: Rig, method: str, window: int) -> list[Row]:
     images, _ = load_images(rig)
     panorama = stitch(rig, images, method)
     warped = [remap(image, mx, my) for image, (mx, my) in zip(images, panorama.maps)]
@@ -96,7 +96,7 @@ def set_rows(name: str, rig: Rig, method: str) -> list[Row]:
         median_flow = brightness = float("nan")
         if before.psnr is not None:
             moved, moved_mask, median_flow, brightness = flow_aligned(
-                warped[i], masks[i], warped[j], masks[j]
+                warped[i], masks[i], warped[j], masks[j], window
             )
         after = seam_score(warped[i], masks[i], moved, moved_mask, (i, j))
         rows.append((name, method, (i, j), before, after, median_flow, brightness))
@@ -176,6 +176,9 @@ def main() -> None:
     )
     parser.add_argument("--methods", default="homography,svudis", help="stitch methods, comma-separated")
     parser.add_argument("--synthetic-per-n", type=int, default=0, help="synthetic rings per N (0: none)")
+    parser.add_argument(
+        "--window", type=int, default=21, help="Farneback window, pixels (smaller: freer flow)"
+    )
     parser.add_argument("--out", type=Path, default=Path("bench/results/alignment_bound.md"))
     args = parser.parse_args()
     wanted = args.sets.split(",")
@@ -188,18 +191,21 @@ def main() -> None:
     for name in wanted:
         for method in methods:
             print(f"{name}: {method} ...", flush=True)
-            rows += set_rows(name, known[name].rig, method)
+            rows += set_rows(name, known[name].rig, method, args.window)
     if args.synthetic_per_n > 0:
         for ring in synthetic_sets(BenchConfig(synthetic_per_n=args.synthetic_per_n), progress=True):
             try:
-                ring_rows = [row for method in methods for row in set_rows(ring.name, ring.rig, method)]
+                ring_rows = [
+                    row for method in methods for row in set_rows(ring.name, ring.rig, method, args.window)
+                ]
             except StitchingError as error:  # a method fails this ring: it is left out for all
                 print(f"{ring.name}: left out ({error})", flush=True)
                 continue
             rows += ring_rows
     lines = [
-        "Each seam as the benchmark scores it, and after a dense Farneback flow moved the second image "
-        "onto the first inside their overlap (`bench/alignment_bound.py`)",
+        "Each seam as the benchmark scores it, and after a dense Farneback flow "
+        f"({args.window}-pixel window) moved the second image onto the first inside their overlap "
+        "(`bench/alignment_bound.py`)",
         "",
         *table(rows),
     ]
