@@ -40,10 +40,10 @@ class _ClosedForm(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx: Any, tensor: torch.Tensor, terms: Terms) -> torch.Tensor:
-        if tensor.device.type == "cpu":
+        if tensor.device.type == "cpu" and tensor.dtype in (torch.float32, torch.float64):
             value, grad = terms(np, tensor.detach().numpy())
             value, grad = torch.as_tensor(value, dtype=tensor.dtype), torch.from_numpy(grad)
-        else:
+        else:  # CUDA, or a dtype NumPy has not got (bfloat16): the same formulas in torch
             value, grad = terms(torch, tensor.detach())
         ctx.save_for_backward(grad)
         return value

@@ -146,3 +146,13 @@ def test_a_second_derivative_is_refused_not_silently_wrong():
     (grad,) = torch.autograd.grad(smoothness_loss(mesh), mesh, create_graph=True)
     with pytest.raises(RuntimeError):
         grad.sum().backward()
+
+
+def test_a_half_precision_mesh_takes_the_torch_formulas():
+    for dtype in (torch.bfloat16, torch.float16):
+        mesh = _random_mesh(2).to(dtype)
+        value, grad = _value_and_grad(lambda m: rectangular_loss(m, 60.0, 40.0), mesh)
+        want, want_grad = _value_and_grad(lambda m: rectangular_loss(m, 60.0, 40.0), mesh.float())
+        assert grad.dtype == dtype and torch.isclose(value.float(), want, rtol=0.02)
+        # rounded halfway, a few edges land on the other side of a kink: compare the whole gradient
+        assert (grad.float() - want_grad).norm() < 0.05 * want_grad.norm()
