@@ -1,4 +1,4 @@
-"""How much of a real set's seam error any warp could remove: each seam re-aligned by a dense flow.
+"""How much of a set's seam error any warp could remove: each seam re-aligned by a dense flow.
 
 For each real set and method, every seam is scored as the benchmark scores it (``seam_score``: PSNR,
 gain-normalised PSNR and SSIM over the overlap of the two warped images), and again after the
@@ -31,11 +31,12 @@ from chatstitch.stitching.metrics import SeamScore, adjacent_pairs, seam_score
 from chatstitch.stitching.panorama import remap
 from chatstitch.stitching.rig import Rig
 
-# Farneback: a 5-level pyramid follows motions of a few pixels on these images (the window: --window).
+# Farneback: a 5-level pyramid follows motions of a few pixels on these images; the window is
+# --window (smaller: a freer flow).
+WINDOW_PX = 21
 FLOW_PARAMS = {
     "pyr_scale": 0.5,
     "levels": 5,
-    "winsize": 21,
     "iterations": 5,
     "poly_n": 7,
     "poly_sigma": 1.5,
@@ -48,7 +49,7 @@ def _grey(image: np.ndarray) -> np.ndarray:
 
 
 def flow_aligned(
-    a: np.ndarray, mask_a: np.ndarray, b: np.ndarray, mask_b: np.ndarray, window: int = 21
+    a: np.ndarray, mask_a: np.ndarray, b: np.ndarray, mask_b: np.ndarray, window: int = WINDOW_PX
 ) -> tuple[np.ndarray, np.ndarray, float, float]:
     """b and its mask moved onto a by a dense flow over their overlap's box, the median flow (px)
     and the ratio of a's mean brightness to b's over the overlap.
@@ -65,7 +66,8 @@ def flow_aligned(
         np.clip(grey_a, 0, 255).astype(np.uint8),
         np.clip(grey_b * gain, 0, 255).astype(np.uint8),
         None,
-        **{**FLOW_PARAMS, "winsize": window},
+        winsize=window,
+        **FLOW_PARAMS,
     )
     height, width = inside.shape
     at_x = np.arange(width, dtype=np.float32)[None, :] + flow[..., 0]
@@ -177,7 +179,7 @@ def main() -> None:
     parser.add_argument("--methods", default="homography,svudis", help="stitch methods, comma-separated")
     parser.add_argument("--synthetic-per-n", type=int, default=0, help="synthetic rings per N (0: none)")
     parser.add_argument(
-        "--window", type=int, default=21, help="Farneback window, pixels (smaller: freer flow)"
+        "--window", type=int, default=WINDOW_PX, help="Farneback window, pixels (smaller: freer flow)"
     )
     parser.add_argument("--out", type=Path, default=Path("bench/results/alignment_bound.md"))
     args = parser.parse_args()
