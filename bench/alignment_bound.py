@@ -19,9 +19,11 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import NamedTuple
 
 import cv2
 import numpy as np
+from timing import publish
 
 from chatstitch.errors import StitchingError
 from chatstitch.stitching import load_images, stitch
@@ -83,7 +85,16 @@ def flow_aligned(
     return moved, moved_mask, float(np.median(np.linalg.norm(flow, axis=-1)[inside])), float(gain)
 
 
-Row = tuple[str, str, tuple[int, int], SeamScore, SeamScore, float, float]  # ..., flow px, brightness
+class Row(NamedTuple):
+    """One seam of one set under one method, before and after the flow."""
+
+    set_name: str
+    method: str
+    seam: tuple[int, int]
+    before: SeamScore
+    after: SeamScore
+    flow_px: float  # the median flow over the overlap
+    brightness: float  # the first image's mean brightness over the second's, over the overlap
 
 
 def set_rows(name: str, rig: Rig, method: str, window: int) -> list[Row]:
@@ -101,7 +112,7 @@ def set_rows(name: str, rig: Rig, method: str, window: int) -> list[Row]:
                 warped[i], masks[i], warped[j], masks[j], window
             )
         after = seam_score(warped[i], masks[i], moved, moved_mask, (i, j))
-        rows.append((name, method, (i, j), before, after, median_flow, brightness))
+        rows.append(Row(name, method, (i, j), before, after, median_flow, brightness))
     return rows
 
 
@@ -110,7 +121,28 @@ def _num(value: float | None, digits: int = 2) -> str:
 
 
 def _synthetic(row: Row) -> bool:
-    return row[0].startswith("synth_")
+    return row.set_name.startswith("synth_")
+
+
+def _set_means(rows: list[Row]) -> np.ndarray:
+    """(2, 3): PSNR and gain-normalised PSNR, each before, after and the better of the two per seam,
+    averaged over a set's scored seams (NaN where none is scored)."""
+    scored = [r for r in rows if r.before.psnr is not None]
+    if not scored:
+        return np.full((2, 3), np.nan)
+    out = []
+    for before, after in (
+        ([r.before.psnr for r in scored], [r.after.psnr for r in scored]),
+        ([r.before.gpsnr for r in scored], [r.after.gpsnr for r in scored]),
+    ):
+        out.append([np.mean(before), np.mean(after), np.mean(np.maximum(before, after))])
+    return np.array(out)
+
+
+def _mean_cells(means: np.ndarray) -> str:
+    if np.isnan(means).all():
+        return "failed | - | - | -"
+    return " | ".join(f"{before:.2f} | {after:.2f} ({better:.2f})" for before, after, better in means)
 
 
 def table(rows: list[Row]) -> list[str]:
@@ -119,56 +151,30 @@ def table(rows: list[Row]) -> list[str]:
         "| median flow px | brightness ratio |",
         "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for name, method, (i, j), before, after, median_flow, brightness in (
-        r for r in rows if not _synthetic(r)
-    ):
+    real = [r for r in rows if not _synthetic(r)]
+    for r in real:
+        before, after = r.before, r.after
         lines.append(
-            f"| {name} | {method} | {i}-{j} | {_num(before.psnr)} | {_num(after.psnr)} | "
-            f"{_num(before.gpsnr)} | {_num(after.gpsnr)} | {_num(before.ssim, 3)} | {_num(after.ssim, 3)} | "
-            f"{median_flow:.2f} | {brightness:.2f} |"
+            f"| {r.set_name} | {r.method} | {r.seam[0]}-{r.seam[1]} | {_num(before.psnr)} | "
+            f"{_num(after.psnr)} | {_num(before.gpsnr)} | {_num(after.gpsnr)} | {_num(before.ssim, 3)} | "
+            f"{_num(after.ssim, 3)} | {r.flow_px:.2f} | {r.brightness:.2f} |"
         )
     lines += ["", "Set means (the better of before and after flow, per seam, in brackets):", ""]
     lines += ["| set | method | PSNR | after flow (better) | gain-norm. PSNR | after flow (better) |"]
     lines += ["|---|---|---:|---:|---:|---:|"]
-    real = [r for r in rows if not _synthetic(r)]
-    for name, method in dict.fromkeys((r[0], r[1]) for r in real):
-        lines.append(f"| {name} | {method} | {_means([r for r in real if (r[0], r[1]) == (name, method)])} |")
-    rings = sorted({r[0] for r in rows if _synthetic(r)})
-    for method in dict.fromkeys(r[1] for r in rows if _synthetic(r)):
-        per_set = [_set_means([r for r in rows if (r[0], r[1]) == (ring, method)]) for ring in rings]
-        cells = " | ".join(
-            _pair(
-                np.mean([m[k] for m in per_set]),
-                np.mean([m[k + 2] for m in per_set]),
-                np.mean([m[k + 1] for m in per_set]),
-            )
-            for k in (0, 3)
+    for name, method in dict.fromkeys((r.set_name, r.method) for r in real):
+        mine = [r for r in real if (r.set_name, r.method) == (name, method)]
+        lines.append(f"| {name} | {method} | {_mean_cells(_set_means(mine))} |")
+    rings = sorted({r.set_name for r in rows if _synthetic(r)})
+    for method in dict.fromkeys(r.method for r in rows if _synthetic(r)):
+        per_ring = [
+            _set_means([r for r in rows if (r.set_name, r.method) == (ring, method)]) for ring in rings
+        ]
+        lines.append(
+            f"| synthetic rings ({len(rings)} where every method stitches) | {method} | "
+            f"{_mean_cells(np.mean(per_ring, axis=0))} |"
         )
-        lines.append(f"| synthetic rings ({len(rings)} where every method stitches) | {method} | {cells} |")
     return lines
-
-
-def _set_means(rows: list[Row]) -> tuple[float, ...]:
-    """A set's mean PSNR before, after and better-of, then the same for gain-normalised PSNR."""
-    scored = [r for r in rows if r[3].psnr is not None]
-    out: list[float] = []
-    for before, after in (
-        ([r[3].psnr for r in scored], [r[4].psnr for r in scored]),
-        ([r[3].gpsnr for r in scored], [r[4].gpsnr for r in scored]),
-    ):
-        out += [float(np.mean(before)), float(np.mean(after)), float(np.mean(np.maximum(before, after)))]
-    return tuple(out)
-
-
-def _pair(before: float, better: float, after: float) -> str:
-    return f"{before:.2f} | {after:.2f} ({better:.2f})"
-
-
-def _means(rows: list[Row]) -> str:
-    if not any(r[3].psnr is not None for r in rows):
-        return "failed | - | - | -"
-    m = _set_means(rows)
-    return f"{_pair(m[0], m[2], m[1])} | {_pair(m[3], m[5], m[4])}"
 
 
 def main() -> None:
@@ -211,10 +217,7 @@ def main() -> None:
         "",
         *table(rows),
     ]
-    print("\n".join(lines))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    print(f"\nwritten to {args.out}")
+    publish(lines, args.out)
 
 
 if __name__ == "__main__":

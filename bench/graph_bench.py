@@ -33,6 +33,8 @@ from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
 
+from timing import publish
+
 DEFINE = (
     "Partner car 7 is a red SUV at 39.95712, 116.31071, heading 92 degrees, 4.7 by 1.9 by 1.7 metres: "
     "mark it and box it"
@@ -292,10 +294,7 @@ def main(argv: list[str] | None = None) -> None:
     ]
     print(f"first stitch of the sample (cold, incl. imports of the tools): {stitch_s:.2f} s")
     print(f"artifacts in {artifacts}\n")
-    print("\n".join(lines))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    print(f"\nwritten to {args.out}")
+    publish(lines, args.out)
 
 
 if __name__ == "__main__":

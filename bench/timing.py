@@ -1,9 +1,10 @@
-"""What the benchmark scripts share: the best wall time of repeated runs."""
+"""What the benchmark scripts share: the best wall time of repeated runs, publishing a table."""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 
 def best_of(fn: Callable[[], object], repeat: int) -> float:
@@ -14,3 +15,11 @@ def best_of(fn: Callable[[], object], repeat: int) -> float:
         fn()
         times.append(time.perf_counter() - start)
     return min(times)
+
+
+def publish(lines: list[str], out: Path) -> None:
+    """Print a result table and write it to ``out`` (its folder made if missing)."""
+    print("\n".join(lines))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print(f"\nwritten to {out}")
