@@ -25,11 +25,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from chatstitch.stitching.canvas import true_runs
 from chatstitch.stitching.mesh_losses import rectangular_loss, regular_mesh, smoothness_loss
-from chatstitch.stitching.svudis.warping import grid_coordinates
+from chatstitch.stitching.svudis.warping import grid_coordinates, sample_grid
 
 Maps = list[tuple[np.ndarray, np.ndarray]]
 Window = tuple[slice, slice]
@@ -129,19 +128,15 @@ class _Camera:
         """
         base = self.base if window is None else self.base[:, window[0], window[1]]
         at = grid_coordinates(base + displacement, *self.size)
-        coords = _sample(self.map, at).permute(0, 2, 3, 1)
-        coverage = _sample(self.valid, at)
-        return _sample(source, coords), (coverage > 0.999).float(), coverage
+        coords = sample_grid(self.map, at).permute(0, 2, 3, 1)
+        coverage = sample_grid(self.valid, at)
+        return sample_grid(source, coords), (coverage > 0.999).float(), coverage
 
     def place(self, block: torch.Tensor, width: int, height: int, fill: float = 0.0) -> torch.Tensor:
         """A (1, C, h, w) block put back on the (rolled) working canvas -> (1, C, height, width)."""
         out = torch.full((1, block.shape[1], height, width), fill)
         out[..., self.r0 : self.r1, self.c0 : self.c1] = block
         return out
-
-
-def _sample(image: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
-    return F.grid_sample(image, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
 
 
 def _displacement(grid: torch.Tensor, size: tuple[int, int], window: Window | None = None) -> torch.Tensor:

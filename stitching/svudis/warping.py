@@ -32,10 +32,14 @@ def grid_coordinates(coords: torch.Tensor, height: int, width: int) -> torch.Ten
     return coords * scale + (scale / 2 - 1)
 
 
+def sample_grid(image: torch.Tensor, grid: torch.Tensor, padding: str = "zeros") -> torch.Tensor:
+    """Bilinear samples of (B, C, h, w) at (B, H, W, 2) ``grid_coordinates`` -> (B, C, H, W)."""
+    return F.grid_sample(image, grid, mode="bilinear", padding_mode=padding, align_corners=False)
+
+
 def sample_at(image: torch.Tensor, coords: torch.Tensor, padding: str = "zeros") -> torch.Tensor:
     """Bilinear samples of (B, C, h, w) at (B, H, W, 2) pixel coordinates -> (B, C, H, W)."""
-    grid = grid_coordinates(coords, *image.shape[-2:])
-    return F.grid_sample(image, grid, mode="bilinear", padding_mode=padding, align_corners=False)
+    return sample_grid(image, grid_coordinates(coords, *image.shape[-2:]), padding)
 
 
 def transform_points(homography: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
