@@ -25,9 +25,10 @@ from __future__ import annotations
 import contextvars
 import functools
 import json
+import re
+import threading
 import uuid
-from concurrent.futures import ThreadPoolExecutor
-from concurrent.futures import TimeoutError as FuturesTimeout
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from typing import Any
@@ -65,12 +66,66 @@ from chatstitch.tools.agent_tasks import PLANNER_SCHEMAS, PlanArgs, planner_tool
 
 FEEDBACK_PREFIX = "Tool call error:"
 PLANNER_TOOLS = planner_tools()
-_POOL = ThreadPoolExecutor(max_workers=4, thread_name_prefix="chatstitch-llm")
 CLEAR_WORK = [RemoveMessage(id=REMOVE_ALL_MESSAGES)]
 
 
 class ModelError(ChatStitchError):
     """The LLM did not answer (timeout, network, provider error)."""
+
+
+def call_with_deadline(function: Callable[..., Any], args: tuple, seconds: float) -> Any:
+    """``function(*args)`` in this context, or ``TimeoutError`` after ``seconds``.
+
+    A provider's client cannot be interrupted, so a call past its deadline runs on, abandoned, in
+    its own daemon thread: a pool would queue the next calls behind the ones that hang (and make
+    the process wait for them at exit).
+    """
+    outcome: dict[str, Any] = {}
+    done = threading.Event()
+
+    def run() -> None:
+        try:
+            outcome["value"] = function(*args)
+        except BaseException as error:  # noqa: BLE001 - handed to the caller, which re-raises it
+            outcome["error"] = error
+        finally:
+            done.set()
+
+    thread = threading.Thread(target=contextvars.copy_context().run, args=(run,), daemon=True)
+    thread.name = "chatstitch-llm"
+    thread.start()
+    if not done.wait(seconds):
+        raise TimeoutError(f"no answer within {seconds:g} s")
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome["value"]
+
+
+def malformed_problem(bad: dict) -> str:
+    """One line on a malformed tool call (an ``InvalidToolCall``), for the user and for the model's retry.
+
+    Providers' parsers explain a call whose arguments are not JSON in paragraphs (langchain-openai:
+    the raw arguments, the decoder's error, a troubleshooting link); the decoder's error is what
+    helps the model write the call again."""
+    error = str(bad.get("error") or "")
+    decoder = re.search(r"JSONDecodeError:? ([^\n]+)", error)
+    if not error or "not valid JSON" in error or decoder:
+        detail = f" ({decoder.group(1).strip()[:160]})" if decoder else ""
+        return f"malformed tool call: arguments are not valid JSON{detail}"
+    return f"malformed tool call: {_first_line(error)}"
+
+
+def feedback(problems: list[tuple[str | None, str]]) -> list[BaseMessage]:
+    """Tell a model why its answer failed, where its provider expects it: each ``(call id, problem)``
+    becomes that call's tool result with status "error" (OpenAI and Anthropic refuse a conversation
+    that leaves a call of the model unanswered); problems of no call go in one user message."""
+    answers: list[BaseMessage] = [
+        ToolMessage(f"{FEEDBACK_PREFIX} {problem}", tool_call_id=call_id, status="error")
+        for call_id, problem in problems
+        if call_id
+    ]
+    loose = [problem for call_id, problem in problems if not call_id]
+    return answers + ([HumanMessage(f"{FEEDBACK_PREFIX} {'; '.join(loose)}")] if loose else [])
 
 
 @functools.cache
@@ -197,11 +252,9 @@ class Agents:
                 # thread, whose hand-off costs milliseconds per call on a busy machine
                 result = model.invoke(messages, config)
             else:
-                future = _POOL.submit(contextvars.copy_context().run, model.invoke, messages, config)
                 try:
-                    result = future.result(timeout=ctx.llm_timeout_s)
-                except FuturesTimeout:
-                    future.cancel()
+                    result = call_with_deadline(model.invoke, (messages, config), ctx.llm_timeout_s)
+                except TimeoutError:
                     raise ModelError(
                         f"the {AGENT_TITLES[agent]} model did not answer within {ctx.llm_timeout_s:g} s"
                     ) from None
@@ -271,20 +324,18 @@ class Agents:
                     "route": "respond",
                 }
             parsed, problems = self._parse_planner(response)
-            for name, args, problem in problems:
+            for name, args, problem, _ in problems:
                 calls.append(
                     CallRecord(agent="task_management", name=name, args=args, ok=False, error=problem)
                 )
             if parsed is not None:
                 calls.append(CallRecord(agent="task_management", name=parsed[0], args=parsed[2]))
                 break
-            messages.append(response)
-            feedback = "; ".join(p for _, _, p in problems)
-            messages.append(
-                HumanMessage(f"{FEEDBACK_PREFIX} {feedback}. Call exactly one of your tools, correctly.")
-            )
+            retry = "Call exactly one of your tools, correctly."
+            messages += [response, *feedback([(call_id, f"{p}. {retry}") for *_, p, call_id in problems])]
+            summary = "; ".join(p for _, _, p, _ in problems)
             writer(
-                {"agent": "task_management", "message": f"invalid answer ({feedback}); attempt {attempt + 2}"}
+                {"agent": "task_management", "message": f"invalid answer ({summary}); attempt {attempt + 2}"}
             )
         if parsed is None:
             error = (
@@ -353,14 +404,15 @@ class Agents:
 
     @staticmethod
     def _parse_planner(response: AIMessage):
-        """((name, validated args, raw args) or None, [(name, args, problem), ...])."""
+        """((name, validated args, raw args) or None, [(name, args, problem, call id or None), ...])."""
         problems = []
         for bad in response.invalid_tool_calls or []:
             problems.append(
                 (
                     bad.get("name") or "?",
                     {"raw": str(bad.get("args"))[:200]},
-                    f"malformed tool call: {bad.get('error') or 'arguments are not valid JSON'}",
+                    malformed_problem(bad),
+                    bad.get("id"),
                 )
             )
         for call in response.tool_calls or []:
@@ -371,6 +423,7 @@ class Agents:
                         call["name"],
                         call.get("args") or {},
                         f"unknown tool {call['name']!r}; use one of " + ", ".join(PLANNER_SCHEMAS),
+                        call.get("id"),
                     )
                 )
                 continue
@@ -382,7 +435,12 @@ class Agents:
                 ), problems
             except ValidationError as error:
                 problems.append(
-                    (call["name"], call.get("args") or {}, validation_message(error, call["name"]))
+                    (
+                        call["name"],
+                        call.get("args") or {},
+                        validation_message(error, call["name"]),
+                        call.get("id"),
+                    )
                 )
         if not problems and not response.tool_calls:
             text = _text(response).strip()
@@ -392,7 +450,7 @@ class Agents:
                     PLANNER_SCHEMAS["reply"].model_validate({"text": text[:1000]}),
                     {"text": text},
                 ), problems
-            problems.append(("(text)", {}, "the answer had neither a tool call nor text"))
+            problems.append(("(text)", {}, "the answer had neither a tool call nor text", None))
         return None, problems
 
     # ------------------------------------------------------------------ ask back
@@ -484,27 +542,20 @@ class Agents:
             except ModelError as error:
                 turn: TurnReport = state["turn"]
                 return {"turn": turn.model_copy(update={"error": str(error)}), "route": "respond"}
-            out: list[BaseMessage] = [response]
-            if response.invalid_tool_calls and not response.tool_calls:
-                problems = "; ".join(
-                    f"{bad.get('name') or '?'}: {bad.get('error') or 'arguments are not valid JSON'}"
-                    for bad in response.invalid_tool_calls
-                )
-                out.append(
-                    HumanMessage(f"{FEEDBACK_PREFIX} malformed tool call ({problems}). Call the tool again.")
-                )
             if response.tool_calls:
-                return {"work": out, "route": "tools"}
-            return self.after_tools({**state, "work": [*(state.get("work") or []), *out]}, out, runtime)
+                return {"work": [response], "route": "tools"}
+            work = [*(state.get("work") or []), response]
+            return self.after_tools({**state, "work": work}, [response], runtime)
 
         run.__name__ = agent
         return run
 
     def after_tools(self, state: dict, new_work: list[BaseMessage], runtime) -> dict:
         """The update of a step that added ``new_work`` (already in ``state``) and then applied it."""
-        return {"work": new_work, **self.apply(state, runtime)}  # a next sub-task clears the work
+        # apply's work replaces the step's: cleared for a next sub-task, or with feedback for a retry
+        return {"work": new_work, **self.apply(state, new_work, runtime)}
 
-    def apply(self, state: dict, runtime) -> dict:
+    def apply(self, state: dict, new_work: list[BaseMessage], runtime) -> dict:
         ctx = self.env.context(runtime)
         task: Task = state["current"]
         turn: TurnReport = state["turn"]
@@ -527,8 +578,10 @@ class Agents:
             )
             if not ok:
                 errors.append(problem)
+        malformed: list[tuple[str | None, str]] = []  # (call id, problem): answered if the model retries
         for bad in ai.invalid_tool_calls or []:
-            problem = f"malformed tool call: {bad.get('error') or 'arguments are not valid JSON'}"
+            problem = malformed_problem(bad)
+            malformed.append((bad.get("id"), f"{bad.get('name') or '?'}: {problem}. Call the tool again."))
             calls.append(
                 CallRecord(
                     agent=task.agent,
@@ -564,6 +617,7 @@ class Agents:
                     "turn": turn.model_copy(update={"calls": calls}),
                     "attempts": attempts,
                     "route": task.agent,
+                    "work": [*new_work, *feedback(malformed)],
                 }
             return {
                 "turn": turn.model_copy(update={"calls": calls, "error": f"{title}: {errors[0]}"}),

@@ -12,8 +12,11 @@ with ``calls`` (the tool calls the models make in this turn, in order: ``{tool, 
 (what the turn must do; see :func:`check_turn`).
 
 ``mode="fake"`` replays ``calls`` through :class:`ScriptedToolModel` (graph wiring: routing,
-ToolNodes, state updates, errors); ``mode="rules"`` uses the offline rules model and checks that it
-makes those same calls (understanding). Both modes check the same ``expect``.
+ToolNodes, state updates, errors); ``mode="openai"`` replays them through a real provider's client
+stack (``"openai:gpt-4o-mini"``, langchain-openai, HTTP) against :class:`OpenAIStub`, which refuses
+what OpenAI refuses (the conversations and tool schemas a real LLM is sent); ``mode="rules"`` uses
+the offline rules model and checks that it makes those same calls (understanding). All modes check
+the same ``expect``.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import yaml
 from langchain_core.messages import AIMessage
 from langgraph.checkpoint.memory import InMemorySaver
 from langgraph.types import Command
+from openai_stub import OpenAIStub
 from scripted_model import ScriptedToolModel, Sleep
 
 from chatstitch.graph.context import Context
@@ -37,6 +41,14 @@ from chatstitch.graph.store import forget_cached_panoramas
 
 DIALOGUES = Path(__file__).resolve().parents[1] / "dialogues"
 FAKE_ONLY = ("malformed", "sleep")
+SCRIPTED_MODES = ("fake", "openai")  # the modes that replay ``calls`` instead of understanding
+OPENAI_MODEL = "openai:gpt-4o-mini"  # any chat-completions model name: the stub answers for it
+
+
+def runs_in(dialogue: dict, mode: str) -> bool:
+    """Whether a dialogue is replayed in ``mode``: its ``models`` name "fake" for both scripted modes."""
+    listed = dialogue.get("models", ["fake", "rules"])
+    return ("fake" if mode in SCRIPTED_MODES else mode) in listed
 
 
 def load_dialogues() -> list[dict]:
@@ -247,8 +259,15 @@ def check_turn(
 
 
 class Replay:
-    def __init__(self, dialogue: dict, mode: str, artifact_dir: Path, workdir: Path):
-        self.dialogue, self.mode = dialogue, mode
+    """``stub``: the running :class:`OpenAIStub` of ``mode="openai"`` (the provider's environment
+    variables must point at it while the replay builds its graphs)."""
+
+    def __init__(
+        self, dialogue: dict, mode: str, artifact_dir: Path, workdir: Path, stub: OpenAIStub | None = None
+    ):
+        if (mode == "openai") != (stub is not None):
+            raise ValueError("mode 'openai' replays through a stub, and only it")
+        self.dialogue, self.mode, self.stub = dialogue, mode, stub
         self.context = replace(Context(), artifact_dir=artifact_dir, **(dialogue.get("context") or {}))
         self.sqlite_path = workdir / "sessions.sqlite" if dialogue.get("checkpointer") == "sqlite" else None
         self.fake = ScriptedToolModel(messages=iter(script_for(dialogue))) if mode == "fake" else None
@@ -262,7 +281,7 @@ class Replay:
         self.saver = (
             sqlite_checkpointer(self.sqlite_path) if self.sqlite_path else (self.saver or InMemorySaver())
         )
-        model = self.fake if self.fake is not None else "rules"
+        model = self.fake if self.fake is not None else OPENAI_MODEL if self.stub is not None else "rules"
         return build_graph(model=model, checkpointer=self.saver, context=self.context)
 
     def run(self) -> list[str]:
@@ -305,12 +324,16 @@ class Replay:
             history.append(values)
             if not interrupts:
                 previous = values
-        if self.fake is not None:
-            problems += [f"{self.dialogue['file']} (fake): {m}" for m in self.fake.mismatches]
-            leftover = list(self.fake.messages)
+        if self.fake is not None or self.stub is not None:
+            mismatches, leftover = (
+                (self.fake.mismatches, len(list(self.fake.messages)))
+                if self.fake is not None
+                else (self.stub.problems, self.stub.leftover())
+            )
+            problems += [f"{self.dialogue['file']} ({self.mode}): {m}" for m in mismatches]
             if leftover:
                 problems.append(
-                    f"{self.dialogue['file']} (fake): {len(leftover)} scripted answers were never asked for"
+                    f"{self.dialogue['file']} ({self.mode}): {leftover} scripted answers were never asked for"
                 )
         if self.sqlite_path is not None:
             self.saver.conn.close()

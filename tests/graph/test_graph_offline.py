@@ -83,11 +83,16 @@ print("ok", len(out["scene"].partners))
     assert "ok 1" in result.stdout  # the sedan is still there after undoing its colour
 
 
-def test_a_real_model_name_needs_its_packages():
+def test_a_real_model_name_needs_its_packages(monkeypatch):
+    """langchain itself missing (as without the ``llm`` extra), then a provider package missing."""
     import importlib.util
 
-    if importlib.util.find_spec("langchain") is not None:
-        pytest.skip("langchain is installed here; the error path cannot be shown")
+    if importlib.util.find_spec("langchain_anthropic") is not None:
+        pytest.skip("langchain-anthropic is installed here; its missing-package error cannot be shown")
+    with pytest.raises(InputError, match="model 'anthropic:claude-sonnet-4-5': .*langchain-anthropic"):
+        build_graph({"*": "rules", "task_management": "anthropic:claude-sonnet-4-5"})
+    monkeypatch.setitem(sys.modules, "langchain", None)  # an import of it now fails
+    monkeypatch.setitem(sys.modules, "langchain.chat_models", None)
     with pytest.raises(InputError, match="needs the 'langchain' package"):
         build_graph("openai:gpt-4.1-mini")
     with pytest.raises(InputError, match="needs the 'langchain' package"):
