@@ -302,6 +302,11 @@ class _Planner:
             return of_kind[0]["id"]
         return None
 
+    def shown_through(self, ident: str) -> bool:
+        """Whether partner ``ident`` (every partner, for "all") is already shown see-through."""
+        chosen = [p for p in self.partners if ident in ("all", p["id"])]
+        return bool(chosen) and all(p.get("see_through") for p in chosen)
+
     def resolve(self, text: str, *, allow_all: bool = True, describe: bool = True) -> list[str] | AIMessage:
         """Partner ids the command is about, or an ask_user message when it is ambiguous."""
         if self.forced:
@@ -346,6 +351,25 @@ class _Planner:
             and (category in (None, "car") or p.get("category") == category)
         ]
 
+    def inventory(self, hidden_only: bool) -> str:
+        """A question about the partners, answered from the scene (nothing is changed)."""
+        if not self.partners:
+            return "There are no partners yet; tell me where one is, or load a partners file."
+        hidden = self.ctx.get("hidden") or {}
+        hidden_ids = {str(i) for i in hidden.get("ids") or []}
+        chosen = [p for p in self.partners if not hidden_only or p["id"] in hidden_ids]
+        if hidden_only and not chosen:
+            return f"No partner counts as hidden: {hidden.get('definition', 'no partners yet')}."
+        listed = "; ".join(
+            f"car {p['id']} ({' '.join(w for w in (p.get('color'), p.get('category')) if w) or 'vehicle'}"
+            + (", hidden" if p["id"] in hidden_ids and not hidden_only else "")
+            + (", shown through buildings" if p.get("see_through") else "")
+            + ")"
+            for p in chosen
+        )
+        what = "hidden partner" if hidden_only else "partner"
+        return f"{len(chosen)} {what}{'s' if len(chosen) != 1 else ''}: {listed}."
+
     # -- the intents
     def plan(self, text: str) -> AIMessage:
         stripped = text.strip()
@@ -362,6 +386,11 @@ class _Planner:
             return _reply(HELP)
         if re.match(r"^\s*(hi|hello|hey|thanks|thank you)\b", lowered) and len(lowered.split()) <= 3:
             return _reply("Hello! " + HELP)
+        if re.match(
+            r"^\s*(?:what|which|list|how many|show me the list of)\b.*\b(?:partners?|cars?|vehicles?)\b",
+            lowered,
+        ):
+            return _reply(self.inventory("hidden" in lowered or "occluded" in lowered))
         if re.search(r"\b(video|movie|clip|animation)\b", lowered):
             if self.caps.get("video"):
                 fps = re.search(rf"({NUM})\s*(?:fps|frames per second)", lowered)
@@ -448,15 +477,16 @@ class _Planner:
             handled.add("define")
         # A partner added by its offset from the ego -----------------------------------------
         offset = offset_from(text)
+        stated = rf"\b{VEHICLE}\s*(?:car\s*|vehicle\s*)?#?\s*\d+\s+is"  # "car 9 is a blue bus 15 m behind us"
         if (
             offset is not None
             and "define" not in handled
-            and re.search(r"\b(add|there is|put|place|new)\b", lowered)
+            and re.search(rf"\b(add|there is|put|place|new)\b|{stated}", lowered)
         ):
             ids = explicit_ids(text)
             ident = ids[0] if ids else self.next_id()
             added = re.search(
-                rf"\b(?:add|put|place|there is|there's|new)\s+(?:an?\s+|the\s+)?(.*?)"
+                rf"(?:\b(?:add|put|place|there is|there's|new)|{stated})\s+(?:an?\s+|the\s+)?(.*?)"
                 rf"\s+{NUM}\s*(?:m|metres|meters)\b",
                 text,
                 re.I,
@@ -495,7 +525,9 @@ class _Planner:
                 )
         # Remove --------------------------------------------------------------------------
         if re.search(r"\b(remove|delete|drop|forget|get rid of)\b", lowered):
-            targets = self.resolve(lowered, allow_all=False)
+            # remove_partner takes one id: "all" becomes one task per partner (undo brings them back)
+            everyone = ALL_RE.search(lowered) and not explicit_ids(text) and not self.forced
+            targets = [p["id"] for p in self.partners] if everyone else self.resolve(lowered, allow_all=False)
             if isinstance(targets, AIMessage):
                 return targets
             if not targets:
@@ -525,20 +557,38 @@ class _Planner:
                 return targets
             if not targets:
                 return _reply("There are no partners to show yet; place one first.")
+            # "more see-through" is a degree of transparency (below); it also turns see-through
+            # on for a partner not shown so yet, and is no request to show one again
+            degree_only = re.search(r"\b(?:more|less)\s+see[- ]?through\b", lowered) and not re.search(
+                r"through\s+(?:the\s+|a\s+)?(?:buildings?|walls?|occluders?|obstacles?|houses?)|x-?ray"
+                r"|behind\s+(?:the\s+)?buildings?",
+                lowered,
+            )
+            stop = re.search(r"\b(?:no longer|stop|don't|do not|not|never)\b|\bno more\b", lowered)
             for ident in targets:
+                if stop and not degree_only:
+                    self.task(
+                        "foreground_rendering", f"Stop showing partner {ident} through occluders.", ident
+                    )
+                    continue
+                if degree_only and self.shown_through(ident):
+                    continue
                 self.task("view_change", f"Compute the render view of partner {ident}.", ident)
                 self.task("foreground_rendering", f"Show partner {ident} through occluders.", ident)
             handled.add("see_through")
         # Asset model -------------------------------------------------------------------------
         model = re.search(
             r"\b(?:use|try|pick|choose|take)\s+(?:the\s+|a\s+|an\s+)?(.+?)\s+(?:model|asset|mesh)\b"
+            rf"|\b(?:use|try|pick|choose)\s+(?:the\s+|a\s+|an\s+)([a-z][a-z ]*?)\s+(?:for|on)\s+"
+            rf"(?:it|them|{VEHICLE}\s*#?\s*\d+|#\d+|the\s+[a-z ]+?)\s*[.!]*$"
             r"|\b(?:make (?:it|him|her|them|car \d+)|turn (?:it|car \d+) into"
             r"|replace (?:it|car \d+) with|swap (?:it )?for)"
-            r"\s+(?:a|an|the)\s+([a-z][a-z ]*?)(?:\s+model)?\s*[.!]*$",
+            # "make it a bit more see-through" is a degree, not a model
+            r"\s+(?:a|an|the)\s+(?!(?:bit|little|touch|tad|lot)\b)([a-z][a-z ]*?)(?:\s+model)?\s*[.!]*$",
             lowered,
         )
         if model and "define" not in handled:
-            description = (model.group(1) or model.group(2)).strip()
+            description = next(g for g in model.groups() if g).strip()
             targets = self.resolve(lowered, allow_all=False, describe=False)
             if isinstance(targets, AIMessage):
                 return targets

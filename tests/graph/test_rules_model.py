@@ -157,6 +157,88 @@ PLANS = [
         "plan_tasks",
         {"tasks": [{"instruction": "Make partner 7 more opaque by 0.2."}]},
     ),
+    (  # a degree of transparency: no second request to show a partner already shown through
+        "make car 7 more see-through",
+        {"partners": [{**TWO[0], "see_through": True}, TWO[1]]},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Make partner 7 more transparent by 0.2."}]},
+    ),
+    (
+        "make car 7 more see-through",
+        {"partners": TWO},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"agent": "view_change", "partner_id": "7"},
+                {"agent": "foreground_rendering", "instruction": "Show partner 7 through occluders."},
+                {"agent": "foreground_rendering", "instruction": "Make partner 7 more transparent by 0.2."},
+            ]
+        },
+    ),
+    (  # "a bit" is a degree, not a model called "bit more see through"
+        "make it a bit more see through",
+        {"partners": [{**TWO[0], "see_through": True}, TWO[1]], "focus": "7"},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Make partner 7 more transparent by 0.1."}]},
+    ),
+    (  # a negation turns see-through off, it does not turn it on
+        "stop showing car 7 through walls",
+        {"partners": [{**TWO[0], "see_through": True}, TWO[1]]},
+        "plan_tasks",
+        {"tasks": [{"agent": "foreground_rendering", "instruction": "~Stop showing partner 7 through"}]},
+    ),
+    (
+        "don't show car 12 through the buildings any more",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Stop showing partner 12 through occluders."}]},
+    ),
+    (  # "all" means every partner, not the one in focus
+        "remove all partners",
+        {"partners": TWO, "focus": "12"},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Remove partner 7."}, {"instruction": "Remove partner 12."}]},
+    ),
+    (
+        "use a bus for car 12",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"agent": "asset_management", "partner_id": "12", "instruction": "~'bus'"}]},
+    ),
+    (
+        "what partners are there?",
+        {"partners": TWO, "hidden": {"ids": ["12"], "definition": "x"}},
+        "reply",
+        {"text": "2 partners: car 7 (red suv); car 12 (black van, hidden)."},
+    ),
+    (
+        "which cars are hidden?",
+        {"partners": TWO, "hidden": {"ids": ["12"], "definition": "x"}},
+        "reply",
+        {"text": "1 hidden partner: car 12 (black van)."},
+    ),
+    ("how many cars are there", {}, "reply", {"text": "~no partners yet"}),
+    (  # a partner stated by its offset, as by GPS
+        "car 9 is a blue bus 15 m behind us",
+        {},
+        "plan_tasks",
+        {
+            "tasks": [
+                {
+                    "partner_id": "9",
+                    "instruction": "Place partner 9 (bus, blue) 15 m behind and 0 m to the left of the ego.",
+                },
+                {"agent": "perspective"},
+                {"agent": "asset_management", "instruction": "~'blue bus'"},
+            ]
+        },
+    ),
+    (
+        "make it a pickup",
+        {"partners": TWO, "focus": "12"},
+        "plan_tasks",
+        {"tasks": [{"agent": "asset_management", "partner_id": "12", "instruction": "~'pickup'"}]},
+    ),
     (
         "set the opacity of car 12 to 40%",
         {"partners": TWO},
