@@ -499,9 +499,14 @@ class Agents:
             lineage, redo = lineage + again, redo[:-steps]
             target = lineage[-1]
             change = "redid: " + "; ".join(history.notes.get(r, f"revision {r}") for r in again)
-        found = self._revision(config, target)
+        # revision 0 is the empty scene a session starts from: no checkpoint holds it (one per turn)
+        found = (Scene(), {}) if target == 0 else self._revision(config, target)
         if found is None:
-            error = "undo/redo needs a session store: build the graph with a checkpointer"
+            error = (
+                "undo/redo needs a session store: build the graph with a checkpointer"
+                if self.graph is None or self.graph.checkpointer is None
+                else f"revision {target} is not in this session's checkpoints"
+            )
             return {"turn": turn.model_copy(update={"error": error})}
         scene, artifacts = found
         runtime.stream_writer({"agent": "task_management", "message": f"{verb}: back to revision {target}"})

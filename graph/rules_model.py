@@ -36,8 +36,16 @@ NUM = r"[-+]?\d+(?:\.\d+)?"
 VEHICLE = r"(?:partner|car|vehicle|truck|van|suv|sedan|bus|hatchback|pickup|jeep|lorry|coach|id)"
 _NOT_A_UNIT = r"(?![\d.]*\s*(?:m|metres|meters|metre|meter|km|deg|degrees|°|%)(?![a-z]))(?!\.\d)"
 ID_RE = re.compile(
-    rf"\b{VEHICLE}\s*(?:car\s*|vehicle\s*)?(?:#|no\.?\s*|number\s*)?(\d+)\b{_NOT_A_UNIT}|#(\d+)\b", re.I
+    rf"\b{VEHICLE}s?\s*(?:car\s*|vehicle\s*)?(?:#|no\.?\s*|number\s*)?(\d+)\b{_NOT_A_UNIT}|#(\d+)\b", re.I
 )
+# "cars 3 and 5", "car 2, 3 and 4", "cars 1 through 3": the ids after the first one of a mention
+ID_LIST_RE = re.compile(rf"(?:\s*(?:,\s*and|,|and|&|or)\s*#?(\d+)\b{_NOT_A_UNIT})", re.I)
+ID_RANGE_RE = re.compile(rf"\s*(?:-|to|through|thru|until)\s*#?(\d+)\b{_NOT_A_UNIT}", re.I)
+NUMBER_WORDS = (
+    "zero one two three four five six seven eight nine ten eleven twelve thirteen fourteen fifteen "
+    "sixteen seventeen eighteen nineteen twenty"
+).split()
+NUMBER_WORD_RE = re.compile(rf"\b({VEHICLE}s?\s+(?:number\s+)?)({'|'.join(NUMBER_WORDS)})\b", re.I)
 _HEMI_NS = r"\s*°?\s*(?:([NS])(?![a-z]))?"
 _HEMI_EW = r"\s*°?\s*(?:([EW])(?![a-z]))?"
 GPS_DECIMALS_RE = re.compile(rf"({NUM}){_HEMI_NS}\s*(?:,|;|/|\s)\s*({NUM}){_HEMI_EW}", re.I)
@@ -64,6 +72,32 @@ SIDE_RE = re.compile(
 PATH_RE = re.compile(r"(?<![\w@])((?:~|\.{1,2})?(?:[\w.\-]+)?(?:[/\\][\w.\-]+)+|[\w.\-]+\.json)\b")
 PRONOUN_RE = re.compile(
     r"\b(it|its|it's|that one|this one|that car|this car|the car|the partner|him|her)\b", re.I
+)
+PLURAL_RE = re.compile(
+    r"\bboth\b|\bthe\s+(?:[a-z]+\s+)?(?:sedans|hatchbacks|suvs|vans|pickups|trucks|buses|jeeps|lorries|coaches|ones)\b"
+)
+HIDDEN_RE = re.compile(r"\bhidden\b|\boccluded\b|\bbehind\s+(?:the\s+|a\s+)?(?:buildings?|walls?|houses?)\b")
+ORDINAL_RE = re.compile(
+    r"\b(?:first|second|third|fourth|fifth|sixth|last|1st|2nd|3rd|4th|5th)\s+(?:one|car|partner|vehicle)\b"
+)
+_SUBJECT = r"(?:it|him|her|them|car\s*#?\d+|#\d+)"
+_TO_END = r"\s*[.!]*$"
+MODEL_PHRASES = tuple(
+    re.compile(pattern)
+    for pattern in (
+        r"\b(?:use|try|pick|choose|take)\s+(?:the\s+|a\s+|an\s+)?(.+?)\s+(?:model|asset|mesh)\b",
+        rf"\bgive\s+{_SUBJECT}\s+(?:the\s+|a\s+|an\s+)?(.+?)\s+(?:model|asset|mesh)\b",
+        # "change car 3's model to a bus", "swap the model of car 4 for a van"
+        rf"\b(?:model|asset|mesh)\s+(?:of\s+{_SUBJECT}\s+)?(?:to|for|with)"
+        rf"\s+(?:a|an|the)\s+([a-z][a-z ]*?){_TO_END}",
+        rf"\blooks?\s+like\s+(?:a|an|the)\s+([a-z][a-z ]*?){_TO_END}",
+        rf"\b(?:render|draw|show)\s+{_SUBJECT}\s+as\s+(?:a|an|the)\s+([a-z][a-z ]*?){_TO_END}",
+        rf"\b(?:use|try|pick|choose)\s+(?:the\s+|a\s+|an\s+)([a-z][a-z ]*?)\s+(?:for|on)\s+"
+        rf"(?:{_SUBJECT}|{VEHICLE}\s*#?\s*\d+|the\s+[a-z ]+?){_TO_END}",
+        # "make it a bit more see-through" is a degree, not a model
+        rf"\b(?:make {_SUBJECT}|turn {_SUBJECT} into|replace {_SUBJECT} with|swap (?:it )?for)"
+        rf"\s+(?:a|an|the)\s+(?!(?:bit|little|touch|tad|lot)\b)([a-z][a-z ]*?)(?:\s+model)?{_TO_END}",
+    )
 )
 ALL_RE = re.compile(
     r"\b(all|every|each)\b\s*(?:the\s+)?(?:partners?|cars?|vehicles?|of them)|\bthem all\b", re.I
@@ -126,13 +160,32 @@ def parse_context(messages: Sequence[BaseMessage]) -> dict:
     return {}
 
 
-def explicit_ids(text: str) -> list[str]:
-    out: list[str] = []
+def digits_for_words(text: str) -> str:
+    """'car two' -> 'car 2': a partner's number written as a word, up to twenty."""
+    return NUMBER_WORD_RE.sub(lambda m: m.group(1) + str(NUMBER_WORDS.index(m.group(2).lower())), text)
+
+
+def id_mentions(text: str) -> list[tuple[str, int]]:
+    """Each partner id the text names, with where its mention starts, in order ("cars 3 and 5",
+    "car 2, 3 and 4", "cars 1 through 3", "car two" included); a range is at most 20 ids."""
+    text = digits_for_words(text)
+    out: list[tuple[str, int]] = []
     for match in ID_RE.finditer(text):
-        ident = match.group(1) or match.group(2)
-        if ident not in out:
-            out.append(ident)
+        out.append((match.group(1) or match.group(2), match.start()))
+        end = match.end()
+        span = ID_RANGE_RE.match(text, end)
+        if span and match.group(1) and 0 < int(span.group(1)) - int(match.group(1)) < 20:
+            first, last = int(match.group(1)), int(span.group(1))
+            out += [(str(i), span.start()) for i in range(first + 1, last + 1)]
+            continue
+        while (more := ID_LIST_RE.match(text, end)) is not None:
+            out.append((more.group(1), more.start(1)))
+            end = more.end()
     return out
+
+
+def explicit_ids(text: str) -> list[str]:
+    return list(dict.fromkeys(ident for ident, _ in id_mentions(text)))
 
 
 def find_colour(text: str) -> str | None:
@@ -163,6 +216,60 @@ def last_colour(text: str) -> str | None:
     return None
 
 
+def colour_per_partner(text: str) -> dict[str, str]:
+    """'make car 2 red and car 3 blue' -> {'2': 'red', '3': 'blue'}: each named partner gets the
+    first colour from its mention on ('make cars 3 and 4 red': both red)."""
+    text = digits_for_words(text)
+    mentions = id_mentions(text)
+    out: dict[str, str] = {}
+    for index, (ident, start) in enumerate(mentions):
+        for _, later in [*mentions[index + 1 :], ("", len(text))]:
+            colour = last_colour(text[start:later])
+            if colour is not None:
+                out.setdefault(ident, colour)
+                break
+            start = later
+    return out
+
+
+def opacity_in_words(lowered: str) -> float | None:
+    """An opacity named without 'opacity N': '50% transparent', '40 percent opaque', 'half
+    transparent', 'fully opaque', 'solid again', 'make it transparent' (0.5); None if none."""
+    if re.search(r"\b(?:more|less)\s+(?:transparent|see[- ]?through|opaque|solid)\b", lowered):
+        return None  # a change, not a level
+    if re.search(r"\b(?:don't|do not|never|not)\b", lowered):
+        return None
+    share = re.search(
+        rf"({NUM})\s*(?:%|percent|per cent)\s*(transparent|see[- ]?through|opaque|opacity|solid)", lowered
+    )
+    if share:
+        value = min(1.0, max(0.0, float(share.group(1)) / 100))
+        return (
+            round(1 - value, 3) if share.group(2) in ("transparent", "see-through", "see through") else value
+        )
+    if re.search(r"\bhalf[- ](?:transparent|see[- ]?through|opaque)\b", lowered):
+        return 0.5
+    if re.search(r"\b(?:fully|completely|totally)\s+(?:transparent|see[- ]?through)\b", lowered):
+        return 0.05
+    if re.search(
+        r"\b(?:fully|completely|totally)\s+(?:opaque|solid)\b|\bfull opacity\b"
+        rf"|\b(?:make|set|turn)\s+(?:{_SUBJECT}|the\s+[a-z ]+?)\s+(?:opaque|solid)(?:\s+again)?\b",
+        lowered,
+    ):
+        return 1.0
+    if re.search(
+        rf"\b(?:make|set|turn)\s+(?:{_SUBJECT}|the\s+[a-z ]+?)\s+(?:semi-?)?transparent\b",
+        lowered,
+    ):
+        return 0.5
+    return None
+
+
+def model_phrase(lowered: str) -> re.Match | None:
+    """The first wording that asks for a 3D model; its group 1 is the model's description."""
+    return next((m for m in (p.search(lowered) for p in MODEL_PHRASES) if m), None)
+
+
 def find_category(text: str) -> str | None:
     words = re.findall(r"[a-z]+", text.lower())
     for word in words:
@@ -189,9 +296,35 @@ def gps_from(text: str) -> tuple[float, float] | None:
     return lat, lon
 
 
+COMPASS = {
+    "north": 0,
+    "north-east": 45,
+    "northeast": 45,
+    "east": 90,
+    "south-east": 135,
+    "southeast": 135,
+    "south": 180,
+    "south-west": 225,
+    "southwest": 225,
+    "west": 270,
+    "north-west": 315,
+    "northwest": 315,
+}
+COMPASS_RE = re.compile(
+    r"\b(?:facing|heading|driving|going|pointing|towards?)\s+(?:due\s+)?("
+    + "|".join(sorted(COMPASS, key=len, reverse=True))
+    + r")\b",
+    re.I,
+)
+
+
 def heading_from(text: str) -> float | None:
+    """Degrees clockwise from north: 'heading 92 degrees', '92° heading', 'facing east'."""
     match = HEADING_RE.search(text)
-    return None if match is None else _num(match.group(1) or match.group(2))
+    if match is not None:
+        return _num(match.group(1) or match.group(2))
+    compass = COMPASS_RE.search(text)
+    return None if compass is None else COMPASS[compass.group(1).lower()]
 
 
 def size_from(text: str) -> dict[str, float]:
@@ -321,25 +454,44 @@ class _Planner:
         if not self.partners:
             return []
         known = {p["id"]: p for p in self.partners}
+        lowered = text.lower()
         described = self.described(text) if describe else None
         if described is not None:
-            if len(described) == 1:
-                return [described[0]["id"]]
+            if len(described) == 1 or (described and PLURAL_RE.search(lowered)):
+                return [p["id"] for p in described]  # "the trucks", "both vans": every one described
             if len(described) > 1:
                 return self.ask_which(described)
+        if HIDDEN_RE.search(lowered) and not re.search(
+            r"\b(it|its|him|her|that one|this one|them)\b", lowered
+        ):
+            hidden = [p for p in self.partners if p["id"] in self.hidden_ids()]  # "the hidden car"
+            if len(hidden) == 1:
+                return [hidden[0]["id"]]
+            if hidden:
+                return self.ask_which(hidden)
+        if ORDINAL_RE.search(lowered):  # "the first car": first in what order? ask
+            return self.ask_which()
         if self.focus in known:
             return [self.focus]
         if len(self.partners) == 1:
             return [self.partners[0]["id"]]
         return self.ask_which()
 
+    def hidden_ids(self) -> set[str]:
+        return {str(i) for i in (self.ctx.get("hidden") or {}).get("ids") or []}
+
     def described(self, text: str) -> list[dict] | None:
-        """Partners matching 'the red one' / 'the truck' (None when the text describes none)."""
+        """Partners matching 'the red one', 'the truck', 'both trucks' (None: the text describes none)."""
         lowered = text.lower()
-        match = re.search(r"\bthe\s+([a-z]+)\s+(one|car|vehicle|partner)\b|\bthe\s+([a-z]+)\b", lowered)
+        match = re.search(
+            r"\b(?:the|both)\s+([a-z]+)\s+(ones?|cars?|vehicles?|partners?)\b|\b(?:the|both)\s+([a-z]+)\b",
+            lowered,
+        )
         if not match:
             return None
         word = match.group(1) or match.group(3)
+        if word and word.endswith("s") and find_category(word[:-1]):
+            word = word[:-1]  # "the trucks"
         colour = find_colour(word) if word else None
         category = find_category(word) if word else None
         if colour is None and category in (None, "car"):
@@ -356,7 +508,7 @@ class _Planner:
         if not self.partners:
             return "There are no partners yet; tell me where one is, or load a partners file."
         hidden = self.ctx.get("hidden") or {}
-        hidden_ids = {str(i) for i in hidden.get("ids") or []}
+        hidden_ids = self.hidden_ids()
         chosen = [p for p in self.partners if not hidden_only or p["id"] in hidden_ids]
         if hidden_only and not chosen:
             return f"No partner counts as hidden: {hidden.get('definition', 'no partners yet')}."
@@ -370,22 +522,56 @@ class _Planner:
         what = "hidden partner" if hidden_only else "partner"
         return f"{len(chosen)} {what}{'s' if len(chosen) != 1 else ''}: {listed}."
 
+    def about(self, ids: list[str], *, where: bool) -> str:
+        """'is car 5 hidden?', 'where is car 5?': answered from the scene (nothing is changed)."""
+        known = {p["id"]: p for p in self.partners}
+        lines = []
+        for ident in ids:
+            partner = known.get(ident)
+            if partner is None:
+                lines.append(f"there is no car {ident}")
+                continue
+            state = "hidden behind a building" if ident in self.hidden_ids() else "not counted as hidden"
+            if partner.get("see_through"):
+                state += ", shown through the buildings"
+            xy = partner.get("ego_xy")  # ego frame: x ahead, y to the left
+            if where and xy is not None:
+                ahead, left = xy
+                place = (
+                    f"{abs(ahead):.0f} m {'ahead' if ahead >= 0 else 'behind'} and "
+                    f"{abs(left):.0f} m to the {'left' if left >= 0 else 'right'}"
+                )
+                seen = "in view" if partner.get("visible") else "out of view"
+                lines.append(f"{self.label(partner)} is {place}, {seen}, {state}")
+            else:
+                lines.append(f"{self.label(partner)} is {state}")
+        text = "; ".join(lines)
+        return text[0].upper() + text[1:] + "."
+
     # -- the intents
     def plan(self, text: str) -> AIMessage:
         stripped = text.strip()
         lowered = stripped.lower()
         if not stripped:
             return _reply("Please type a command. " + HELP)
-        history = re.match(r"^\s*(?:please\s+)?(undo|redo|go back|revert)\b(?:\D*(\d+))?", lowered)
+        history = re.match(
+            r"^\s*(?:please\s+)?(undo|redo|go back|revert|take (?:that|it) back)\b(?:\D*(\d+))?", lowered
+        )
         if history:
-            steps = (
-                int(history.group(2)) if history.group(2) else (2 if re.search(r"\btwo\b", lowered) else 1)
-            )
+            if history.group(2):
+                steps = int(history.group(2))
+            elif re.search(r"\b(?:everything|all)\b", lowered):
+                steps = 50  # the most one call takes; the history stops at the first scene
+            else:
+                times = {"twice": 2, "two": 2, "three": 3, "thrice": 3, "four": 4, "five": 5}
+                steps = next((n for word, n in times.items() if re.search(rf"\b{word}\b", lowered)), 1)
             return _answer("redo" if history.group(1) == "redo" else "undo", {"steps": steps})
         if re.match(r"^\s*(help|\?|what can you do)", lowered):
             return _reply(HELP)
         if re.match(r"^\s*(hi|hello|hey|thanks|thank you)\b", lowered) and len(lowered.split()) <= 3:
             return _reply("Hello! " + HELP)
+        if re.match(r"^\s*(?:is|where is|where's)\b", lowered) and explicit_ids(text):
+            return _reply(self.about(explicit_ids(text), where=lowered.lstrip().startswith("where")))
         if re.match(
             r"^\s*(?:what|which|list|how many|show me the list of)\b.*\b(?:partners?|cars?|vehicles?)\b",
             lowered,
@@ -462,6 +648,11 @@ class _Planner:
             rf"\b{VEHICLE}\s*(?:car\s*|vehicle\s*)?#?\s*(\d+)\s+(?:is|as)\s+(?:an?\s+|the\s+)?(.*?)\s+(?:at|located|positioned|on)\b",
             text,
             re.I,
+        ) or re.search(  # "car 7: black bus, 39.95715, ...", "partner 6, a white sedan at ..."
+            rf"\b{VEHICLE}\s*(?:car\s*|vehicle\s*)?#?\s*(\d+)\s*[:,]\s*(?:is\s+)?(?:an?\s+|the\s+)?"
+            rf"([a-z][a-z ]*?)\s*(?:,|\bat\b|\blocated\b)\s*\(?\s*{NUM}",
+            text,
+            re.I,
         )
         if gps is not None:
             ids = [defined.group(1)] if defined else explicit_ids(text)
@@ -481,12 +672,12 @@ class _Planner:
         if (
             offset is not None
             and "define" not in handled
-            and re.search(rf"\b(add|there is|put|place|new)\b|{stated}", lowered)
+            and re.search(rf"\b(add|there is|there's|put|place|spawn|new)\b|{stated}", lowered)
         ):
             ids = explicit_ids(text)
             ident = ids[0] if ids else self.next_id()
             added = re.search(
-                rf"(?:\b(?:add|put|place|there is|there's|new)|{stated})\s+(?:an?\s+|the\s+)?(.*?)"
+                rf"(?:\b(?:add|put|place|spawn|there is|there's|new)|{stated})\s+(?:an?\s+|the\s+)?(.*?)"
                 rf"\s+{NUM}\s*(?:m|metres|meters)\b",
                 text,
                 re.I,
@@ -536,7 +727,9 @@ class _Planner:
                 self.task("relative_pose", f"Remove partner {ident}.", ident)
             handled.add("remove")
         # Every hidden partner -----------------------------------------------------------------
-        if re.search(r"\bhidden\b|\boccluded\b", lowered) and re.search(r"\b(every|all|each|any)\b", lowered):
+        if re.search(r"\bhidden\b|\boccluded\b", lowered) and re.search(
+            r"\b(every|all|each|any)\b|\b(?:hidden|occluded)\s+(?:partners|cars|vehicles|ones)\b", lowered
+        ):
             hidden = self.ctx.get("hidden") or {}
             ids = [str(i) for i in hidden.get("ids") or []]
             if not ids:
@@ -549,7 +742,8 @@ class _Planner:
         elif re.search(
             r"through\s+(?:the\s+|a\s+)?(?:buildings?|walls?|occluders?|obstacles?|houses?)"
             r"|see[- ]?through|x-?ray"
-            r"|behind\s+(?:the\s+)?buildings?",
+            r"|behind\s+(?:the\s+)?buildings?"
+            r"|\b(?:show|see|reveal)\b(?:\s+me)?\s+(?:the\s+)?hidden\s+(?:car|one|partner|vehicle)\b",
             lowered,
         ):
             targets = self.resolve(lowered)
@@ -577,18 +771,9 @@ class _Planner:
                 self.task("foreground_rendering", f"Show partner {ident} through occluders.", ident)
             handled.add("see_through")
         # Asset model -------------------------------------------------------------------------
-        model = re.search(
-            r"\b(?:use|try|pick|choose|take)\s+(?:the\s+|a\s+|an\s+)?(.+?)\s+(?:model|asset|mesh)\b"
-            rf"|\b(?:use|try|pick|choose)\s+(?:the\s+|a\s+|an\s+)([a-z][a-z ]*?)\s+(?:for|on)\s+"
-            rf"(?:it|them|{VEHICLE}\s*#?\s*\d+|#\d+|the\s+[a-z ]+?)\s*[.!]*$"
-            r"|\b(?:make (?:it|him|her|them|car \d+)|turn (?:it|car \d+) into"
-            r"|replace (?:it|car \d+) with|swap (?:it )?for)"
-            # "make it a bit more see-through" is a degree, not a model
-            r"\s+(?:a|an|the)\s+(?!(?:bit|little|touch|tad|lot)\b)([a-z][a-z ]*?)(?:\s+model)?\s*[.!]*$",
-            lowered,
-        )
+        model = model_phrase(lowered)
         if model and "define" not in handled:
-            description = next(g for g in model.groups() if g).strip()
+            description = model.group(1).strip()
             targets = self.resolve(lowered, allow_all=False, describe=False)
             if isinstance(targets, AIMessage):
                 return targets
@@ -598,31 +783,37 @@ class _Planner:
                 self.task("asset_management", f"Use the '{description}' model for partner {ident}.", ident)
             handled.add("asset")
         # Colour --------------------------------------------------------------------------
-        if (
-            "define" not in handled
-            and "asset" not in handled
-            and re.search(r"\b(make|paint|colou?r|turn|change|set|recolou?r|should be)\b", lowered)
+        # a colour inside the model's description ("use the red truck model") is the model's
+        painted = (
+            lowered if "asset" not in handled else lowered[: model.start()] + " " + lowered[model.end() :]
+        )
+        if "define" not in handled and re.search(
+            r"\b(make|paint|colou?r|turn|change|set|recolou?r|should be)\b", painted
         ):
-            colour = last_colour(lowered)
+            colour = last_colour(painted)
             if colour is not None:
-                targets = self.resolve(lowered)
+                targets = self.resolve(painted)
                 if isinstance(targets, AIMessage):
                     return targets
                 if not targets:
                     return _reply("There are no partners yet to paint.")
+                own = colour_per_partner(painted) if len(targets) > 1 else {}
                 for ident in targets:
-                    self.task("asset_management", f"Paint partner {ident} {colour}.", ident)
+                    self.task("asset_management", f"Paint partner {ident} {own.get(ident, colour)}.", ident)
                 handled.add("colour")
         # Transparency ------------------------------------------------------------------------
         amount = None
         absolute = re.search(
             rf"\b(opacity|transparency)\b.*?(?:\bto\b|=|:|\bat\b)\s*({NUM})\s*(%)?", lowered
         ) or re.search(rf"\b(opacity|transparency)\s+({NUM})\s*(%)?", lowered)
+        worded = None if absolute else opacity_in_words(lowered)
         if absolute:
             value = float(absolute.group(2)) / (
                 100 if absolute.group(3) or float(absolute.group(2)) > 1 else 1
             )
             opacity = value if absolute.group(1) == "opacity" else 1 - value
+        elif worded is not None:
+            opacity = worded
         elif re.search(
             r"\b(more|less)\s+(transparent|see[- ]through|opaque|solid|faded)\b|\bfade\b", lowered
         ):
@@ -635,14 +826,14 @@ class _Planner:
                 else (0.3 if re.search(r"\b(much|a lot|far)\b", lowered) else 0.2)
             )
             amount = -amount if more else amount
-        if absolute or amount is not None:
+        if absolute or worded is not None or amount is not None:
             targets = self.resolve(lowered)
             if isinstance(targets, AIMessage):
                 return targets
             if not targets:
                 return _reply("There are no partners yet.")
             for ident in targets:
-                if absolute:
+                if absolute or worded is not None:
                     self.task(
                         "foreground_rendering",
                         f"Set the opacity of partner {ident} to {_fmt(round(opacity, 3))}.",

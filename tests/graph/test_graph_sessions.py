@@ -229,3 +229,13 @@ def test_video_over_a_synthetic_sequence(tmp_path, artifact_dir):
     capture = cv2.VideoCapture(out["artifacts"]["video"])
     assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 3
     capture.release()
+
+
+def test_undo_of_the_first_change_returns_to_the_empty_scene(graph):
+    """Revision 0 (the scene a session starts from) is in no checkpoint; undo reaches it anyway."""
+    _say(graph, "Stitch the surround view from the sample street", thread="first")
+    undone = _say(graph, "undo everything", thread="first")
+    assert undone["turn"].error is None, undone["turn"].error
+    assert undone["scene"].content() == Scene().content() and "panorama" not in undone["artifacts"]
+    redone = _say(graph, "redo", thread="first")
+    assert redone["turn"].error is None and redone["scene"].rig.id == "street"

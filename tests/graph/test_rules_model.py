@@ -20,6 +20,14 @@ TWO = [
     {"id": "12", "category": "van", "color": "black"},
 ]
 
+THREE = [  # two trucks
+    {"id": "3", "category": "truck", "color": "silver"},
+    {"id": "5", "category": "truck", "color": "black"},
+    {"id": "7", "category": "suv", "color": "red"},
+    {"id": "2", "category": "van", "color": "green"},
+    {"id": "4", "category": "hatchback", "color": "white"},
+]
+
 
 def _context(partners=(), focus=None, stitched=True, last_tasks=(), hidden=None, video=False) -> str:
     data = {
@@ -232,6 +240,132 @@ PLANS = [
                 {"agent": "asset_management", "instruction": "~'blue bus'"},
             ]
         },
+    ),
+    # ids, as people write them: lists, ranges, words; each named partner, never the focused one
+    (
+        "remove cars 3 and 5",
+        {"partners": THREE, "focus": "7"},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Remove partner 3."}, {"instruction": "Remove partner 5."}]},
+    ),
+    ("remove car two", {"partners": THREE, "focus": "7"}, "plan_tasks", {"tasks": [{"partner_id": "2"}]}),
+    (
+        "color cars 3 through 5 yellow",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "3"}, {"partner_id": "4"}, {"partner_id": "5"}]},
+    ),
+    (  # each partner its own colour
+        "make car 3 red and car 5 blue",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Paint partner 3 red."}, {"instruction": "Paint partner 5 blue."}]},
+    ),
+    (
+        "make cars 3 and 5 red",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Paint partner 3 red."}, {"instruction": "Paint partner 5 red."}]},
+    ),
+    (  # a plural description: every partner it fits
+        "make the trucks white",
+        {"partners": THREE, "focus": "7"},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "3"}, {"partner_id": "5"}]},
+    ),
+    (
+        "show me the hidden car",
+        {"partners": THREE, "focus": "7", "hidden": {"ids": ["5"], "definition": "x"}},
+        "plan_tasks",
+        {"tasks": [{"agent": "view_change", "partner_id": "5"}, {"agent": "foreground_rendering"}]},
+    ),
+    ("make the first car red", {"partners": THREE, "focus": "7"}, "ask_user", {"question": "~Which partner"}),
+    (  # a colour beside a model is a paint job too
+        "make car 3 blue and use the bus model",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"instruction": "~'bus' model"}, {"instruction": "Paint partner 3 blue."}]},
+    ),
+    (
+        "make car 7 50% transparent",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Set the opacity of partner 7 to 0.5."}]},
+    ),
+    (
+        "car 12 at 30 percent opacity",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Set the opacity of partner 12 to 0.3."}]},
+    ),
+    (
+        "make it fully opaque",
+        {"partners": TWO, "focus": "7"},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Set the opacity of partner 7 to 1."}]},
+    ),
+    (
+        "give car 7 the jeep model",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"agent": "asset_management", "instruction": "~'jeep'"}]},
+    ),
+    (
+        "change car 12's model to a bus",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "12", "instruction": "~'bus'"}]},
+    ),
+    (
+        "car 7 should look like a pickup",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "~'pickup'"}]},
+    ),
+    ("undo everything", {}, "undo", {"steps": 50}),
+    ("redo twice", {}, "redo", {"steps": 2}),
+    ("take that back", {}, "undo", {"steps": 1}),
+    (
+        "is car 12 hidden?",
+        {"partners": TWO, "hidden": {"ids": ["12"], "definition": "x"}},
+        "reply",
+        {"text": "Car 12 (black van) is hidden behind a building."},
+    ),
+    (
+        "where is car 7?",
+        {"partners": [{**TWO[0], "ego_xy": [12.4, -3.2], "visible": True}]},
+        "reply",
+        {"text": "Car 7 (red suv) is 12 m ahead and 3 m to the right, in view, not counted as hidden."},
+    ),
+    (  # other layouts of a GPS definition keep the type, colour and heading
+        "car 7: black bus, 39.95715, 116.31090, heading 270 deg",
+        {},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"instruction": "~partner 7 (bus, black) at GPS 39.95715, 116.3109 with heading 270 degrees"},
+                {},
+                {},
+            ]
+        },
+    ),
+    (
+        "there is a partner, car 9, a green van at (39.95705, 116.31075) facing east",
+        {},
+        "plan_tasks",
+        {"tasks": [{"instruction": "~(van, green) at GPS 39.95705, 116.31075 with heading 90"}, {}, {}]},
+    ),
+    (
+        "spawn a green hatchback 12 m ahead",
+        {},
+        "plan_tasks",
+        {"tasks": [{"instruction": "~(hatchback, green) 12 m ahead"}, {}, {}]},
+    ),
+    (
+        "let me see the hidden partners",
+        {"partners": THREE, "hidden": {"ids": ["5"], "definition": "x"}},
+        "plan_tasks",
+        {"tasks": [{"agent": "view_change", "partner_id": "5"}, {"agent": "foreground_rendering"}]},
     ),
     (
         "make it a pickup",
