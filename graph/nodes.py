@@ -877,10 +877,13 @@ def answer_text(turn: TurnReport) -> str:
         return f"That did not work: {turn.error.rstrip('.')}. Nothing was changed."
     if turn.changes:
         shown = turn.changes[:3] + (
-            [f"and {len(turn.changes) - 3} more changes"] if len(turn.changes) > 3 else []
+            [f"and {len(turn.changes) - 3} more change{'s' if len(turn.changes) > 4 else ''}"]
+            if len(turn.changes) > 3
+            else []
         )
         first = _sentence(shown)
         return first if not turn.notes else f"{first} {_sentence(turn.notes[:1])}"
     if turn.notes:
-        return _sentence(turn.notes[:2]) if len(turn.notes) > 1 else turn.notes[0]
+        note = turn.notes[0]  # often the model's own words (a question, several sentences): kept
+        return _sentence(turn.notes[:2]) if len(turn.notes) > 1 else note[:1].upper() + note[1:]
     return "Nothing changed: the scene already looks like that."

@@ -471,6 +471,11 @@ class _Planner:
                 return self.ask_which(hidden)
         if ORDINAL_RE.search(lowered):  # "the first car": first in what order? ask
             return self.ask_which()
+        if re.search(r"\b(?:them|both|those|these|the two)\b", lowered):
+            last = [t.get("partner_id") for t in self.ctx.get("last_tasks") or []]
+            named = [i for i in dict.fromkeys(last) if i in known]
+            if len(named) > 1:  # the partners the last change was about
+                return named
         if self.focus in known:
             return [self.focus]
         if len(self.partners) == 1:
@@ -787,8 +792,13 @@ class _Planner:
         painted = (
             lowered if "asset" not in handled else lowered[: model.start()] + " " + lowered[model.end() :]
         )
-        if "define" not in handled and re.search(
-            r"\b(make|paint|colou?r|turn|change|set|recolou?r|should be)\b", painted
+        bare = re.fullmatch(  # "car 3 red please": a partner and a colour, no verb
+            rf"\s*(?:please\s+)?(?:{VEHICLE}\s*#?\s*\d+|it|the\s+[a-z]+(?:\s+one)?)"
+            r"\s+(?:in\s+)?[a-z ]+?\s*(?:please)?[.!]*\s*",
+            painted,
+        )
+        if "define" not in handled and (
+            re.search(r"\b(make|paint|colou?r|turn|change|set|recolou?r|should be)\b", painted) or bare
         ):
             colour = last_colour(painted)
             if colour is not None:

@@ -239,3 +239,15 @@ def test_undo_of_the_first_change_returns_to_the_empty_scene(graph):
     assert undone["scene"].content() == Scene().content() and "panorama" not in undone["artifacts"]
     redone = _say(graph, "redo", thread="first")
     assert redone["turn"].error is None and redone["scene"].rig.id == "street"
+
+
+def test_answer_counts_the_changes_it_does_not_list():
+    from chatstitch.graph.nodes import answer_text
+    from chatstitch.graph.state import TurnReport
+
+    four = TurnReport(changes=[f"car {i} is now red" for i in range(4)])
+    assert answer_text(four) == "Car 0 is now red; car 1 is now red; car 2 is now red; and 1 more change."
+    five = TurnReport(changes=[f"car {i} is now red" for i in range(5)])
+    assert answer_text(five).endswith("and 2 more changes.")
+    assert answer_text(TurnReport(notes=["car 2 already looks that way"])) == "Car 2 already looks that way"
+    assert answer_text(TurnReport(notes=["Which rig? Allowed: street."])) == "Which rig? Allowed: street."

@@ -367,6 +367,33 @@ PLANS = [
         "plan_tasks",
         {"tasks": [{"agent": "view_change", "partner_id": "5"}, {"agent": "foreground_rendering"}]},
     ),
+    (  # "them" after a change of several partners: those partners
+        "make them both yellow",
+        {
+            "partners": THREE,
+            "focus": "7",
+            "last_tasks": [
+                {
+                    "agent": "foreground_rendering",
+                    "instruction": "Show partner 3 through occluders.",
+                    "partner_id": "3",
+                },
+                {
+                    "agent": "foreground_rendering",
+                    "instruction": "Show partner 5 through occluders.",
+                    "partner_id": "5",
+                },
+            ],
+        },
+        "plan_tasks",
+        {"tasks": [{"instruction": "Paint partner 3 yellow."}, {"instruction": "Paint partner 5 yellow."}]},
+    ),
+    (
+        "car 3 red please",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Paint partner 3 red."}]},
+    ),
     (
         "make it a pickup",
         {"partners": TWO, "focus": "12"},
