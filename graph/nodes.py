@@ -509,6 +509,11 @@ class Agents:
             )
             return {"turn": turn.model_copy(update={"error": error})}
         scene, artifacts = found
+        current: Scene = state.get("scene") or Scene()
+        before = {p.id: p for p in current.partners}
+        touched = [p.id for p in scene.partners if before.get(p.id) != p]
+        if len(touched) == 1:  # "it" is now the partner the undo or redo gave back or changed
+            scene = scene.model_copy(update={"focus": touched[0]})
         runtime.stream_writer({"agent": "task_management", "message": f"{verb}: back to revision {target}"})
         return {
             "scene": scene,

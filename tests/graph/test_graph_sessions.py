@@ -251,3 +251,17 @@ def test_answer_counts_the_changes_it_does_not_list():
     assert answer_text(five).endswith("and 2 more changes.")
     assert answer_text(TurnReport(notes=["car 2 already looks that way"])) == "Car 2 already looks that way"
     assert answer_text(TurnReport(notes=["Which rig? Allowed: street."])) == "Which rig? Allowed: street."
+
+
+def test_after_undo_it_means_the_partner_the_undo_gave_back(graph):
+    for text in (
+        "Stitch the surround view from the sample street",
+        "load the sample partners",
+        "make car 1 red",
+    ):
+        _say(graph, text, thread="it")
+    _say(graph, "remove car 3", thread="it")
+    assert _say(graph, "undo", thread="it")["scene"].focus == "3"
+    removed = _say(graph, "delete it", thread="it")
+    assert removed["turn"].tool_names() == ["remove_partner"] and removed["scene"].partner("3") is None
+    assert removed["scene"].partner("1") is not None
