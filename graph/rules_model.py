@@ -34,7 +34,9 @@ from langchain_core.utils.function_calling import convert_to_openai_tool
 CONTEXT_RE = re.compile(r"<context>\s*(\{.*\})\s*</context>", re.S)
 NUM = r"[-+]?\d+(?:\.\d+)?"
 VEHICLE = r"(?:partner|car|vehicle|truck|van|suv|sedan|bus|hatchback|pickup|jeep|lorry|coach|id)"
-_NOT_A_UNIT = r"(?![\d.]*\s*(?:m|metres|meters|metre|meter|km|deg|degrees|°|%)(?![a-z]))(?!\.\d)"
+_NOT_A_UNIT = (
+    r"(?![\d.]*\s*(?:m|metres|meters|metre|meter|km|deg|degrees|°|%|percent|per cent|pct)(?![a-z]))(?!\.\d)"
+)
 ID_RE = re.compile(
     rf"\b{VEHICLE}s?\s*(?:car\s*|vehicle\s*)?(?:#|no\.?\s*|number\s*)?(\d+)\b{_NOT_A_UNIT}|#(\d+)\b", re.I
 )
@@ -73,6 +75,22 @@ PATH_RE = re.compile(r"(?<![\w@])((?:~|\.{1,2})?(?:[\w.\-]+)?(?:[/\\][\w.\-]+)+|
 PRONOUN_RE = re.compile(
     r"\b(it|its|it's|that one|this one|that car|this car|the car|the partner|him|her)\b", re.I
 )
+# the whole command is an undo or redo: a count in it can only be the number of steps
+HISTORY_RE = re.compile(
+    r"\s*(?:(?:oops|actually|ok|okay|please|can you|could you|would you)[,!]?\s+)*"
+    r"(?P<verb>undo|redo|go back|revert|take (?:that|it) back)"
+    r"(?:\s+(?:that|it|this|please|again|the|last|changes?|steps?|times|everything|all"
+    r"|twice|thrice|two|three|four|five|\d+))*\s*[.!?]*\s*"
+)
+EXCEPT_RE = re.compile(r"\b(?:except|but not|other than|apart from|excluding)\b|,\s*not\b", re.I)
+# "remove car 3 and make car 2 blue": a new clause starts where a command verb follows
+CLAUSE_RE = re.compile(
+    r"\s*(?:,\s*and then|,\s*then|,\s*and|;|\band then\b|\bthen\b|\band also\b|\band\b|,)\s+"
+    r"(?=(?:please\s+)?(?:make|paint|colou?r|show|use|remove|delete|add|set|turn|change|give|put|place|spawn"
+    r"|render|load|stitch|swap|replace)\b"
+    rf"|{VEHICLE}\s*#?\s*\d+\s+(?:more|less|fully|half|a bit|\d))",  # "... and car 4 more transparent"
+    re.I,
+)
 PLURAL_RE = re.compile(
     r"\bboth\b|\bthe\s+(?:[a-z]+\s+)?(?:sedans|hatchbacks|suvs|vans|pickups|trucks|buses|jeeps|lorries|coaches|ones)\b"
 )
@@ -91,12 +109,17 @@ MODEL_PHRASES = tuple(
         rf"\b(?:model|asset|mesh)\s+(?:of\s+{_SUBJECT}\s+)?(?:to|for|with)"
         rf"\s+(?:a|an|the)\s+([a-z][a-z ]*?){_TO_END}",
         rf"\blooks?\s+like\s+(?:a|an|the)\s+([a-z][a-z ]*?){_TO_END}",
+        r"\b(?:put|apply|want|need|prefer)\s+(?:the\s+|a\s+|an\s+)?(.+?)\s+(?:model|asset|mesh)\b",
+        rf"\b(?:switch|change|turn)\s+{_SUBJECT}\s+(?:to|into)"
+        rf"\s+(?:a|an|the)\s+([a-z][a-z ]*?)(?:\s+model)?{_TO_END}",
+        rf"\bshould\s+be\s+(?:a|an)\s+([a-z][a-z ]*?)(?:\s+model)?{_TO_END}",
         rf"\b(?:render|draw|show)\s+{_SUBJECT}\s+as\s+(?:a|an|the)\s+([a-z][a-z ]*?){_TO_END}",
         rf"\b(?:use|try|pick|choose)\s+(?:the\s+|a\s+|an\s+)([a-z][a-z ]*?)\s+(?:for|on)\s+"
         rf"(?:{_SUBJECT}|{VEHICLE}\s*#?\s*\d+|the\s+[a-z ]+?){_TO_END}",
         # "make it a bit more see-through" is a degree, not a model
         rf"\b(?:make {_SUBJECT}|turn {_SUBJECT} into|replace {_SUBJECT} with|swap (?:it )?for)"
-        rf"\s+(?:a|an|the)\s+(?!(?:bit|little|touch|tad|lot)\b)([a-z][a-z ]*?)(?:\s+model)?{_TO_END}",
+        rf"\s+(?:a|an|the)\s+(?!(?:tiny\s+)?(?:bit|little|touch|tad|lot)\b)"
+        rf"([a-z][a-z ]*?)(?:\s+model)?{_TO_END}",
     )
 )
 ALL_RE = re.compile(
@@ -266,8 +289,22 @@ def opacity_in_words(lowered: str) -> float | None:
 
 
 def model_phrase(lowered: str) -> re.Match | None:
-    """The first wording that asks for a 3D model; its group 1 is the model's description."""
-    return next((m for m in (p.search(lowered) for p in MODEL_PHRASES) if m), None)
+    """The first wording that asks for a 3D model; its group 1 is the model's description.
+
+    A description that only names a colour ("make it a dark green", "make car 2 the colour red")
+    asks for a paint job, not a model."""
+    from chatstitch.asset_bank.selection import parse_colour
+
+    for pattern in MODEL_PHRASES:
+        found = pattern.search(lowered)
+        if found is None:
+            continue
+        words = re.findall(r"[a-z]+", found.group(1))
+        plain = [w for w in words if w not in ("colour", "color", "shade", "dark", "light")]
+        if plain and all(parse_colour(w)[0] is not None for w in plain):
+            return None
+        return found
+    return None
 
 
 def find_category(text: str) -> str | None:
@@ -393,6 +430,7 @@ class _Planner:
         self.forced = forced_target
         self.tasks: list[dict] = []
         self.new_ids: list[str] = []
+        self.clause_ids: list[str] = []  # the partners the command's previous clause was about
         self.descriptions: dict[str, str] = {}
 
     # -- helpers
@@ -444,6 +482,17 @@ class _Planner:
         """Partner ids the command is about, or an ask_user message when it is ambiguous."""
         if self.forced:
             return [self.forced]
+        excluded = EXCEPT_RE.search(text)
+        if excluded:  # "every car except car 3", "make car 2 red, not car 3"
+            head = text[: excluded.start()]
+            everyone = ALL_RE.search(head) or re.search(r"\bevery\b", head, re.I)
+            kept = [p["id"] for p in self.partners] if everyone else self.resolve(head, describe=describe)
+            if isinstance(kept, AIMessage):
+                return kept
+            dropped = set(explicit_ids(text[excluded.start() :]))
+            if kept == ["all"]:
+                kept = [p["id"] for p in self.partners]
+            return [i for i in kept if i not in dropped]
         ids = explicit_ids(text)
         if ids:
             return ids
@@ -471,6 +520,8 @@ class _Planner:
                 return self.ask_which(hidden)
         if ORDINAL_RE.search(lowered):  # "the first car": first in what order? ask
             return self.ask_which()
+        if self.clause_ids:  # "show car 5 through the building and make it blue": the same partner
+            return list(self.clause_ids)
         if re.search(r"\b(?:them|both|those|these|the two)\b", lowered):
             last = [t.get("partner_id") for t in self.ctx.get("last_tasks") or []]
             named = [i for i in dict.fromkeys(last) if i in known]
@@ -559,18 +610,22 @@ class _Planner:
         lowered = stripped.lower()
         if not stripped:
             return _reply("Please type a command. " + HELP)
-        history = re.match(
-            r"^\s*(?:please\s+)?(undo|redo|go back|revert|take (?:that|it) back)\b(?:\D*(\d+))?", lowered
-        )
+        history = HISTORY_RE.fullmatch(lowered)
         if history:
-            if history.group(2):
-                steps = int(history.group(2))
+            count = re.search(r"\b(\d+)\b", lowered)
+            if count:
+                steps = min(int(count.group(1)), 50)
             elif re.search(r"\b(?:everything|all)\b", lowered):
                 steps = 50  # the most one call takes; the history stops at the first scene
             else:
                 times = {"twice": 2, "two": 2, "three": 3, "thrice": 3, "four": 4, "five": 5}
                 steps = next((n for word, n in times.items() if re.search(rf"\b{word}\b", lowered)), 1)
-            return _answer("redo" if history.group(1) == "redo" else "undo", {"steps": steps})
+            return _answer("redo" if history.group("verb") == "redo" else "undo", {"steps": steps})
+        if re.match(r"^\s*(?:undo|redo|revert)\b", lowered) and not re.search(r"\bstitch", lowered):
+            return _reply(
+                "I can undo or redo whole changes, newest first ('undo', 'undo 2', 'redo'), and nothing "
+                "else in the same command. Nothing was changed."
+            )
         if re.match(r"^\s*(help|\?|what can you do)", lowered):
             return _reply(HELP)
         if re.match(r"^\s*(hi|hello|hey|thanks|thank you)\b", lowered) and len(lowered.split()) <= 3:
@@ -596,7 +651,22 @@ class _Planner:
         correction = re.match(r"^\s*(no|nope|not that|wrong|not this)\b", lowered)
         if correction and (re.search(r"\b(other|another|different)\b", lowered) or explicit_ids(lowered)):
             return self.correct(lowered)
-        return self.command(stripped, lowered)
+        clauses = [c for c in CLAUSE_RE.split(stripped) if c and c.strip()]
+        if len(clauses) == 1:
+            return self.command(stripped, lowered)
+        for clause in clauses:  # each clause read on its own, the tasks in one plan
+            before = len(self.tasks)
+            answer = self.command(clause, clause.lower())
+            added = self.tasks[before:]
+            if answer.tool_calls[0]["name"] != "plan_tasks":
+                return answer  # a question back, or a reply saying why not
+            if not added:
+                return _reply(
+                    f"I did not understand {clause[:80]!r} in that command; nothing was changed. {HELP}"
+                )
+            ids = [t["partner_id"] for t in added if t.get("partner_id") not in (None, "all")]
+            self.clause_ids = list(dict.fromkeys(ids)) or self.clause_ids
+        return _answer("plan_tasks", {"tasks": self.tasks})
 
     def correct(self, lowered: str) -> AIMessage:
         last = self.ctx.get("last_tasks") or []
@@ -662,7 +732,14 @@ class _Planner:
         if gps is not None:
             ids = [defined.group(1)] if defined else explicit_ids(text)
             ident = ids[0] if ids else self.next_id()
-            description = defined.group(2).strip() if defined else ""
+            added = re.search(  # "add a red bus at 39.95715, 116.3109"
+                r"\b(?:add|put|place|spawn|there is|there's|new)\s+(?:an?\s+|the\s+)?([a-z][a-z ]*?)"
+                r"\s+(?:at|located)\b",
+                text,
+                re.I,
+            )
+            description = defined.group(2) if defined else (added.group(1) if added else "")
+            description = description.strip()
             self.define(ident, description, text, lowered)
             self.task(
                 "relative_pose",
@@ -720,9 +797,20 @@ class _Planner:
                     ident,
                 )
         # Remove --------------------------------------------------------------------------
-        if re.search(r"\b(remove|delete|drop|forget|get rid of)\b", lowered):
+        if re.match(r"^\s*(?:never ?mind|forget (?:it|that)|cancel|nothing)\b", lowered):
+            return _reply("OK, nothing was changed.")
+        if re.search(r"\b(remove|delete|drop|forget|get rid of)\b", lowered) and not re.search(
+            r"\b(?:remove|delete|drop|forget|get rid of)\s+(?:the\s+|its\s+|car\s*#?\d+'s\s+)?"
+            r"(?:transparency|opacity|see-?through|x-?ray|box|boxes|marks?|colou?rs?|models?|highlight)\b",
+            lowered,
+        ):
             # remove_partner takes one id: "all" becomes one task per partner (undo brings them back)
-            everyone = ALL_RE.search(lowered) and not explicit_ids(text) and not self.forced
+            everyone = (
+                ALL_RE.search(lowered)
+                and not explicit_ids(text)
+                and not self.forced
+                and not EXCEPT_RE.search(lowered)
+            )
             targets = [p["id"] for p in self.partners] if everyone else self.resolve(lowered, allow_all=False)
             if isinstance(targets, AIMessage):
                 return targets
@@ -763,7 +851,11 @@ class _Planner:
                 r"|behind\s+(?:the\s+)?buildings?",
                 lowered,
             )
-            stop = re.search(r"\b(?:no longer|stop|don't|do not|not|never)\b|\bno more\b", lowered)
+            stop = re.search(
+                r"\b(?:no longer|stop|don't|do not|not|never|disable|without)\b|\bno more\b"
+                r"|\b(?:turn|switch|shut)\s+(?:\w+\s+){0,4}?off\b|\boff\b",
+                lowered,
+            )
             for ident in targets:
                 if stop and not degree_only:
                     self.task(
@@ -832,7 +924,7 @@ class _Planner:
             )
             amount = (
                 0.1
-                if re.search(r"\b(a bit|a little|slightly|a touch)\b", lowered)
+                if re.search(r"\b(a bit|a little|slightly|a touch|tiny bit|little bit)\b", lowered)
                 else (0.3 if re.search(r"\b(much|a lot|far)\b", lowered) else 0.2)
             )
             amount = -amount if more else amount

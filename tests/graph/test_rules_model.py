@@ -284,7 +284,7 @@ PLANS = [
         "make car 3 blue and use the bus model",
         {"partners": THREE},
         "plan_tasks",
-        {"tasks": [{"instruction": "~'bus' model"}, {"instruction": "Paint partner 3 blue."}]},
+        {"tasks": [{"instruction": "Paint partner 3 blue."}, {"instruction": "~'bus' model"}]},
     ),
     (
         "make car 7 50% transparent",
@@ -393,6 +393,130 @@ PLANS = [
         {"partners": THREE},
         "plan_tasks",
         {"tasks": [{"instruction": "Paint partner 3 red."}]},
+    ),
+    (  # "except" keeps the partners it names
+        "remove all partners except car 7",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Remove partner 12."}]},
+    ),
+    (
+        "make every car red except car 3",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "5"}, {"partner_id": "7"}, {"partner_id": "2"}, {"partner_id": "4"}]},
+    ),
+    (  # removing a property is no removal of the partner
+        "remove the transparency from car 7",
+        {"partners": TWO},
+        "reply",
+        {"text": "~did not understand"},
+    ),
+    ("never mind, forget it", {"partners": TWO, "focus": "7"}, "reply", {"text": "~nothing was changed"}),
+    (  # a targeted undo is explained, not guessed from the digit in it
+        "undo the colour change on car 3",
+        {"partners": THREE},
+        "reply",
+        {"text": "~newest first"},
+    ),
+    ("oops, undo that", {}, "undo", {"steps": 1}),
+    ("can you redo that?", {}, "redo", {"steps": 1}),
+    (
+        "redo the stitching with the homography method",
+        {},
+        "plan_tasks",
+        {"tasks": [{"agent": "background_stitching", "instruction": "~method homography"}]},
+    ),
+    (  # a percentage is no partner id
+        "set car 4 to 10 percent opacity",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Set the opacity of partner 4 to 0.1."}]},
+    ),
+    (
+        "turn off see-through for car 7",
+        {"partners": [{**TWO[0], "see_through": True}, TWO[1]]},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Stop showing partner 7 through occluders."}]},
+    ),
+    (  # a colour is no model
+        "make it a dark green",
+        {"partners": TWO, "focus": "7"},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Paint partner 7 dark green."}]},
+    ),
+    (
+        "make it a tiny bit more transparent",
+        {"partners": TWO, "focus": "7"},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Make partner 7 more transparent by 0.1."}]},
+    ),
+    (
+        "add a red bus at 39.95715, 116.31090 heading 270",
+        {},
+        "plan_tasks",
+        {"tasks": [{"instruction": "~(bus, red) at GPS 39.95715, 116.3109 with heading 270"}, {}, {}]},
+    ),
+    (
+        "put the milk truck model on car 12",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "12"}]},
+    ),
+    (
+        "switch car 12 to the jeep model",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "~'jeep'"}]},
+    ),
+    ("car 7 should be a bus", {"partners": TWO}, "plan_tasks", {"tasks": [{"instruction": "~'bus'"}]}),
+    (  # clauses: each its own action and partner
+        "make car 7 red and car 12 more transparent",
+        {"partners": TWO},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"instruction": "Paint partner 7 red."},
+                {"instruction": "Make partner 12 more transparent by 0.2."},
+            ]
+        },
+    ),
+    (
+        "remove car 7 and make car 12 blue",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Remove partner 7."}, {"instruction": "Paint partner 12 blue."}]},
+    ),
+    (
+        "show car 7 through the building and make it blue",
+        {"partners": TWO, "focus": "12"},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"agent": "view_change", "partner_id": "7"},
+                {"agent": "foreground_rendering", "partner_id": "7"},
+                {"instruction": "Paint partner 7 blue."},
+            ]
+        },
+    ),
+    (
+        "add a sedan 30 m ahead and paint it blue",
+        {"partners": TWO},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"partner_id": "13"},
+                {"partner_id": "13"},
+                {},
+                {"instruction": "Paint partner 13 blue."},
+            ]
+        },
+    ),
+    (
+        "make car 7 red and dance a jig",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Paint partner 7 red."}]},
     ),
     (
         "make it a pickup",
