@@ -889,6 +889,8 @@ def answer_text(turn: TurnReport) -> str:
         first = _sentence(shown)
         return first if not turn.notes else f"{first} {_sentence(turn.notes[:1])}"
     if turn.notes:
+        if len(turn.notes) > 1:
+            return _sentence(turn.notes[:2])
         note = turn.notes[0]  # often the model's own words (a question, several sentences): kept
-        return _sentence(turn.notes[:2]) if len(turn.notes) > 1 else note[:1].upper() + note[1:]
+        return note[:1].upper() + note[1:] + ("" if note.rstrip().endswith((".", "?", "!")) else ".")
     return "Nothing changed: the scene already looks like that."

@@ -96,7 +96,7 @@ PLURAL_RE = re.compile(
 )
 HIDDEN_RE = re.compile(r"\bhidden\b|\boccluded\b|\bbehind\s+(?:the\s+|a\s+)?(?:buildings?|walls?|houses?)\b")
 ORDINAL_RE = re.compile(
-    r"\b(?:first|second|third|fourth|fifth|sixth|last|1st|2nd|3rd|4th|5th)\s+(?:one|car|partner|vehicle)\b"
+    rf"\b(?:first|second|third|fourth|fifth|sixth|last|1st|2nd|3rd|4th|5th)\s+(?:one|{VEHICLE})\b"
 )
 _SUBJECT = r"(?:it|him|her|them|car\s*#?\d+|#\d+)"
 _TO_END = r"\s*[.!]*$"
@@ -117,7 +117,8 @@ MODEL_PHRASES = tuple(
         rf"\b(?:use|try|pick|choose)\s+(?:the\s+|a\s+|an\s+)([a-z][a-z ]*?)\s+(?:for|on)\s+"
         rf"(?:{_SUBJECT}|{VEHICLE}\s*#?\s*\d+|the\s+[a-z ]+?){_TO_END}",
         # "make it a bit more see-through" is a degree, not a model
-        rf"\b(?:make {_SUBJECT}|turn {_SUBJECT} into|replace {_SUBJECT} with|swap (?:it )?for)"
+        rf"\b(?:make (?:{_SUBJECT}|the\s+[a-z]+(?:\s+[a-z]+)?)|turn {_SUBJECT} into|replace {_SUBJECT} with"
+        r"|swap (?:it )?for)"
         rf"\s+(?:a|an|the)\s+(?!(?:tiny\s+)?(?:bit|little|touch|tad|lot)\b)"
         rf"([a-z][a-z ]*?)(?:\s+model)?{_TO_END}",
     )
@@ -630,6 +631,10 @@ class _Planner:
             return _reply(HELP)
         if re.match(r"^\s*(hi|hello|hey|thanks|thank you)\b", lowered) and len(lowered.split()) <= 3:
             return _reply("Hello! " + HELP)
+        if re.match(r"^\s*(?:are|is)\s+(?:there\s+)?any\b", lowered) and re.search(
+            r"\bhidden|occluded\b", lowered
+        ):
+            return _reply(self.inventory(True))
         if re.match(r"^\s*(?:is|where is|where's)\b", lowered) and explicit_ids(text):
             return _reply(self.about(explicit_ids(text), where=lowered.lstrip().startswith("where")))
         if re.match(
@@ -751,6 +756,14 @@ class _Planner:
         # A partner added by its offset from the ego -----------------------------------------
         offset = offset_from(text)
         stated = rf"\b{VEHICLE}\s*(?:car\s*|vehicle\s*)?#?\s*\d+\s+is"  # "car 9 is a blue bus 15 m behind us"
+        relative_to = re.search(
+            rf"\b(?:of|from|next to|beside|near|behind)\s+(?:the\s+)?{VEHICLE}\s*#?\s*\d+", lowered
+        )
+        if offset is not None and "define" not in handled and relative_to:
+            return _reply(
+                "I can place a partner only relative to our car (metres ahead or behind, left or right of "
+                "the ego), not relative to another partner. Nothing was changed."
+            )
         if (
             offset is not None
             and "define" not in handled
@@ -871,7 +884,9 @@ class _Planner:
         model = model_phrase(lowered)
         if model and "define" not in handled:
             description = model.group(1).strip()
-            targets = self.resolve(lowered, allow_all=False, describe=False)
+            # the partner is described outside the model's own words ("use the milk truck model for it")
+            outside = lowered[: model.start(1)] + " " + lowered[model.end(1) :]
+            targets = self.resolve(outside, allow_all=False)
             if isinstance(targets, AIMessage):
                 return targets
             if not targets:
@@ -880,10 +895,10 @@ class _Planner:
                 self.task("asset_management", f"Use the '{description}' model for partner {ident}.", ident)
             handled.add("asset")
         # Colour --------------------------------------------------------------------------
-        # a colour inside the model's description ("use the red truck model") is the model's
-        painted = (
-            lowered if "asset" not in handled else lowered[: model.start()] + " " + lowered[model.end() :]
-        )
+        # a colour inside the model's description ("use the red truck model") is the model's, and
+        # one that picks the partner ("make the black truck 50 % transparent") is no paint job
+        about = lowered if "asset" not in handled else lowered[: model.start()] + " " + lowered[model.end() :]
+        painted = re.sub(rf"\bthe\s+[a-z]+\s+(?=(?:one|{VEHICLE})\b)", "the ", about)
         bare = re.fullmatch(  # "car 3 red please": a partner and a colour, no verb
             rf"\s*(?:please\s+)?(?:{VEHICLE}\s*#?\s*\d+|it|the\s+[a-z]+(?:\s+one)?)"
             r"\s+(?:in\s+)?[a-z ]+?\s*(?:please)?[.!]*\s*",
@@ -894,7 +909,7 @@ class _Planner:
         ):
             colour = last_colour(painted)
             if colour is not None:
-                targets = self.resolve(painted)
+                targets = self.resolve(about)
                 if isinstance(targets, AIMessage):
                     return targets
                 if not targets:

@@ -518,6 +518,36 @@ PLANS = [
         "plan_tasks",
         {"tasks": [{"instruction": "Paint partner 7 red."}]},
     ),
+    (  # placing relative to another partner is not supported: said, not guessed
+        "place a red sedan 10 m to the right of car 3",
+        {"partners": THREE},
+        "reply",
+        {"text": "~relative to our car"},
+    ),
+    (
+        "are any partners hidden?",
+        {"partners": THREE, "hidden": {"ids": ["5"], "definition": "x"}},
+        "reply",
+        {"text": "1 hidden partner: car 5 (black truck)."},
+    ),
+    (  # the colour that picks the partner is no paint job
+        "make the black truck 50 percent transparent",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Set the opacity of partner 5 to 0.5."}]},
+    ),
+    (
+        "make the first truck red",
+        {"partners": THREE, "focus": "7"},
+        "ask_user",
+        {"question": "~Which partner"},
+    ),
+    (
+        "make the black truck a bus",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "5", "instruction": "~'bus'"}]},
+    ),
     (
         "make it a pickup",
         {"partners": TWO, "focus": "12"},
