@@ -91,6 +91,11 @@ CLAUSE_RE = re.compile(
     rf"|{VEHICLE}\s*#?\s*\d+\s+(?:more|less|fully|half|a bit|\d))",  # "... and car 4 more transparent"
     re.I,
 )
+ADD_VERB = r"(?:add|put|place|spawn|insert|create|there is|there's|new)"  # a new partner
+# "increase the transparency of car 2", "lower car 3's opacity" (a change; "... to 30 %" is a level)
+OPACITY_CHANGE = (
+    r"\b(?:increase|raise|boost|decrease|reduce|lower|drop)\s+(?:\S+\s+){0,2}?(?:transparency|opacity)\b"
+)
 PLURAL_RE = re.compile(
     r"\bboth\b|\bthe\s+(?:[a-z]+\s+)?(?:sedans|hatchbacks|suvs|vans|pickups|trucks|buses|jeeps|lorries|coaches|ones)\b"
 )
@@ -738,8 +743,7 @@ class _Planner:
             ids = [defined.group(1)] if defined else explicit_ids(text)
             ident = ids[0] if ids else self.next_id()
             added = re.search(  # "add a red bus at 39.95715, 116.3109"
-                r"\b(?:add|put|place|spawn|there is|there's|new)\s+(?:an?\s+|the\s+)?([a-z][a-z ]*?)"
-                r"\s+(?:at|located)\b",
+                rf"\b{ADD_VERB}\s+(?:an?\s+|the\s+)?([a-z][a-z ]*?)\s+(?:at|located)\b",
                 text,
                 re.I,
             )
@@ -764,15 +768,11 @@ class _Planner:
                 "I can place a partner only relative to our car (metres ahead or behind, left or right of "
                 "the ego), not relative to another partner. Nothing was changed."
             )
-        if (
-            offset is not None
-            and "define" not in handled
-            and re.search(rf"\b(add|there is|there's|put|place|spawn|new)\b|{stated}", lowered)
-        ):
+        if offset is not None and "define" not in handled and re.search(rf"\b{ADD_VERB}\b|{stated}", lowered):
             ids = explicit_ids(text)
             ident = ids[0] if ids else self.next_id()
             added = re.search(
-                rf"(?:\b(?:add|put|place|spawn|there is|there's|new)|{stated})\s+(?:an?\s+|the\s+)?(.*?)"
+                rf"(?:\b{ADD_VERB}|{stated})\s+(?:an?\s+|the\s+)?(.*?)"
                 rf"\s+{NUM}\s*(?:m|metres|meters)\b",
                 text,
                 re.I,
@@ -812,7 +812,9 @@ class _Planner:
         # Remove --------------------------------------------------------------------------
         if re.match(r"^\s*(?:never ?mind|forget (?:it|that)|cancel|nothing)\b", lowered):
             return _reply("OK, nothing was changed.")
-        if re.search(r"\b(remove|delete|drop|forget|get rid of)\b", lowered) and not re.search(
+        if re.search(
+            r"\b(remove|delete|drop|forget|get rid of)\b|\btake\b.*\bout\b", lowered
+        ) and not re.search(
             r"\b(?:remove|delete|drop|forget|get rid of)\s+(?:the\s+|its\s+|car\s*#?\d+'s\s+)?"
             r"(?:transparency|opacity|see-?through|x-?ray|box|boxes|marks?|colou?rs?|models?|highlight)\b",
             lowered,
@@ -932,10 +934,14 @@ class _Planner:
         elif worded is not None:
             opacity = worded
         elif re.search(
-            r"\b(more|less)\s+(transparent|see[- ]through|opaque|solid|faded)\b|\bfade\b", lowered
+            r"\b(more|less)\s+(transparent|see[- ]through|opaque|solid|faded)\b|\bfade\b|" + OPACITY_CHANGE,
+            lowered,
         ):
             more = re.search(
-                r"\bmore\s+(transparent|see[- ]through|faded)\b|\bless\s+(opaque|solid)\b|\bfade\b", lowered
+                r"\bmore\s+(transparent|see[- ]through|faded)\b|\bless\s+(opaque|solid)\b|\bfade\b"
+                r"|\b(?:increase|raise|boost)\s+(?:\S+\s+){0,2}?transparency\b"
+                r"|\b(?:decrease|reduce|lower|drop)\s+(?:\S+\s+){0,2}?opacity\b",
+                lowered,
             )
             amount = (
                 0.1

@@ -549,6 +549,30 @@ PLANS = [
         {"tasks": [{"partner_id": "5", "instruction": "~'bus'"}]},
     ),
     (
+        "increase the transparency of car 7",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Make partner 7 more transparent by 0.2."}]},
+    ),
+    (
+        "raise car 12's opacity a bit",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Make partner 12 more opaque by 0.1."}]},
+    ),
+    (
+        "insert a white sedan 30 m ahead",
+        {},
+        "plan_tasks",
+        {"tasks": [{"instruction": "~(sedan, white) 30 m ahead"}, {}, {}]},
+    ),
+    (
+        "take car 12 out of the scene",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Remove partner 12."}]},
+    ),
+    (
         "make it a pickup",
         {"partners": TWO, "focus": "12"},
         "plan_tasks",
