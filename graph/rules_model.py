@@ -437,6 +437,7 @@ class _Planner:
         self.tasks: list[dict] = []
         self.new_ids: list[str] = []
         self.clause_ids: list[str] = []  # the partners the command's previous clause was about
+        self.understood = True
         self.descriptions: dict[str, str] = {}
 
     # -- helpers
@@ -664,10 +665,16 @@ class _Planner:
         clauses = [c for c in CLAUSE_RE.split(stripped) if c and c.strip()]
         if len(clauses) == 1:
             return self.command(stripped, lowered)
-        for clause in clauses:  # each clause read on its own, the tasks in one plan
+        pending = ""
+        for index, clause in enumerate(clauses):  # each clause read on its own, the tasks in one plan
+            clause = pending + clause
             before = len(self.tasks)
             answer = self.command(clause, clause.lower())
             added = self.tasks[before:]
+            if not self.understood and index + 1 < len(clauses):
+                pending = clause + " and "  # "make car 2 and car 3 more transparent": one predicate
+                continue
+            pending = ""
             if answer.tool_calls[0]["name"] != "plan_tasks":
                 return answer  # a question back, or a reply saying why not
             if not added:
@@ -702,7 +709,10 @@ class _Planner:
         return _answer("plan_tasks", {"tasks": tasks, "revert_last": True})
 
     def command(self, text: str, lowered: str) -> AIMessage:
+        """The plan for one command (or one clause of it); ``self.understood`` says whether any part
+        of it was read (an early answer is a reading: a question back or a reason why not)."""
         handled: set[str] = set()
+        self.understood = True
         # Background stitching ------------------------------------------------------------
         if re.search(r"\bstitch\w*\b|\bsurround[- ]view from\b|\bpanorama from\b", lowered):
             rig = self.file_for(text, "rig")
@@ -1003,6 +1013,7 @@ class _Planner:
             for ident in targets:
                 self.task("relative_pose", f"Re-measure partner {ident} on the panorama.", ident)
             handled.add("mark")
+        self.understood = bool(handled)
         if not self.tasks:
             return _reply(f"I did not understand {text[:80]!r}. {HELP}")
         return _answer("plan_tasks", {"tasks": self.tasks})

@@ -572,6 +572,23 @@ PLANS = [
         "plan_tasks",
         {"tasks": [{"instruction": "Remove partner 12."}]},
     ),
+    (  # one predicate for two partners is no two clauses
+        "make car 7 and car 12 more transparent",
+        {"partners": TWO},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"instruction": "Make partner 7 more transparent by 0.2."},
+                {"instruction": "Make partner 12 more transparent by 0.2."},
+            ]
+        },
+    ),
+    (
+        "make car 7 and car 12 50% transparent",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Set the opacity of partner 7 to 0.5."}, {"partner_id": "12"}]},
+    ),
     (
         "make it a pickup",
         {"partners": TWO, "focus": "12"},
