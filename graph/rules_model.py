@@ -547,7 +547,8 @@ class _Planner:
         """Partners matching 'the red one', 'the truck', 'both trucks' (None: the text describes none)."""
         lowered = text.lower()
         match = re.search(
-            r"\b(?:the|both)\s+([a-z]+)\s+(ones?|cars?|vehicles?|partners?)\b|\b(?:the|both)\s+([a-z]+)\b",
+            r"\b(?:the|both)\s+(?:other\s+)?([a-z]+)\s+(ones?|cars?|vehicles?|partners?)\b"
+            r"|\b(?:the|both)\s+(?:other\s+)?([a-z]+)\b",
             lowered,
         )
         if not match:
@@ -659,8 +660,14 @@ class _Planner:
                 "Video is not available yet in this build (there is no video writer); I can show the "
                 "current frame with its partners marked and boxed."
             )
-        correction = re.match(r"^\s*(no|nope|not that|wrong|not this)\b", lowered)
-        if correction and (re.search(r"\b(other|another|different)\b", lowered) or explicit_ids(lowered)):
+        correction = re.match(
+            r"^\s*(no|nope|not that|wrong|not this|i meant|not (?:car|partner)\s*#?\d+)\b", lowered
+        )
+        if correction and (
+            re.search(r"\b(other|another|different|meant)\b", lowered)
+            or explicit_ids(lowered)
+            or self.described(lowered)
+        ):
             return self.correct(lowered)
         clauses = [c for c in CLAUSE_RE.split(stripped) if c and c.strip()]
         if len(clauses) == 1:
@@ -695,8 +702,11 @@ class _Planner:
             wanted = [self.forced]
         if not wanted:
             others = [p for p in self.partners if p["id"] not in previous]
+            described = self.described(lowered)  # "no, the other truck", "I meant the black truck"
+            if described is not None:
+                others = [p for p in others if p in described]
             if not others:
-                return _reply("There is no other partner in the scene.")
+                return _reply("There is no other partner in the scene like that.")
             if len(others) > 1:
                 return self.ask_which(others)
             wanted = [others[0]["id"]]

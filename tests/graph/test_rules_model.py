@@ -589,6 +589,39 @@ PLANS = [
         "plan_tasks",
         {"tasks": [{"instruction": "Set the opacity of partner 7 to 0.5."}, {"partner_id": "12"}]},
     ),
+    (  # corrections that say which one
+        "no, the other truck",
+        {
+            "partners": THREE,
+            "last_tasks": [
+                {"agent": "asset_management", "instruction": "Paint partner 3 green.", "partner_id": "3"}
+            ],
+        },
+        "plan_tasks",
+        {"revert_last": True, "tasks": [{"partner_id": "5", "instruction": "Paint partner 5 green."}]},
+    ),
+    (
+        "no, I meant the white hatchback",
+        {
+            "partners": THREE,
+            "last_tasks": [
+                {"agent": "asset_management", "instruction": "Paint partner 3 green.", "partner_id": "3"}
+            ],
+        },
+        "plan_tasks",
+        {"revert_last": True, "tasks": [{"partner_id": "4"}]},
+    ),
+    (
+        "not car 3, car 7",
+        {
+            "partners": THREE,
+            "last_tasks": [
+                {"agent": "asset_management", "instruction": "Paint partner 3 green.", "partner_id": "3"}
+            ],
+        },
+        "plan_tasks",
+        {"revert_last": True, "tasks": [{"partner_id": "7", "instruction": "Paint partner 7 green."}]},
+    ),
     (
         "make it a pickup",
         {"partners": TWO, "focus": "12"},
