@@ -28,6 +28,12 @@ THREE = [  # two trucks
     {"id": "4", "category": "hatchback", "color": "white"},
 ]
 
+# the scene after "make car 3 green": what a correction corrects
+AFTER_PAINTING_3 = {
+    "partners": THREE,
+    "last_tasks": [{"agent": "asset_management", "instruction": "Paint partner 3 green.", "partner_id": "3"}],
+}
+
 
 def _context(partners=(), focus=None, stitched=True, last_tasks=(), hidden=None, video=False) -> str:
     data = {
@@ -591,34 +597,19 @@ PLANS = [
     ),
     (  # corrections that say which one
         "no, the other truck",
-        {
-            "partners": THREE,
-            "last_tasks": [
-                {"agent": "asset_management", "instruction": "Paint partner 3 green.", "partner_id": "3"}
-            ],
-        },
+        AFTER_PAINTING_3,
         "plan_tasks",
         {"revert_last": True, "tasks": [{"partner_id": "5", "instruction": "Paint partner 5 green."}]},
     ),
     (
         "no, I meant the white hatchback",
-        {
-            "partners": THREE,
-            "last_tasks": [
-                {"agent": "asset_management", "instruction": "Paint partner 3 green.", "partner_id": "3"}
-            ],
-        },
+        AFTER_PAINTING_3,
         "plan_tasks",
         {"revert_last": True, "tasks": [{"partner_id": "4"}]},
     ),
     (
         "not car 3, car 7",
-        {
-            "partners": THREE,
-            "last_tasks": [
-                {"agent": "asset_management", "instruction": "Paint partner 3 green.", "partner_id": "3"}
-            ],
-        },
+        AFTER_PAINTING_3,
         "plan_tasks",
         {"revert_last": True, "tasks": [{"partner_id": "7", "instruction": "Paint partner 7 green."}]},
     ),
