@@ -122,9 +122,12 @@ MODEL_PHRASES = tuple(
         rf"\b(?:use|try|pick|choose)\s+(?:the\s+|a\s+|an\s+)([a-z][a-z ]*?)\s+(?:for|on)\s+"
         rf"(?:{_SUBJECT}|{VEHICLE}\s*#?\s*\d+|the\s+[a-z ]+?){_TO_END}",
         # "make it a bit more see-through" is a degree, not a model
-        rf"\b(?:make (?:{_SUBJECT}|the\s+[a-z]+(?:\s+[a-z]+)?)|turn {_SUBJECT} into|replace {_SUBJECT} with"
-        r"|swap (?:it )?for)"
+        rf"\b(?:make {_SUBJECT}|turn {_SUBJECT} into|replace {_SUBJECT} with|swap (?:it )?for)"
         rf"\s+(?:a|an|the)\s+(?!(?:tiny\s+)?(?:bit|little|touch|tad|lot)\b)"
+        rf"([a-z][a-z ]*?)(?:\s+model)?{_TO_END}",
+        # "make the black truck a bus" (one partner by description; "the van and the truck" is two)
+        r"\bmake the\s+(?:(?!and\b)[a-z]+\s+)?(?!and\b)[a-z]+"
+        r"\s+(?:a|an)\s+(?!(?:tiny\s+)?(?:bit|little|touch|tad|lot)\b)"
         rf"([a-z][a-z ]*?)(?:\s+model)?{_TO_END}",
     )
 )
@@ -540,6 +543,31 @@ class _Planner:
             return [self.partners[0]["id"]]
         return self.ask_which()
 
+    def colour_by_description(self, lowered: str) -> list[tuple[str, str]] | AIMessage:
+        """'make the van blue and the truck red' -> [(van's id, 'blue'), (truck's id, 'red')]: each
+        part names one partner by description, with its own colour or the next part's ('make the
+        van and the hatchback red'); [] unless every part does, a question back when a part fits several."""
+        parts = [p for p in re.split(r"\s*(?:,\s*and|,|\band\b)\s*", lowered) if p.strip()]
+        if len(parts) < 2 or explicit_ids(lowered) or self.forced:  # an answer names one partner
+            return []
+        named: list[tuple[str, str | None]] = []
+        for part in parts:
+            colour = last_colour(part)
+            kept = re.sub(rf"\b{re.escape(colour)}\s*$", "", part) if colour else part  # not its description
+            described = self.described(kept)
+            if not described:
+                return []
+            if len(described) > 1 and not PLURAL_RE.search(part):
+                return self.ask_which(described)
+            named += [(p["id"], colour) for p in described]
+        out, following = [], None
+        for ident, colour in reversed(named):
+            following = colour or following
+            if following is None:
+                return []
+            out.append((ident, following))
+        return out[::-1]
+
     def hidden_ids(self) -> set[str]:
         return {str(i) for i in (self.ctx.get("hidden") or {}).get("ids") or []}
 
@@ -930,7 +958,14 @@ class _Planner:
             re.search(r"\b(make|paint|colou?r|turn|change|set|recolou?r|should be)\b", painted) or bare
         ):
             colour = last_colour(painted)
-            if colour is not None:
+            described = self.colour_by_description(about)
+            if isinstance(described, AIMessage):
+                return described
+            if described:  # "make the van blue and the truck red"
+                for ident, own_colour in described:
+                    self.task("asset_management", f"Paint partner {ident} {own_colour}.", ident)
+                handled.add("colour")
+            elif colour is not None:
                 targets = self.resolve(about)
                 if isinstance(targets, AIMessage):
                     return targets

@@ -595,6 +595,24 @@ PLANS = [
         "plan_tasks",
         {"tasks": [{"instruction": "Set the opacity of partner 7 to 0.5."}, {"partner_id": "12"}]},
     ),
+    (  # partners by description, each with its colour or the next one's
+        "make the van blue and the hatchback red",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Paint partner 2 blue."}, {"instruction": "Paint partner 4 red."}]},
+    ),
+    (
+        "make the van and the hatchback red",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Paint partner 2 red."}, {"instruction": "Paint partner 4 red."}]},
+    ),
+    (
+        "make the van blue and the truck red",
+        {"partners": THREE},
+        "ask_user",
+        {"question": "~car 3 (silver truck)"},
+    ),
     (  # corrections that say which one
         "no, the other truck",
         AFTER_PAINTING_3,
