@@ -99,7 +99,13 @@ OPACITY_CHANGE = (
 PLURAL_RE = re.compile(
     r"\bboth\b|\bthe\s+(?:[a-z]+\s+)?(?:sedans|hatchbacks|suvs|vans|pickups|trucks|buses|jeeps|lorries|coaches|ones)\b"
 )
-HIDDEN_RE = re.compile(r"\bhidden\b|\boccluded\b|\bbehind\s+(?:the\s+|a\s+)?(?:buildings?|walls?|houses?)\b")
+HIDDEN_WORD = r"\b(?:hidden|occluded)\b"
+HIDDEN_RE = re.compile(HIDDEN_WORD + r"|\bbehind\s+(?:the\s+|a\s+)?(?:buildings?|walls?|houses?)\b")
+# what asks to see a partner through what hides it
+THROUGH_OCCLUDERS = (
+    r"through\s+(?:the\s+|a\s+)?(?:buildings?|walls?|occluders?|obstacles?|houses?)|x-?ray"
+    r"|behind\s+(?:the\s+)?buildings?"
+)
 ORDINAL_RE = re.compile(
     rf"\b(?:first|second|third|fourth|fifth|sixth|last|1st|2nd|3rd|4th|5th)\s+(?:one|{VEHICLE})\b"
 )
@@ -523,7 +529,8 @@ class _Planner:
         if HIDDEN_RE.search(lowered) and not re.search(
             r"\b(it|its|him|her|that one|this one|them)\b", lowered
         ):
-            hidden = [p for p in self.partners if p["id"] in self.hidden_ids()]  # "the hidden car"
+            hidden_ids = self.hidden_ids()
+            hidden = [p for p in self.partners if p["id"] in hidden_ids]  # "the hidden car"
             if len(hidden) == 1:
                 return [hidden[0]["id"]]
             if hidden:
@@ -568,8 +575,13 @@ class _Planner:
             out.append((ident, following))
         return out[::-1]
 
-    def hidden_ids(self) -> set[str]:
-        return {str(i) for i in (self.ctx.get("hidden") or {}).get("ids") or []}
+    def hidden_ids(self) -> list[str]:
+        """The partners the scene counts as hidden, in its order."""
+        return [str(i) for i in (self.ctx.get("hidden") or {}).get("ids") or []]
+
+    def none_hidden(self) -> str:
+        definition = (self.ctx.get("hidden") or {}).get("definition", "no partners yet")
+        return f"No partner counts as hidden: {definition}."
 
     def described(self, text: str) -> list[dict] | None:
         """Partners matching 'the red one', 'the truck', 'both trucks' (None: the text describes none)."""
@@ -599,11 +611,10 @@ class _Planner:
         """A question about the partners, answered from the scene (nothing is changed)."""
         if not self.partners:
             return "There are no partners yet; tell me where one is, or load a partners file."
-        hidden = self.ctx.get("hidden") or {}
         hidden_ids = self.hidden_ids()
         chosen = [p for p in self.partners if not hidden_only or p["id"] in hidden_ids]
         if hidden_only and not chosen:
-            return f"No partner counts as hidden: {hidden.get('definition', 'no partners yet')}."
+            return self.none_hidden()
         listed = "; ".join(
             f"car {p['id']} ({' '.join(w for w in (p.get('color'), p.get('category')) if w) or 'vehicle'}"
             + (", hidden" if p["id"] in hidden_ids and not hidden_only else "")
@@ -617,13 +628,14 @@ class _Planner:
     def about(self, ids: list[str], *, where: bool) -> str:
         """'is car 5 hidden?', 'where is car 5?': answered from the scene (nothing is changed)."""
         known = {p["id"]: p for p in self.partners}
+        hidden_ids = self.hidden_ids()
         lines = []
         for ident in ids:
             partner = known.get(ident)
             if partner is None:
                 lines.append(f"there is no car {ident}")
                 continue
-            state = "hidden behind a building" if ident in self.hidden_ids() else "not counted as hidden"
+            state = "hidden behind a building" if ident in hidden_ids else "not counted as hidden"
             if partner.get("see_through"):
                 state += ", shown through the buildings"
             xy = partner.get("ego_xy")  # ego frame: x ahead, y to the left
@@ -666,17 +678,15 @@ class _Planner:
             return _reply(HELP)
         if re.match(r"^\s*(hi|hello|hey|thanks|thank you)\b", lowered) and len(lowered.split()) <= 3:
             return _reply("Hello! " + HELP)
-        if re.match(r"^\s*(?:are|is)\s+(?:there\s+)?any\b", lowered) and re.search(
-            r"\bhidden|occluded\b", lowered
-        ):
+        if re.match(r"^\s*(?:are|is)\s+(?:there\s+)?any\b", lowered) and re.search(HIDDEN_WORD, lowered):
             return _reply(self.inventory(True))
-        if re.match(r"^\s*(?:is|where is|where's)\b", lowered) and explicit_ids(text):
-            return _reply(self.about(explicit_ids(text), where=lowered.lstrip().startswith("where")))
+        if re.match(r"^\s*(?:is|where is|where's)\b", lowered) and (asked := explicit_ids(text)):
+            return _reply(self.about(asked, where=lowered.lstrip().startswith("where")))
         if re.match(
             r"^\s*(?:what|which|list|how many|show me the list of)\b.*\b(?:partners?|cars?|vehicles?)\b",
             lowered,
         ):
-            return _reply(self.inventory("hidden" in lowered or "occluded" in lowered))
+            return _reply(self.inventory(bool(re.search(HIDDEN_WORD, lowered))))
         if re.search(r"\b(video|movie|clip|animation)\b", lowered):
             if self.caps.get("video"):
                 fps = re.search(rf"({NUM})\s*(?:fps|frames per second)", lowered)
@@ -883,23 +893,21 @@ class _Planner:
                 self.task("relative_pose", f"Remove partner {ident}.", ident)
             handled.add("remove")
         # Every hidden partner -----------------------------------------------------------------
-        if re.search(r"\bhidden\b|\boccluded\b", lowered) and re.search(
+        if re.search(HIDDEN_WORD, lowered) and re.search(
             r"\b(every|all|each|any)\b|\b(?:hidden|occluded)\s+(?:partners|cars|vehicles|ones)\b", lowered
         ):
-            hidden = self.ctx.get("hidden") or {}
-            ids = [str(i) for i in hidden.get("ids") or []]
+            ids = self.hidden_ids()
             if not ids:
-                return _reply(f"No partner counts as hidden: {hidden.get('definition', 'no partners yet')}.")
+                return _reply(self.none_hidden())
             for ident in ids:
                 self.task("view_change", f"Compute the render view of partner {ident}.", ident)
                 self.task("foreground_rendering", f"Show partner {ident} through occluders.", ident)
             handled.add("see_through")
         # See-through -------------------------------------------------------------------------
         elif re.search(
-            r"through\s+(?:the\s+|a\s+)?(?:buildings?|walls?|occluders?|obstacles?|houses?)"
-            r"|see[- ]?through|x-?ray"
-            r"|behind\s+(?:the\s+)?buildings?"
-            r"|\b(?:show|see|reveal)\b(?:\s+me)?\s+(?:the\s+)?hidden\s+(?:car|one|partner|vehicle)\b",
+            THROUGH_OCCLUDERS
+            + r"|see[- ]?through"
+            + r"|\b(?:show|see|reveal)\b(?:\s+me)?\s+(?:the\s+)?hidden\s+(?:car|one|partner|vehicle)\b",
             lowered,
         ):
             targets = self.resolve(lowered)
@@ -910,9 +918,7 @@ class _Planner:
             # "more see-through" is a degree of transparency (below); it also turns see-through
             # on for a partner not shown so yet, and is no request to show one again
             degree_only = re.search(r"\b(?:more|less)\s+see[- ]?through\b", lowered) and not re.search(
-                r"through\s+(?:the\s+|a\s+)?(?:buildings?|walls?|occluders?|obstacles?|houses?)|x-?ray"
-                r"|behind\s+(?:the\s+)?buildings?",
-                lowered,
+                THROUGH_OCCLUDERS, lowered
             )
             stop = re.search(
                 r"\b(?:no longer|stop|don't|do not|not|never|disable|without)\b|\bno more\b"
