@@ -111,6 +111,7 @@ ORDINAL_RE = re.compile(
 )
 _SUBJECT = r"(?:it|him|her|them|car\s*#?\d+|#\d+)"
 _TO_END = r"\s*[.!]*$"
+_NOT_A_DEGREE = r"(?!(?:tiny\s+)?(?:bit|little|touch|tad|lot)\b)"  # "make it a bit more ...": no model
 MODEL_PHRASES = tuple(
     re.compile(pattern)
     for pattern in (
@@ -129,11 +130,11 @@ MODEL_PHRASES = tuple(
         rf"(?:{_SUBJECT}|{VEHICLE}\s*#?\s*\d+|the\s+[a-z ]+?){_TO_END}",
         # "make it a bit more see-through" is a degree, not a model
         rf"\b(?:make {_SUBJECT}|turn {_SUBJECT} into|replace {_SUBJECT} with|swap (?:it )?for)"
-        rf"\s+(?:a|an|the)\s+(?!(?:tiny\s+)?(?:bit|little|touch|tad|lot)\b)"
+        rf"\s+(?:a|an|the)\s+{_NOT_A_DEGREE}"
         rf"([a-z][a-z ]*?)(?:\s+model)?{_TO_END}",
         # "make the black truck a bus" (one partner by description; "the van and the truck" is two)
         r"\bmake the\s+(?:(?!and\b)[a-z]+\s+)?(?!and\b)[a-z]+"
-        r"\s+(?:a|an)\s+(?!(?:tiny\s+)?(?:bit|little|touch|tad|lot)\b)"
+        rf"\s+(?:a|an)\s+{_NOT_A_DEGREE}"
         rf"([a-z][a-z ]*?)(?:\s+model)?{_TO_END}",
     )
 )
