@@ -376,8 +376,8 @@ class Agents:
             update.get("draft_artifacts", state.get("draft_artifacts") or artifacts),
         )
         if args_model.revert_last:
-            if len(history.lineage) < 2:
-                error = "there is no earlier change to correct"
+            if len(history.lineage) < 2 or not history.last_tasks:
+                error = "there is no earlier change to correct (an undo or redo ends what can be corrected)"
                 return {**update, "turn": turn.model_copy(update={"error": error}), "route": "respond"}
             found = self._revision(config, history.lineage[-2])
             if found is None:
@@ -385,7 +385,7 @@ class Agents:
                 return {**update, "turn": turn.model_copy(update={"error": error}), "route": "respond"}
             draft, draft_artifacts = found
             taken_back = history.notes.get(history.lineage[-1], "the previous change")
-            turn = turn.model_copy(update={"changes": [f"took back: {taken_back}"]})
+            turn = turn.model_copy(update={"changes": [f"took back the last change ({taken_back})"]})
         writer(
             {
                 "agent": "task_management",
@@ -518,7 +518,8 @@ class Agents:
         return {
             "scene": scene,
             "artifacts": artifacts,
-            "history": history.model_copy(update={"lineage": lineage, "redo": redo}),
+            # a correction re-aims the newest change; after an undo or redo that is not the last tasks'
+            "history": history.model_copy(update={"lineage": lineage, "redo": redo, "last_tasks": []}),
             "turn": turn.model_copy(update={"changes": [change]}),
         }
 
@@ -781,7 +782,8 @@ class Agents:
             if drawn:
                 runtime.stream_writer({"agent": "foreground_rendering", "message": f"composed {path}"})
         notes = list(turn.notes)
-        touched = {c.agent for c in turn.calls if c.ok} & {
+        # how a look change shows is worth saying only when something did change
+        touched = {c.agent for c in turn.calls if c.ok and turn.changes} & {
             "asset_management",
             "view_change",
             "foreground_rendering",
@@ -813,7 +815,8 @@ class Agents:
         if draft.model_dump(exclude=unfocused) != scene.model_dump(exclude=unfocused) or turn.revert_last:
             revision = history.next_revision
             lineage = history.lineage[:-1] if turn.revert_last else list(history.lineage)
-            summary = "; ".join(changes[:2]) or turn.command[:60]
+            own = changes[1:] if turn.revert_last else changes  # a correction's note is its own change
+            summary = "; ".join(own[:2]) or turn.command[:60]
             update["scene"] = draft.model_copy(update={"revision": revision})
             update["history"] = history.model_copy(
                 update={

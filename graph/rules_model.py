@@ -47,6 +47,15 @@ NUMBER_WORDS = (
     "zero one two three four five six seven eight nine ten eleven twelve thirteen fourteen fifteen "
     "sixteen seventeen eighteen nineteen twenty"
 ).split()
+_TENS = "twenty thirty forty fifty sixty seventy eighty ninety".split()
+# "ten metres", "twenty-five meters", "30 feet": distances as the tools take them (metres, digits)
+DISTANCE_WORDS_RE = re.compile(
+    rf"\b((?:{'|'.join(_TENS)})(?:[- ](?:{'|'.join(NUMBER_WORDS[1:10])}))?|{'|'.join(NUMBER_WORDS)})"
+    r"(?=\s+(?:m|metres?|meters?|feet|foot|ft|yards?|yds?)\b)",
+    re.I,
+)
+IMPERIAL_RE = re.compile(rf"({NUM})\s*(feet|foot|ft|yards?|yds?)(?![a-z])", re.I)
+METRES_PER = {"f": 0.3048, "y": 0.9144}
 NUMBER_WORD_RE = re.compile(rf"\b({VEHICLE}s?\s+(?:number\s+)?)({'|'.join(NUMBER_WORDS)})\b", re.I)
 _HEMI_NS = r"\s*°?\s*(?:([NS])(?![a-z]))?"
 _HEMI_EW = r"\s*°?\s*(?:([EW])(?![a-z]))?"
@@ -92,6 +101,7 @@ CLAUSE_RE = re.compile(
     re.I,
 )
 ADD_VERB = r"(?:add|put|place|spawn|insert|create|there is|there's|new)"  # a new partner
+MOVE_VERB = r"\b(?:move|shift|push|nudge|slide|bring|pull)\b"  # a partner that exists
 # "increase the transparency of car 2", "lower car 3's opacity" (a change; "... to 30 %" is a level)
 OPACITY_CHANGE = (
     r"\b(?:increase|raise|boost|decrease|reduce|lower|drop)\s+(?:\S+\s+){0,2}?(?:transparency|opacity)\b"
@@ -99,6 +109,8 @@ OPACITY_CHANGE = (
 PLURAL_RE = re.compile(
     r"\bboth\b|\bthe\s+(?:[a-z]+\s+)?(?:sedans|hatchbacks|suvs|vans|pickups|trucks|buses|jeeps|lorries|coaches|ones)\b"
 )
+# "one of the trucks", "either van": one partner among those described, not all of them
+ONE_OF_RE = re.compile(r"\b(?:one|either)\s+of\b|\beither\b")
 HIDDEN_WORD = r"\b(?:hidden|occluded)\b"
 HIDDEN_RE = re.compile(HIDDEN_WORD + r"|\bbehind\s+(?:the\s+|a\s+)?(?:buildings?|walls?|houses?)\b")
 # what asks to see a partner through what hides it
@@ -109,6 +121,15 @@ THROUGH_OCCLUDERS = (
 ORDINAL_RE = re.compile(
     rf"\b(?:first|second|third|fourth|fifth|sixth|last|1st|2nd|3rd|4th|5th)\s+(?:one|{VEHICLE})\b"
 )
+# the whole command re-aims the last change: "hmm, car 3 instead", "actually, the black truck"
+CORRECTION_RE = re.compile(
+    r"\s*(?:(?:hmm+|oh|oops|sorry|well|um+|uh+|ah|wait|ok|okay|no|nope|actually|rather|i meant|i mean"
+    r"|make that)[,!.]*\s+)*"
+    rf"(?:{VEHICLE}s?\s*#?\s*\d+|#\d+|the\s+(?:other\s+)?[a-z]+(?:\s+[a-z]+)?)"
+    r"(?:[,\s]+(?:instead|rather|actually|please|then))*\s*[.!]*\s*",
+    re.I,
+)
+CORRECTING_WORD = re.compile(r"\b(?:no|nope|actually|rather|instead|meant|mean|sorry|oops|make that)\b")
 _SUBJECT = r"(?:it|him|her|them|car\s*#?\d+|#\d+)"
 _TO_END = r"\s*[.!]*$"
 _NOT_A_DEGREE = r"(?!(?:tiny\s+)?(?:bit|little|touch|tad|lot)\b)"  # "make it a bit more ...": no model
@@ -202,6 +223,21 @@ def parse_context(messages: Sequence[BaseMessage]) -> dict:
 def digits_for_words(text: str) -> str:
     """'car two' -> 'car 2': a partner's number written as a word, up to twenty."""
     return NUMBER_WORD_RE.sub(lambda m: m.group(1) + str(NUMBER_WORDS.index(m.group(2).lower())), text)
+
+
+def _word_number(words: str) -> int:
+    tens, _, unit = words.lower().replace("-", " ").partition(" ")
+    if tens in _TENS:
+        return 10 * (_TENS.index(tens) + 2) + (NUMBER_WORDS.index(unit) if unit else 0)
+    return NUMBER_WORDS.index(tens)
+
+
+def metric_distances(text: str) -> str:
+    """Distances in digits and metres: 'ten metres' -> '10 metres', '30 feet' -> '9.1 m'."""
+    text = DISTANCE_WORDS_RE.sub(lambda m: str(_word_number(m.group(1))), text)
+    return IMPERIAL_RE.sub(
+        lambda m: f"{_fmt(round(float(m.group(1)) * METRES_PER[m.group(2)[0].lower()], 1))} m", text
+    )
 
 
 def id_mentions(text: str) -> list[tuple[str, int]]:
@@ -411,6 +447,15 @@ def offset_from(text: str) -> tuple[float, float] | None:
     return _num(ahead_m or 0.0), _num(left_m or 0.0)
 
 
+def ego_place(ahead_m: float, left_m: float) -> str:
+    """'30 m ahead and 5 m to the left' (to 0.1 m), as the Relative Pose instructions say it."""
+    ahead, left = round(ahead_m, 1), round(left_m, 1)
+    return (
+        f"{_fmt(abs(ahead))} m {'ahead' if ahead >= 0 else 'behind'} and "
+        f"{_fmt(abs(left))} m to the {'left' if left >= 0 else 'right'}"
+    )
+
+
 def path_tokens(text: str) -> list[str]:
     return [m.group(1) for m in PATH_RE.finditer(text) if "/" in m.group(1) or m.group(1).endswith(".json")]
 
@@ -523,6 +568,8 @@ class _Planner:
         lowered = text.lower()
         described = self.described(text) if describe else None
         if described is not None:
+            if len(described) > 1 and ONE_OF_RE.search(lowered):
+                return self.ask_which(described)
             if len(described) == 1 or (described and PLURAL_RE.search(lowered)):
                 return [p["id"] for p in described]  # "the trucks", "both vans": every one described
             if len(described) > 1:
@@ -556,7 +603,7 @@ class _Planner:
         part names one partner by description, with its own colour or the next part's ('make the
         van and the hatchback red'); [] unless every part does, a question back when a part fits several."""
         parts = [p for p in re.split(r"\s*(?:,\s*and|,|\band\b)\s*", lowered) if p.strip()]
-        if len(parts) < 2 or explicit_ids(lowered) or self.forced:  # an answer names one partner
+        if len(parts) < 2 or explicit_ids(lowered):
             return []
         named: list[tuple[str, str | None]] = []
         for part in parts:
@@ -566,7 +613,10 @@ class _Planner:
             if not described:
                 return []
             if len(described) > 1 and not PLURAL_RE.search(part):
-                return self.ask_which(described)
+                answered = [p for p in described if p["id"] == self.forced]  # the answer to this question
+                if not answered:
+                    return self.ask_which(described)
+                described = answered
             named += [(p["id"], colour) for p in described]
         out, following = [], None
         for ident, colour in reversed(named):
@@ -587,18 +637,20 @@ class _Planner:
     def described(self, text: str) -> list[dict] | None:
         """Partners matching 'the red one', 'the truck', 'both trucks' (None: the text describes none)."""
         lowered = text.lower()
-        match = re.search(
-            r"\b(?:the|both)\s+(?:other\s+)?([a-z]+)\s+(ones?|cars?|vehicles?|partners?)\b"
-            r"|\b(?:the|both)\s+(?:other\s+)?([a-z]+)\b",
-            lowered,
-        )
+        match = re.search(r"\b(?:the|both|either)\s+(?:other\s+)?(?!of\b)([a-z]+)(?:\s+([a-z]+))?", lowered)
         if not match:
             return None
-        word = match.group(1) or match.group(3)
-        if word and word.endswith("s") and find_category(word[:-1]):
-            word = word[:-1]  # "the trucks"
-        colour = find_colour(word) if word else None
-        category = find_category(word) if word else None
+
+        def kind(word: str) -> str | None:  # "trucks" -> "truck"; "ones", "cars": any partner
+            if word.endswith("s") and find_category(word[:-1]):
+                word = word[:-1]
+            return find_category(word)
+
+        word, noun = match.group(1), match.group(2)
+        colour = find_colour(word)
+        category = kind(word)
+        if colour is not None and noun:  # "the silver hatchback": a colour, then what it paints
+            category = kind(noun)
         if colour is None and category in (None, "car"):
             return None
         return [
@@ -655,7 +707,7 @@ class _Planner:
 
     # -- the intents
     def plan(self, text: str) -> AIMessage:
-        stripped = text.strip()
+        stripped = metric_distances(text.strip())
         lowered = stripped.lower()
         if not stripped:
             return _reply("Please type a command. " + HELP)
@@ -707,6 +759,8 @@ class _Planner:
             or explicit_ids(lowered)
             or self.described(lowered)
         ):
+            return self.correct(lowered)
+        if CORRECTION_RE.fullmatch(lowered) and CORRECTING_WORD.search(lowered):
             return self.correct(lowered)
         clauses = [c for c in CLAUSE_RE.split(stripped) if c and c.strip()]
         if len(clauses) == 1:
@@ -839,16 +893,32 @@ class _Planner:
             description = re.sub(r"\s+", " ", added.group(1)).strip() if added else ""
             description = re.sub(rf"\b(?:as\s+)?{VEHICLE}\s*#?\d+\b", "", description, flags=re.I).strip()
             self.define(ident, description, text, lowered)
-            ahead, left = offset
-            where = []
-            where.append(f"{_fmt(abs(ahead))} m {'ahead' if ahead >= 0 else 'behind'}")
-            where.append(f"{_fmt(abs(left))} m to the {'left' if left >= 0 else 'right'}")
             self.task(
                 "relative_pose",
-                f"Place partner {ident}{self.tags(description)} {' and '.join(where)} of the ego.",
+                f"Place partner {ident}{self.tags(description)} {ego_place(*offset)} of the ego.",
                 ident,
             )
             handled.add("define")
+        # A partner moved: by an offset from where it is, or to a place ("move it to 20 m ahead") ---
+        if offset is not None and "define" not in handled and re.search(MOVE_VERB, lowered):
+            targets = self.resolve(lowered, allow_all=False)
+            if isinstance(targets, AIMessage):
+                return targets
+            if not targets:
+                return _reply("There are no partners to move yet.")
+            to_place = re.search(rf"\bto\s+(?:be\s+)?{NUM}\s*m\b", lowered)
+            known = {p["id"]: p for p in self.partners}
+            for ident in targets:
+                now = (known.get(ident) or {}).get("ego_xy")
+                if not to_place and now is None:
+                    return _reply(
+                        f"I do not know where car {ident} is now, so I cannot move it by an offset."
+                    )
+                ahead, left = offset if to_place else (now[0] + offset[0], now[1] + offset[1])
+                self.task(
+                    "relative_pose", f"Place partner {ident} {ego_place(ahead, left)} of the ego.", ident
+                )
+            handled.add("move")
         if "define" in handled:
             sizes = size_from(text)
             ident = self.new_ids[-1]

@@ -60,19 +60,26 @@ def make_tools(env: Env) -> list:
             if selection.colour_applies is False:
                 notes.append(f"the {chosen} model cannot be repainted; it keeps its own colours")
         new = updated(partner, **fields)
+        summary = f"partner {partner.id}: asset {chosen} ({selection.reason})"
+        if new == partner:  # say so, rather than report a change that did not happen
+            return summary, patch(
+                focus_op(partner.id), notes=[f"{partner.label()} already uses the {entry.name} model", *notes]
+            )
         change = f"{partner.label()} now uses the {entry.name} model"
-        return f"partner {partner.id}: asset {chosen} ({selection.reason})", patch(
-            put_partner(new), focus_op(partner.id), changes=[change], notes=notes
-        )
+        return summary, patch(put_partner(new), focus_op(partner.id), changes=[change], notes=notes)
 
     def set_colour(partner_id: str, colour: str, runtime: Any = None) -> tuple[str, dict]:
         scene = env.draft(runtime)
         fields = colour_fields(colour)
-        ops, changes = [], []
+        ops, changes, notes = [], [], []
         chosen = targets(scene, partner_id)
         for partner in chosen:
             entry = env.bank(runtime).get(partner.asset) if partner.asset is not None else None
-            ops.append(put_partner(updated(partner, **fields)))
+            new = updated(partner, **fields)
+            if new == partner:
+                notes.append(f"car {partner.id} is already {fields['color']}")
+                continue
+            ops.append(put_partner(new))
             if entry is not None and not entry.recolourable:  # say so in the change itself, not after it
                 changes.append(
                     f"car {partner.id} is noted as {fields['color']}, but its {entry.name} model cannot be "
@@ -81,7 +88,7 @@ def make_tools(env: Env) -> list:
             else:
                 changes.append(f"car {partner.id} is now {fields['color']}")
         focus = [focus_op(chosen[0].id)] if len(chosen) == 1 else []
-        return "; ".join(changes), patch(*ops, *focus, changes=changes)
+        return "; ".join(changes + notes), patch(*ops, *focus, changes=changes, notes=notes)
 
     return [
         make_tool(

@@ -56,7 +56,12 @@ class PlaceGpsArgs(PartnerRef):
 class PlaceRelativeArgs(PartnerRef):
     ahead_m: float = Field(ge=-1000, le=1000, description="metres in front of the ego (negative: behind)")
     left_m: float = Field(ge=-1000, le=1000, description="metres to the ego's left (negative: right)")
-    yaw_deg: float = Field(default=0.0, ge=-360, le=360, description="CCW from the ego's heading")
+    yaw_deg: float | None = Field(
+        default=None,
+        ge=-360,
+        le=360,
+        description="CCW from the ego's heading; default: 0 for a new partner, unchanged for one that moves",
+    )
     category: str | None = Field(default=None, min_length=1, max_length=40)
     colour: str | None = Field(default=None, min_length=1, max_length=40)
 
@@ -144,10 +149,15 @@ def _where(partner: PartnerState) -> str:
 
 
 def make_tools(env: Env) -> list:
-    def _place(runtime: Any, ident: str, position: dict, orientation: dict, category, colour, source: str):
+    def _place(
+        runtime: Any, ident: str, position: dict, orientation: dict | None, category, colour, source: str
+    ):
+        """``orientation`` None: a partner that moves keeps its own, a new one faces the ego's way."""
         scene = env.draft(runtime)
         require_panorama(env, runtime, scene)
         existing = scene.partner(ident)
+        if orientation is None:
+            orientation = {} if existing is not None else {"yaw_deg": 0.0, "heading_deg": None}
         fields: dict[str, Any] = {
             "position": PartnerPosition.parse(position),
             **orientation,
@@ -193,12 +203,12 @@ def make_tools(env: Env) -> list:
         partner_id: str,
         ahead_m: float,
         left_m: float,
-        yaw_deg: float = 0.0,
+        yaw_deg: float | None = None,
         category: str | None = None,
         colour: str | None = None,
         runtime: Any = None,
     ) -> tuple[str, dict]:
-        orientation = {"yaw_deg": yaw_deg, "heading_deg": None}
+        orientation = None if yaw_deg is None else {"yaw_deg": yaw_deg, "heading_deg": None}
         position = {"ego": [ahead_m, left_m, 0.0]}
         return _place(runtime, normalise_id(partner_id), position, orientation, category, colour, "relative")
 

@@ -265,3 +265,65 @@ def test_after_undo_it_means_the_partner_the_undo_gave_back(graph):
     removed = _say(graph, "delete it", thread="it")
     assert removed["turn"].tool_names() == ["remove_partner"] and removed["scene"].partner("3") is None
     assert removed["scene"].partner("1") is not None
+
+
+def test_asking_for_what_is_already_so_changes_nothing(graph):
+    """The same model or colour again: said as it is ('already'), no new revision to undo."""
+    for text in ("Stitch the surround view from the sample street", "load the sample partners"):
+        _say(graph, text, thread="again")
+    first = _say(graph, "use the bus model for car 1", thread="again")
+    assert "now uses the bus" in first["messages"][-1].content.lower()
+    again = _say(graph, "use the bus model for car 1", thread="again")
+    answer = again["messages"][-1].content
+    # and no note on how a changed look shows: nothing changed
+    assert answer == "Car 1 (green bus) already uses the Bus (procedural) model.", answer
+    assert again["history"].lineage == first["history"].lineage and again["turn"].changes == []
+    painted = _say(graph, "make car 2 red", thread="again")
+    both = _say(graph, "make cars 2 and 3 red", thread="again")
+    assert both["messages"][-1].content.startswith("Car 3 is now red. Car 2 is already red"), both["messages"]
+    assert len(both["history"].lineage) == len(painted["history"].lineage) + 1
+
+
+def test_a_correction_after_an_undo_takes_back_nothing_else(graph):
+    """'undo' then 'car 3 instead': the undone change is gone, so there is nothing to re-aim (it must
+    not take back the change before it, here loading the partners)."""
+    for text in (
+        "Stitch the surround view from the sample street",
+        "load the sample partners",
+        "make car 2 red",
+    ):
+        _say(graph, text, thread="re-aim")
+    _say(graph, "undo", thread="re-aim")
+    out = _say(graph, "car 3 instead", thread="re-aim")
+    assert len(out["scene"].partners) == 5 and out["scene"].partner("3").color == "silver"
+    assert "no previous change" in out["messages"][-1].content.lower(), out["messages"][-1].content
+
+
+def test_chained_corrections_name_only_what_each_took_back(graph):
+    for text in (
+        "Stitch the surround view from the sample street",
+        "load the sample partners",
+        "make car 2 red",
+    ):
+        _say(graph, text, thread="chain")
+    first = _say(graph, "hmm, car 3 instead", thread="chain")["messages"][-1].content
+    second = _say(graph, "actually car 4", thread="chain")
+    assert first.startswith("Took back the last change (car 2 is now red); car 3 is now red."), first
+    answer = second["messages"][-1].content
+    assert answer.startswith("Took back the last change (car 3 is now red); car 4 is now red."), answer
+    colours = {p.id: p.color for p in second["scene"].partners}
+    assert (colours["2"], colours["3"], colours["4"]) == ("silver", "silver", "red")
+
+
+def test_moving_a_partner_keeps_its_heading(graph):
+    """'move car 7 5 m forward': 5 m further along the ego's x, the same heading, boxed again."""
+    for text in ("Stitch the surround view from the sample street", DEFINE):
+        before = _say(graph, text, thread="move")["scene"].partner
+    car = before("7")
+    out = _say(graph, "move car 7 5 m forward", thread="move")
+    assert out["turn"].error is None, out["turn"].error
+    moved = out["scene"].partner("7")
+    assert moved.ego_xyz[0] == pytest.approx(car.ego_xyz[0] + 5, abs=0.06)
+    assert moved.ego_xyz[1] == pytest.approx(car.ego_xyz[1], abs=0.06)
+    assert (moved.heading_deg, moved.yaw_deg) == (92, None) and moved.boxed
+    assert moved.bbox != car.bbox

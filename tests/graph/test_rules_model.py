@@ -6,9 +6,9 @@ import json
 
 import pytest
 from dialogue_runner import matches
-from langchain_core.messages import HumanMessage, SystemMessage, ToolMessage
+from langchain_core.messages import AIMessage, HumanMessage, SystemMessage, ToolMessage
 
-from chatstitch.graph.rules_model import RulesChatModel, specialist_call
+from chatstitch.graph.rules_model import RulesChatModel, metric_distances, specialist_call
 from chatstitch.tools.agent_tasks import planner_tools
 
 FILES = [
@@ -26,6 +26,11 @@ THREE = [  # two trucks
     {"id": "7", "category": "suv", "color": "red"},
     {"id": "2", "category": "van", "color": "green"},
     {"id": "4", "category": "hatchback", "color": "white"},
+]
+
+SILVER = [
+    {"id": "2", "category": "truck", "color": "silver"},
+    {"id": "3", "category": "hatchback", "color": "silver"},
 ]
 
 # the scene after "make car 3 green": what a correction corrects
@@ -667,6 +672,104 @@ PLANS = [
         "reply",
         {"text": "~nothing is hidden"},
     ),
+    # one among several described ("one of the trucks" is no plural), and "either"
+    (
+        "make one of the trucks red",
+        {"partners": THREE},
+        "ask_user",
+        {"options": ["car 3 (silver truck)", "car 5 (black truck)"]},
+    ),
+    (
+        "make either truck blue",
+        {"partners": THREE},
+        "ask_user",
+        {"options": ["car 3 (silver truck)", "car 5 (black truck)"]},
+    ),
+    (
+        "make either of the vans red",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Paint partner 2 red."}]},
+    ),
+    (  # a colour and a kind together pick one partner ("silver" alone fits two)
+        "make the silver hatchback red",
+        {"partners": SILVER},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Paint partner 3 red."}]},
+    ),
+    ("make the silver one red", {"partners": SILVER}, "ask_user", {"question": "~car 2 (silver truck)"}),
+    (  # a bare reference with a correcting word re-aims the last change
+        "hmm, car 7 instead",
+        AFTER_PAINTING_3,
+        "plan_tasks",
+        {"revert_last": True, "tasks": [{"partner_id": "7", "instruction": "Paint partner 7 green."}]},
+    ),
+    (
+        "actually, the black truck",
+        AFTER_PAINTING_3,
+        "plan_tasks",
+        {"revert_last": True, "tasks": [{"partner_id": "5"}]},
+    ),
+    (
+        "car 4 instead please",
+        AFTER_PAINTING_3,
+        "plan_tasks",
+        {"revert_last": True, "tasks": [{"partner_id": "4"}]},
+    ),
+    ("car 4 instead", {"partners": THREE}, "reply", {"text": "~no previous change"}),
+    # distances in words, feet and yards become metres
+    (
+        "add a white sedan ten metres ahead",
+        {},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"instruction": "~10 m ahead and 0 m to the left of the ego"},
+                {"agent": "perspective"},
+                {"agent": "asset_management"},
+            ]
+        },
+    ),
+    (
+        "add a bus 30 feet ahead and 10 feet to the right",
+        {},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"instruction": "~9.1 m ahead and 3 m to the right of the ego"},
+                {"agent": "perspective"},
+                {"agent": "asset_management"},
+            ]
+        },
+    ),
+    (
+        "add a van twenty-five meters behind",
+        {},
+        "plan_tasks",
+        {"tasks": [{"instruction": "~25 m behind"}, {"agent": "perspective"}, {"agent": "asset_management"}]},
+    ),
+    # moving a partner: by an offset from where it is, or to a place
+    (
+        "move car 7 5 m forward",
+        {"partners": [{**TWO[0], "ego_xy": [12.4, -3.2]}, TWO[1]]},
+        "plan_tasks",
+        {
+            "tasks": [
+                {
+                    "agent": "relative_pose",
+                    "partner_id": "7",
+                    "instruction": "Place partner 7 17.4 m ahead and 3.2 m to the right of the ego.",
+                }
+            ]
+        },
+    ),
+    (
+        "move it to 20 m ahead and 2 m to the left",
+        {"partners": TWO, "focus": "12"},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "12", "instruction": "~20 m ahead and 2 m to the left"}]},
+    ),
+    ("move car 7 2 m to the left", {"partners": TWO}, "reply", {"text": "~do not know where car 7 is"}),
     ("undo", {}, "undo", {"steps": 1}),
     ("undo the last 3 changes", {}, "undo", {"steps": 3}),
     ("redo", {}, "redo", {"steps": 1}),
@@ -787,3 +890,40 @@ def test_bind_tools_passes_openai_schemas():
     bound = RulesChatModel().bind_tools(planner_tools())
     names = [t["function"]["name"] for t in bound.kwargs["tools"]]
     assert names == ["plan_tasks", "ask_user", "undo", "redo", "reply"]
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("add a sedan ten metres ahead", "add a sedan 10 metres ahead"),
+        ("twenty-five meters behind and three m left", "25 meters behind and 3 m left"),
+        ("30 feet ahead", "9.1 m ahead"),
+        ("a 40 ft truck", "a 12.2 m truck"),
+        ("5 yards to the left", "4.6 m to the left"),
+        ("make one of the trucks red", "make one of the trucks red"),  # no unit: not a distance
+        ("car two is 20 m ahead", "car two is 20 m ahead"),
+    ],
+)
+def test_metric_distances(text, expected):
+    assert metric_distances(text) == expected
+
+
+def _answered(command: str, answer: str, **context):
+    """The plan after the user answered the planner's question ``which partner?``."""
+    model = RulesChatModel().bind_tools(planner_tools())
+    message = model.invoke(
+        [
+            SystemMessage("prompt\n" + _context(**context)),
+            HumanMessage(command),
+            AIMessage("Which partner do you mean?"),
+            HumanMessage(answer),
+        ]
+    )
+    return message.tool_calls[0]["name"], message.tool_calls[0]["args"]
+
+
+def test_an_answer_keeps_the_rest_of_the_command():
+    """'make the van blue and the truck red' -> which truck? -> 'car 5': the van is painted too."""
+    name, args = _answered("make the van blue and the truck red", "car 5", partners=THREE)
+    assert name == "plan_tasks"
+    assert [t["instruction"] for t in args["tasks"]] == ["Paint partner 2 blue.", "Paint partner 5 red."]
