@@ -1,9 +1,10 @@
 """The final image of a turn: the panorama with every marked partner drawn on it.
 
 Boxed partners get ``tools.marks.draw_marks`` (3D wireframe, 2D box, marker, label); partners that
-are only marked get a marker and label. The image is stored under the digest of everything it
-depends on (panorama key + each drawn partner's geometry), so a turn that changes only a colour,
-a model or an opacity reuses the same file instead of drawing again.
+are only marked get a marker and label; partners the user hid (``shown`` False) are not drawn.
+The image is stored under the digest of everything it depends on (panorama key + each drawn
+partner's geometry), so a turn that changes only a colour, a model or an opacity reuses the same
+file instead of drawing again.
 
 When the mesh renderer and see-through compositing exist (``tools.agent_render.renderer_available``)
 every partner shown see-through is first rendered with its 3D asset (colour, opacity) at its true
@@ -33,13 +34,13 @@ def _rendered(partner: PartnerState) -> dict:
 def rendered_partners(scene: Scene) -> list[PartnerState]:
     from chatstitch.tools.agent_render import renderer_available
 
-    return [p for p in scene.partners if p.see_through] if renderer_available() else []
+    return [p for p in scene.partners if p.drawn_through] if renderer_available() else []
 
 
 def composite_key(scene: Scene) -> str | None:
     if scene.panorama_key is None:
         return None
-    drawn = [_geometry(p) for p in scene.partners if p.marked or p.boxed]
+    drawn = [_geometry(p) for p in scene.partners if (p.marked or p.boxed) and p.shown]
     renders = [_rendered(p) for p in rendered_partners(scene)]
     return digest(COMPOSITE_VERSION, scene.panorama_key, json.dumps([drawn, renders], sort_keys=True))
 
@@ -67,11 +68,11 @@ def compose(store: ArtifactStore, scene: Scene, bank_getter=None) -> tuple[str |
             image, _ = scene_layer(panorama, scene, bank_getter())
         except Exception:  # the render tool already told the user why; the marks still go on
             image = panorama.image
-    boxed = [p for p in scene.partners if p.boxed]
+    boxed = [p for p in scene.partners if p.boxed and p.shown]
     marks = measure_partners(panorama, [as_partner(p) for p in boxed], scene.ego)
     image = draw_marks(image, marks, wraps=panorama.wraps)
     for partner in scene.partners:
-        if partner.marked and not partner.boxed and partner.pixel is not None:
+        if partner.shown and partner.marked and not partner.boxed and partner.pixel is not None:
             label = f"#{partner.id} {partner.category} {partner.distance_m or 0:.0f} m"
             image = draw_marker(
                 image, partner.pixel, Style(color=PARTNER_COLOUR_BGR), label=label, wraps=panorama.wraps

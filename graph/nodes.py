@@ -736,10 +736,11 @@ class Agents:
                 )
         if renderer_available():
             for partner in after.partners:
-                if not partner.see_through:
+                if not partner.drawn_through:
                     continue
                 was = old.get(partner.id)
                 looks = (
+                    "shown",
                     "see_through",
                     "asset",
                     "rgb",
@@ -797,7 +798,11 @@ class Agents:
             looks = {"asset_management", "foreground_rendering"}
             changed_ids = {str(c.args.get("partner_id")) for c in turn.calls if c.ok and c.agent in looks}
             everyone = "all" in changed_ids
-            plain = [p.id for p in draft.partners if (everyone or p.id in changed_ids) and not p.see_through]
+            plain = [
+                p.id
+                for p in draft.partners
+                if (everyone or p.id in changed_ids) and p.shown and not p.see_through
+            ]
             if plain:
                 notes.append(
                     f"{_cars(plain)} {'is' if len(plain) == 1 else 'are'} drawn as a box; the 3D model, "

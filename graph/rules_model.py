@@ -111,6 +111,15 @@ PLURAL_RE = re.compile(
 )
 # "one of the trucks", "either van": one partner among those described, not all of them
 ONE_OF_RE = re.compile(r"\b(?:one|either)\s+of\b|\beither\b")
+# hiding a partner from the picture (it stays in the scene) and drawing it again; "hidden" is
+# something else: behind a building
+HIDE_RE = (
+    r"\b(?:hide|conceal)\b|\b(?:don't|do not|stop|no longer)\s+(?:draw|show|display)(?:ing)?\b"
+    r"|\bfrom the (?:picture|image|panorama)\b"
+)
+SHOW_AGAIN_RE = (
+    r"\bunhide\b|\b(?:show|draw|display)\b.*\bagain\b|\bvisible\b|\bbring\s+(?:\S+\s+){0,3}?back\b"
+)
 HIDDEN_WORD = r"\b(?:hidden|occluded)\b"
 HIDDEN_RE = re.compile(HIDDEN_WORD + r"|\bbehind\s+(?:the\s+|a\s+)?(?:buildings?|walls?|houses?)\b")
 # what asks to see a partner through what hides it
@@ -672,6 +681,7 @@ class _Planner:
             f"car {p['id']} ({' '.join(w for w in (p.get('color'), p.get('category')) if w) or 'vehicle'}"
             + (", hidden" if p["id"] in hidden_ids and not hidden_only else "")
             + (", shown through buildings" if p.get("see_through") else "")
+            + (", hidden from the picture" if p.get("shown") is False else "")
             + ")"
             for p in chosen
         )
@@ -691,6 +701,8 @@ class _Planner:
             state = "hidden behind a building" if ident in hidden_ids else "not counted as hidden"
             if partner.get("see_through"):
                 state += ", shown through the buildings"
+            if partner.get("shown") is False:
+                state += ", not drawn (hidden from the picture)"
             xy = partner.get("ego_xy")  # ego frame: x ahead, y to the left
             if where and xy is not None:
                 ahead, left = xy
@@ -938,15 +950,32 @@ class _Planner:
                     f"Choose the 3D asset for partner {ident} matching '{description}'.",
                     ident,
                 )
+        # Hide from the picture (kept in the scene), or draw again --------------------------------
+        hide = re.search(HIDE_RE, lowered)
+        again = re.search(SHOW_AGAIN_RE, lowered)
+        if (hide or again) and not re.search(THROUGH_OCCLUDERS + r"|see[- ]?through", lowered):
+            targets = self.resolve(lowered)
+            if isinstance(targets, AIMessage):
+                return targets
+            if not targets:
+                return _reply("There are no partners yet.")
+            for ident in targets:
+                if hide:
+                    self.task("foreground_rendering", f"Hide partner {ident} from the picture.", ident)
+                else:
+                    self.show_again(ident)
+            handled.add("hide")
         # Remove --------------------------------------------------------------------------
         if re.match(r"^\s*(?:never ?mind|forget (?:it|that)|cancel|nothing)\b", lowered):
             return _reply("OK, nothing was changed.")
-        if re.search(
-            r"\b(remove|delete|drop|forget|get rid of)\b|\btake\b.*\bout\b", lowered
-        ) and not re.search(
-            r"\b(?:remove|delete|drop|forget|get rid of)\s+(?:the\s+|its\s+|car\s*#?\d+'s\s+)?"
-            r"(?:transparency|opacity|see-?through|x-?ray|box|boxes|marks?|colou?rs?|models?|highlight)\b",
-            lowered,
+        if (
+            "hide" not in handled
+            and re.search(r"\b(remove|delete|drop|forget|get rid of)\b|\btake\b.*\bout\b", lowered)
+            and not re.search(
+                r"\b(?:remove|delete|drop|forget|get rid of)\s+(?:the\s+|its\s+|car\s*#?\d+'s\s+)?"
+                r"(?:transparency|opacity|see-?through|x-?ray|box|boxes|marks?|colou?rs?|models?|highlight)\b",
+                lowered,
+            )
         ):
             # remove_partner takes one id: "all" becomes one task per partner (undo brings them back)
             everyone = (
@@ -1133,12 +1162,29 @@ class _Planner:
             if not targets:
                 return _reply("There are no partners yet; tell me where one is (GPS or metres ahead/left).")
             for ident in targets:
-                self.task("relative_pose", f"Re-measure partner {ident} on the panorama.", ident)
+                if self.user_hidden(ident):
+                    self.show_again(ident)
+                else:
+                    self.task("relative_pose", f"Re-measure partner {ident} on the panorama.", ident)
             handled.add("mark")
         self.understood = bool(handled)
         if not self.tasks:
             return _reply(f"I did not understand {text[:80]!r}. {HELP}")
         return _answer("plan_tasks", {"tasks": self.tasks})
+
+    def user_hidden(self, ident: str) -> bool:
+        """Whether the user hid partner ``ident`` (every partner, for "all") from the picture."""
+        chosen = [p for p in self.partners if ident in ("all", p["id"])]
+        return bool(chosen) and all(p.get("shown") is False for p in chosen)
+
+    def show_again(self, ident: str) -> None:
+        """'show car 2 again', 'make car 5 visible': a partner the user hid is drawn again; one that
+        is in the picture but hidden behind a building is shown through it."""
+        if ident != "all" and not self.user_hidden(ident) and ident in self.hidden_ids():
+            self.task("view_change", f"Compute the render view of partner {ident}.", ident)
+            self.task("foreground_rendering", f"Show partner {ident} through occluders.", ident)
+        else:
+            self.task("foreground_rendering", f"Show partner {ident} in the picture again.", ident)
 
     def define(self, ident: str, description: str, text: str, lowered: str) -> None:
         self.new_ids.append(ident)
@@ -1287,6 +1333,10 @@ def specialist_call(agent: str, instruction: str, ctx: dict) -> tuple[str, dict]
                 "opacity_change": _num(-amount if change.group(1) == "transparent" else amount),
             }
             return "set_render_style", args
+        if re.search(r"\bfrom the picture\b", lowered):
+            return "set_render_style", {"partner_id": pid, "shown": False}
+        if re.search(r"\bin the picture again\b", lowered):
+            return "set_render_style", {"partner_id": pid, "shown": True}
         if re.search(r"through|see[- ]?through", lowered):
             return "set_render_style", {
                 "partner_id": pid,

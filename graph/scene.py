@@ -72,10 +72,16 @@ class PartnerState(BaseModel):
     # 3D Asset View Change
     view: ViewState | None = None
     # Foreground Rendering
+    shown: bool = Field(default=True, description="drawn in the picture; False: hidden by the user, kept")
     see_through: bool = False
     opacity: float = Field(default=1.0, ge=0.05, le=1.0)
     rendered: bool | None = Field(default=None, description="drawn by the renderer at the last render")
     render_note: str | None = Field(default=None, description="why it could not be rendered")
+
+    @property
+    def drawn_through(self) -> bool:
+        """Drawn with its 3D model through what occludes it (see-through, and not hidden by the user)."""
+        return self.see_through and self.shown
 
     def label(self) -> str:
         words = [w for w in (self.color, self.category) if w]
@@ -123,6 +129,7 @@ class Scene(BaseModel):
                     "marked": p.marked,
                     "boxed": p.boxed,
                     "hidden": p.hidden,
+                    "shown": p.shown,
                     "see_through": p.see_through,
                     "opacity": p.opacity,
                     "rendered": p.rendered,

@@ -74,11 +74,15 @@ class RenderStyleArgs(AgentArgs):
     opacity_change: float | None = Field(
         default=None, ge=-1.0, le=1.0, description="add to the opacity (negative: more transparent)"
     )
+    shown: bool | None = Field(
+        default=None,
+        description="false: hide it from the picture (it stays in the scene); true: draw it again",
+    )
 
     @model_validator(mode="after")
     def _something(self) -> RenderStyleArgs:
-        if self.see_through is None and self.opacity is None and self.opacity_change is None:
-            raise ValueError("give see_through, opacity or opacity_change")
+        if all(v is None for v in (self.see_through, self.opacity, self.opacity_change, self.shown)):
+            raise ValueError("give see_through, opacity, opacity_change or shown")
         if self.opacity is not None and self.opacity_change is not None:
             raise ValueError("give opacity or opacity_change, not both")
         return self
@@ -122,7 +126,7 @@ def layer_key(scene: Scene, bank) -> str:
 
     looks = []
     for partner in scene.partners:
-        if not partner.see_through:
+        if not partner.drawn_through:
             continue
         asset, colour = _asset_and_colour(bank, partner)
         looks.append(
@@ -147,7 +151,7 @@ def scene_layer(panorama, scene: Scene, bank, renderer: str | None = None) -> tu
     if key in _LAYERS:
         _LAYERS.move_to_end(key)
         return _LAYERS[key]
-    partners = [p for p in scene.partners if p.see_through]
+    partners = [p for p in scene.partners if p.drawn_through]
     result = (panorama.image, {})
     if partners:
         result = render_scene(panorama, scene, bank, partners, renderer=renderer)
@@ -222,6 +226,7 @@ def make_tools(env: Env) -> list:
         see_through: bool | None = None,
         opacity: float | None = None,
         opacity_change: float | None = None,
+        shown: bool | None = None,
         runtime: Any = None,
     ) -> tuple[str, dict]:
         scene = env.draft(runtime)
@@ -231,6 +236,10 @@ def make_tools(env: Env) -> list:
             fields: dict[str, Any] = {}
             if see_through is not None:
                 fields["see_through"] = see_through
+            if shown is not None:
+                fields["shown"] = shown
+            elif see_through:  # to be seen through the buildings, it must be in the picture
+                fields["shown"] = True
             if opacity is not None:
                 fields["opacity"] = opacity
             if opacity_change is not None:
@@ -249,6 +258,8 @@ def make_tools(env: Env) -> list:
                 continue
             ops.append(put_partner(after))
             words = []
+            if after.shown != partner.shown:
+                words.append("drawn in the picture again" if after.shown else "hidden from the picture")
             if after.see_through != partner.see_through:
                 words.append(
                     "shown through occluders" if after.see_through else "no longer shown through occluders"
@@ -263,7 +274,10 @@ def make_tools(env: Env) -> list:
     def render_partners(partner_id: str, renderer: str = "mesh", runtime: Any = None) -> tuple[str, dict]:
         scene = env.draft(runtime)
         panorama = require_panorama(env, runtime, scene)
-        chosen = [p for p in targets(scene, partner_id) if p.see_through]
+        picked = targets(scene, partner_id)
+        chosen = [p for p in picked if p.drawn_through]
+        if not chosen and any(p.see_through for p in picked):
+            raise InputError(f"partner {partner_id} is hidden from the picture; ask to show it again first")
         if not chosen:
             raise InputError(
                 f"partner {partner_id} is not shown see-through; ask to see it through the buildings first"
@@ -306,7 +320,7 @@ def make_tools(env: Env) -> list:
                 f"rig {scene.rig.id} has no time sequence (no sequence/sequence.json beside its rig.json), "
                 "so there is nothing to make a video of"
             ) from None
-        wanted = [p for p in scene.partners]
+        wanted = [p for p in scene.partners if p.shown]
         if not wanted:
             raise InputError("there are no partners to show in a video; place or load some first")
         bank = env.bank(runtime)

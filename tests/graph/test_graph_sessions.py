@@ -327,3 +327,43 @@ def test_moving_a_partner_keeps_its_heading(graph):
     assert moved.ego_xyz[1] == pytest.approx(car.ego_xyz[1], abs=0.06)
     assert (moved.heading_deg, moved.yaw_deg) == (92, None) and moved.boxed
     assert moved.bbox != car.bbox
+
+
+def test_a_hidden_partner_is_not_drawn_and_comes_back_unchanged(graph):
+    """Hiding keeps the partner in the scene but draws the picture as if it were gone; drawing it
+    again gives back the very same picture (the composite is addressed by what it shows)."""
+    for thread in ("hide", "gone"):
+        for text in ("Stitch the surround view from the sample street", "load the sample partners"):
+            loaded = _say(graph, text, thread=thread)
+    hidden = _say(graph, "hide car 2", thread="hide")
+    gone = _say(graph, "remove car 2", thread="gone")
+    assert hidden["scene"].partner("2").shown is False and gone["scene"].partner("2") is None
+    assert hidden["artifacts"]["composite"] == gone["artifacts"]["composite"]
+    assert hidden["artifacts"]["composite"] != loaded["artifacts"]["composite"]
+    again = _say(graph, "show car 2 again", thread="hide")
+    assert again["artifacts"]["composite"] == loaded["artifacts"]["composite"]
+    assert again["scene"].partner("2") == loaded["scene"].partner("2")
+
+
+def test_to_see_a_hidden_partner_through_the_buildings_draws_it_again(graph, artifact_dir):
+    from types import SimpleNamespace
+
+    from chatstitch.errors import InputError
+    from chatstitch.tools import agent_render
+    from chatstitch.tools.agent_common import Env
+
+    for text in ("Stitch the surround view from the sample street", "load the sample partners"):
+        _say(graph, text, thread="through")
+    hidden = _say(graph, "hide car 5", thread="through")["scene"]
+    assert hidden.partner("5").shown is False
+    tools = {t.name: t for t in agent_render.make_tools(Env(default=Context(artifact_dir=artifact_dir)))}
+    see_through = hidden.model_copy(
+        update={"partners": [p.model_copy(update={"see_through": p.id == "5"}) for p in hidden.partners]}
+    )
+    runtime = SimpleNamespace(state={"draft": see_through}, context=None, stream_writer=None)
+    with pytest.raises(InputError, match="hidden from the picture"):
+        tools["render_partners"].func(partner_id="5", runtime=runtime)
+    _, payload = tools["set_render_style"].func(partner_id="5", see_through=True, runtime=runtime)
+    assert payload["ops"][0]["partner"]["shown"] is True
+    out = _say(graph, "show car 5 through the building", thread="through")
+    assert out["scene"].partner("5").shown and out["scene"].partner("5").see_through

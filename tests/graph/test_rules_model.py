@@ -770,6 +770,56 @@ PLANS = [
         {"tasks": [{"partner_id": "12", "instruction": "~20 m ahead and 2 m to the left"}]},
     ),
     ("move car 7 2 m to the left", {"partners": TWO}, "reply", {"text": "~do not know where car 7 is"}),
+    # hiding from the picture (kept in the scene) is not removing, and not "hidden behind a building"
+    (
+        "hide car 12",
+        {"partners": TWO},
+        "plan_tasks",
+        {
+            "tasks": [
+                {
+                    "agent": "foreground_rendering",
+                    "partner_id": "12",
+                    "instruction": "Hide partner 12 from the picture.",
+                }
+            ]
+        },
+    ),
+    (
+        "remove car 7 from the picture",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"agent": "foreground_rendering", "instruction": "Hide partner 7 from the picture."}]},
+    ),
+    (
+        "show car 12 again",
+        {"partners": [TWO[0], {**TWO[1], "shown": False}]},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Show partner 12 in the picture again."}]},
+    ),
+    (
+        "show car 12",
+        {"partners": [TWO[0], {**TWO[1], "shown": False}]},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Show partner 12 in the picture again."}]},
+    ),
+    (  # in the picture but behind a building: "visible" means through it
+        "make car 12 visible",
+        {"partners": TWO, "hidden": {"ids": ["12"], "definition": "x"}},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"agent": "view_change", "partner_id": "12"},
+                {"agent": "foreground_rendering", "instruction": "Show partner 12 through occluders."},
+            ]
+        },
+    ),
+    (
+        "list the partners",
+        {"partners": [TWO[0], {**TWO[1], "shown": False}]},
+        "reply",
+        {"text": "~car 12 (black van, hidden from the picture)"},
+    ),
     ("undo", {}, "undo", {"steps": 1}),
     ("undo the last 3 changes", {}, "undo", {"steps": 3}),
     ("redo", {}, "redo", {"steps": 1}),
@@ -851,6 +901,18 @@ SPECIALISTS = [
         "Show partner 5 through occluders.",
         "set_render_style",
         {"partner_id": "5", "see_through": True},
+    ),
+    (
+        "foreground_rendering",
+        "Hide partner 3 from the picture.",
+        "set_render_style",
+        {"partner_id": "3", "shown": False},
+    ),
+    (
+        "foreground_rendering",
+        "Show partner 3 in the picture again.",
+        "set_render_style",
+        {"partner_id": "3", "shown": True},
     ),
     (
         "background_stitching",
