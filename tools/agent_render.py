@@ -322,7 +322,11 @@ def make_tools(env: Env) -> list:
             ) from None
         wanted = [p for p in scene.partners if p.shown]
         if not wanted:
-            raise InputError("there are no partners to show in a video; place or load some first")
+            raise InputError(
+                "every partner is hidden from the picture; show one again first ('show car N again')"
+                if scene.partners
+                else "there are no partners to show in a video; place or load some first"
+            )
         bank = env.bank(runtime)
         assets = {p.id: _asset_and_colour(bank, p, renderer) for p in wanted}
         store = env.store(runtime)
