@@ -913,15 +913,19 @@ class _Planner:
             handled.add("define")
         # A partner moved: by an offset from where it is, or to a place ("move it to 20 m ahead") ---
         if offset is not None and "define" not in handled and re.search(MOVE_VERB, lowered):
-            targets = self.resolve(lowered, allow_all=False)
+            targets = self.resolve(lowered)
             if isinstance(targets, AIMessage):
                 return targets
             if not targets:
                 return _reply("There are no partners to move yet.")
             to_place = re.search(rf"\bto\s+(?:be\s+)?{NUM}\s*m\b", lowered)
             known = {p["id"]: p for p in self.partners}
+            if targets == ["all"]:  # each by the same offset from where it is
+                targets = list(known)
             for ident in targets:
-                now = (known.get(ident) or {}).get("ego_xy")
+                if ident not in known:
+                    return _reply(f"There is no car {ident} in the scene (partners: {', '.join(known)}).")
+                now = known[ident].get("ego_xy")
                 if not to_place and now is None:
                     return _reply(
                         f"I do not know where car {ident} is now, so I cannot move it by an offset."

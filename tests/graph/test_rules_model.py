@@ -770,6 +770,18 @@ PLANS = [
         {"tasks": [{"partner_id": "12", "instruction": "~20 m ahead and 2 m to the left"}]},
     ),
     ("move car 7 2 m to the left", {"partners": TWO}, "reply", {"text": "~do not know where car 7 is"}),
+    ("move car 9 2 m to the left", {"partners": TWO}, "reply", {"text": "~There is no car 9"}),
+    (
+        "move all partners 5 m forward",
+        {"partners": [{**TWO[0], "ego_xy": [12.4, -3.2]}, {**TWO[1], "ego_xy": [-8, 2]}]},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"instruction": "Place partner 7 17.4 m ahead and 3.2 m to the right of the ego."},
+                {"instruction": "Place partner 12 3 m behind and 2 m to the left of the ego."},
+            ]
+        },
+    ),
     # hiding from the picture (kept in the scene) is not removing, and not "hidden behind a building"
     (
         "hide car 12",
