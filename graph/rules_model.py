@@ -92,12 +92,15 @@ HISTORY_RE = re.compile(
     r"|twice|thrice|two|three|four|five|\d+))*\s*[.!?]*\s*"
 )
 EXCEPT_RE = re.compile(r"\b(?:except|but not|other than|apart from|excluding)\b|,\s*not\b", re.I)
+# one more new partner in the same command: "... and a van 10 m behind", "..., and another bus at ..."
+ANOTHER_ONE = rf"(?:an?|another)\s+(?:[a-z]+\s+){{0,3}}?{VEHICLE}\b(?=[^,;]*?(?:\d\s*m\b|\bat\s+{NUM}))"
 # "remove car 3 and make car 2 blue": a new clause starts where a command verb follows
 CLAUSE_RE = re.compile(
     r"\s*(?:,\s*and then|,\s*then|,\s*and|;|\band then\b|\bthen\b|\band also\b|\band\b|,)\s+"
     r"(?=(?:please\s+)?(?:make|paint|colou?r|show|use|remove|delete|add|set|turn|change|give|put|place|spawn"
     r"|render|load|stitch|swap|replace)\b"
-    rf"|{VEHICLE}\s*#?\s*\d+\s+(?:more|less|fully|half|a bit|\d))",  # "... and car 4 more transparent"
+    rf"|{VEHICLE}\s*#?\s*\d+\s+(?:more|less|fully|half|a bit|\d)"  # "... and car 4 more transparent"
+    rf"|{ANOTHER_ONE})",  # "add a bus 20 m ahead and a van 10 m behind"
     re.I,
 )
 ADD_VERB = r"(?:add|put|place|spawn|insert|create|there is|there's|new)"  # a new partner
@@ -779,6 +782,8 @@ class _Planner:
             return self.command(stripped, lowered)
         pending = ""
         for index, clause in enumerate(clauses):  # each clause read on its own, the tasks in one plan
+            if index and re.match(ANOTHER_ONE, clause, re.I):
+                clause = "add " + clause  # the verb of the command's first new partner
             clause = pending + clause
             before = len(self.tasks)
             answer = self.command(clause, clause.lower())

@@ -748,6 +748,42 @@ PLANS = [
         "plan_tasks",
         {"tasks": [{"instruction": "~25 m behind"}, {"agent": "perspective"}, {"agent": "asset_management"}]},
     ),
+    (  # two new partners in one command, the second without its own verb
+        "spawn a bus 20 m ahead and a van 10 m behind",
+        {},
+        "plan_tasks",
+        {
+            "tasks": [
+                {
+                    "partner_id": "1",
+                    "instruction": "Place partner 1 (bus) 20 m ahead and 0 m to the left of the ego.",
+                },
+                {"agent": "perspective", "partner_id": "1"},
+                {"agent": "asset_management", "partner_id": "1"},
+                {
+                    "partner_id": "2",
+                    "instruction": "Place partner 2 (van) 10 m behind and 0 m to the left of the ego.",
+                },
+                {"agent": "perspective", "partner_id": "2"},
+                {"agent": "asset_management", "partner_id": "2"},
+            ]
+        },
+    ),
+    (
+        "put a bus at 39.95715, 116.3109, and a van at 39.95712, 116.31071",
+        {},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"instruction": "~partner 1 (bus) at GPS 39.95715, 116.3109"},
+                {"agent": "perspective"},
+                {"agent": "asset_management"},
+                {"instruction": "~partner 2 (van) at GPS 39.95712, 116.31071"},
+                {"agent": "perspective"},
+                {"agent": "asset_management"},
+            ]
+        },
+    ),
     # moving a partner: by an offset from where it is, or to a place
     (
         "move car 7 5 m forward",
