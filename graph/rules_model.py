@@ -21,6 +21,7 @@ No network, no randomness: the same messages give the same answer.
 from __future__ import annotations
 
 import json
+import math
 import re
 from collections.abc import Sequence
 from typing import Any
@@ -74,9 +75,17 @@ SIZE_WORD_RE = {
     "width_m": re.compile(rf"({NUM})\s*(?:m|metres|meters|metre|meter)\s+wide", re.I),
     "height_m": re.compile(rf"({NUM})\s*(?:m|metres|meters|metre|meter)\s+(?:high|tall)", re.I),
 }
+LENGTH_UNIT = r"(?:m|metres|meters|metre|meter)"
 AHEAD_RE = re.compile(
-    rf"({NUM})\s*(?:m|metres|meters|metre|meter)\s+(ahead|in front|forward|behind|back|to the rear)", re.I
+    rf"({NUM})\s*{LENGTH_UNIT}\s+(ahead|in front|forwards?|behind|back(?:wards)?|to the rear)", re.I
 )
+# the direction first: "move car 3 forward 2 m", "shift the van back by 3 metres"
+AHEAD_FIRST_RE = re.compile(
+    rf"\b(ahead|forwards?|back(?:wards)?)\s+(?:by\s+)?({NUM})\s*{LENGTH_UNIT}\b", re.I
+)
+SIDE_FIRST_RE = re.compile(rf"\b(?:to\s+the\s+)?(left|right)\s+(?:by\s+)?({NUM})\s*{LENGTH_UNIT}\b", re.I)
+# along the line to the ego: "move the truck 4 m closer", "push car 4 10 m further away"
+RADIAL_RE = re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(closer|nearer|further|farther)\b", re.I)
 SIDE_RE = re.compile(
     rf"({NUM})\s*(?:m|metres|meters|metre|meter)\s+(?:to\s+(?:the|our|my)\s+|on\s+the\s+)?(left|right)", re.I
 )
@@ -104,7 +113,8 @@ CLAUSE_RE = re.compile(
     re.I,
 )
 ADD_VERB = r"(?:add|put|place|spawn|insert|create|there is|there's|new)"  # a new partner
-MOVE_VERB = r"\b(?:move|shift|push|nudge|slide|bring|pull)\b"  # a partner that exists
+PAINT_VERB = re.compile(r"\b(?:make|paint|colou?r|turn|change|set|recolou?r)\b")
+MOVE_VERB = r"\b(?:move|shift|push|nudge|slide|bring|pull|drive|reposition|relocate)\b"  # one that exists
 # "increase the transparency of car 2", "lower car 3's opacity" (a change; "... to 30 %" is a level)
 OPACITY_CHANGE = (
     r"\b(?:increase|raise|boost|decrease|reduce|lower|drop)\s+(?:\S+\s+){0,2}?(?:transparency|opacity)\b"
@@ -113,7 +123,7 @@ PLURAL_RE = re.compile(
     r"\bboth\b|\bthe\s+(?:[a-z]+\s+)?(?:sedans|hatchbacks|suvs|vans|pickups|trucks|buses|jeeps|lorries|coaches|ones)\b"
 )
 # "one of the trucks", "either van": one partner among those described, not all of them
-ONE_OF_RE = re.compile(r"\b(?:one|either)\s+of\b|\beither\b")
+ONE_OF_RE = re.compile(rf"\b(?:one|either)\s+of\b|\beither\b|\ban?\s+(?:[a-z]+\s+)?{VEHICLE}\b")
 # hiding a partner from the picture (it stays in the scene) and drawing it again; "hidden" is
 # something else: behind a building
 HIDE_RE = (
@@ -246,6 +256,14 @@ def _word_number(words: str) -> int:
 
 def metric_distances(text: str) -> str:
     """Distances in digits and metres: 'ten metres' -> '10 metres', '30 feet' -> '9.1 m'."""
+    text = re.sub(r"\bhalf an?\s+(?:metre|meter)\b", "0.5 m", text, flags=re.I)
+    text = re.sub(r"\b(?:a|one)\s+(?:metre|meter)\b", "1 m", text, flags=re.I)
+    text = re.sub(
+        r"\b(?:a|one)\s+hundred(?=\s+(?:m|metres?|meters?|feet|foot|ft|yards?|yds?)\b)",
+        "100",
+        text,
+        flags=re.I,
+    )
     text = DISTANCE_WORDS_RE.sub(lambda m: str(_word_number(m.group(1))), text)
     return IMPERIAL_RE.sub(
         lambda m: f"{_fmt(round(float(m.group(1)) * METRES_PER[m.group(2)[0].lower()], 1))} m", text
@@ -444,16 +462,27 @@ def size_from(text: str) -> dict[str, float]:
     return out
 
 
-def offset_from(text: str) -> tuple[float, float] | None:
+def offset_axes(text: str) -> tuple[float | None, float | None]:
+    """(metres ahead, metres to the left) the text names; None for an axis it does not name."""
     ahead_m = left_m = None
     match = AHEAD_RE.search(text)
+    first = None if match else AHEAD_FIRST_RE.search(text)
+    if match or first:
+        value, word = (match.group(1), match.group(2)) if match else (first.group(2), first.group(1))
+        ahead_m = (
+            -float(value) if word.lower().startswith(("behind", "back", "to the rear")) else float(value)
+        )
+    match = SIDE_RE.search(text) or SIDE_FIRST_RE.search(text)
     if match:
-        value = float(match.group(1))
-        ahead_m = -value if match.group(2).lower() in ("behind", "back", "to the rear") else value
-    match = SIDE_RE.search(text)
-    if match:
-        value = float(match.group(1))
-        left_m = value if match.group(2).lower() == "left" else -value
+        value, word = (
+            (match.group(1), match.group(2)) if match.re is SIDE_RE else (match.group(2), match.group(1))
+        )
+        left_m = float(value) if word.lower() == "left" else -float(value)
+    return ahead_m, left_m
+
+
+def offset_from(text: str) -> tuple[float, float] | None:
+    ahead_m, left_m = offset_axes(text)
     if ahead_m is None and left_m is None:
         return None
     return _num(ahead_m or 0.0), _num(left_m or 0.0)
@@ -586,6 +615,8 @@ class _Planner:
                 return [p["id"] for p in described]  # "the trucks", "both vans": every one described
             if len(described) > 1:
                 return self.ask_which(described)
+            listed = ", ".join(self.label(p) for p in self.partners)
+            return _reply(f"No partner fits that description (partners: {listed}). Nothing was changed.")
         if HIDDEN_RE.search(lowered) and not re.search(
             r"\b(it|its|him|her|that one|this one|them)\b", lowered
         ):
@@ -649,7 +680,9 @@ class _Planner:
     def described(self, text: str) -> list[dict] | None:
         """Partners matching 'the red one', 'the truck', 'both trucks' (None: the text describes none)."""
         lowered = text.lower()
-        match = re.search(r"\b(?:the|both|either)\s+(?:other\s+)?(?!of\b)([a-z]+)(?:\s+([a-z]+))?", lowered)
+        match = re.search(
+            r"\b(?:the|both|either|an?)\s+(?:other\s+)?(?!of\b)([a-z]+)(?:\s+([a-z]+))?", lowered
+        )
         if not match:
             return None
 
@@ -660,6 +693,13 @@ class _Planner:
 
         word, noun = match.group(1), match.group(2)
         colour = find_colour(word)
+        if (
+            colour is not None
+            and noun is None
+            and colour == last_colour(lowered)
+            and PAINT_VERB.search(lowered)
+        ):
+            return None  # "make them both yellow": the colour asked for, not a description
         category = kind(word)
         if colour is not None and noun:  # "the silver hatchback": a colour, then what it paints
             category = kind(noun)
@@ -917,28 +957,11 @@ class _Planner:
             )
             handled.add("define")
         # A partner moved: by an offset from where it is, or to a place ("move it to 20 m ahead") ---
-        if offset is not None and "define" not in handled and re.search(MOVE_VERB, lowered):
-            targets = self.resolve(lowered)
-            if isinstance(targets, AIMessage):
-                return targets
-            if not targets:
-                return _reply("There are no partners to move yet.")
-            to_place = re.search(rf"\bto\s+(?:be\s+)?{NUM}\s*m\b", lowered)
-            known = {p["id"]: p for p in self.partners}
-            if targets == ["all"]:  # each by the same offset from where it is
-                targets = list(known)
-            for ident in targets:
-                if ident not in known:
-                    return _reply(f"There is no car {ident} in the scene (partners: {', '.join(known)}).")
-                now = known[ident].get("ego_xy")
-                if not to_place and now is None:
-                    return _reply(
-                        f"I do not know where car {ident} is now, so I cannot move it by an offset."
-                    )
-                ahead, left = offset if to_place else (now[0] + offset[0], now[1] + offset[1])
-                self.task(
-                    "relative_pose", f"Place partner {ident} {ego_place(ahead, left)} of the ego.", ident
-                )
+        radial = RADIAL_RE.search(lowered)
+        if (offset is not None or radial) and "define" not in handled and re.search(MOVE_VERB, lowered):
+            answer = self.move(lowered, radial)
+            if answer is not None:
+                return answer
             handled.add("move")
         if "define" in handled:
             sizes = size_from(text)
@@ -1176,10 +1199,54 @@ class _Planner:
                 else:
                     self.task("relative_pose", f"Re-measure partner {ident} on the panorama.", ident)
             handled.add("mark")
+        if not handled and re.search(MOVE_VERB, lowered):
+            return _reply(
+                "How far, and which way? For example 'move car 3 5 m forward', 'move it 2 m to the left', "
+                "'move the truck 4 m closer' or 'move car 3 to 20 m ahead'. Nothing was changed."
+            )
         self.understood = bool(handled)
         if not self.tasks:
             return _reply(f"I did not understand {text[:80]!r}. {HELP}")
         return _answer("plan_tasks", {"tasks": self.tasks})
+
+    def move(self, lowered: str, radial: re.Match | None) -> AIMessage | None:
+        """The tasks of 'move car 3 5 m forward' (an offset from where it is), 'move it to 20 m
+        ahead' (a place; an axis it does not name stays as it is) or 'move the truck 4 m closer'."""
+        targets = self.resolve(lowered)
+        if isinstance(targets, AIMessage):
+            return targets
+        if not targets:
+            return _reply("There are no partners to move yet.")
+        known = {p["id"]: p for p in self.partners}
+        if targets == ["all"]:  # each by the same offset from where it is
+            targets = list(known)
+        to_place = re.search(rf"\bto\s+(?:be\s+)?{NUM}\s*{LENGTH_UNIT}\b", lowered)
+        axes = offset_axes(lowered)
+        for ident in targets:
+            if ident not in known:
+                return _reply(f"There is no car {ident} in the scene (partners: {', '.join(known)}).")
+            now = known[ident].get("ego_xy")
+            if ((to_place and None in axes) or radial) and now is None:
+                return _reply(f"I do not know where car {ident} is now, so I cannot move it that way.")
+            if to_place:
+                ahead, left = (now[i] if axes[i] is None else axes[i] for i in (0, 1))
+                self.task(
+                    "relative_pose", f"Place partner {ident} {ego_place(ahead, left)} of the ego.", ident
+                )
+                continue
+            if radial:
+                distance, step = math.hypot(*now), float(radial.group(1))
+                if radial.group(2) in ("closer", "nearer"):
+                    if step >= distance:
+                        return _reply(
+                            f"Car {ident} is only {distance:.0f} m away; it cannot come {step:g} m closer."
+                        )
+                    step = -step
+                ahead, left = now[0] / distance * step, now[1] / distance * step
+            else:
+                ahead, left = offset_from(lowered)
+            self.task("relative_pose", f"Move partner {ident} by {ego_place(ahead, left)}.", ident)
+        return None
 
     def user_hidden(self, ident: str) -> bool:
         """Whether the user hid partner ``ident`` (every partner, for "all") from the picture."""
@@ -1295,6 +1362,8 @@ def specialist_call(agent: str, instruction: str, ctx: dict) -> tuple[str, dict]
                 args["heading_deg"] = heading
             return "place_partner_gps", {**args, **_tags(text)}
         offset = offset_from(text)
+        if offset is not None and re.match(r"\s*move\b.*\bby\b", lowered):
+            return "move_partner", {"partner_id": pid, "ahead_m": offset[0], "left_m": offset[1]}
         if offset is not None:
             return "place_partner_relative", {
                 "partner_id": pid,

@@ -66,6 +66,11 @@ class PlaceRelativeArgs(PartnerRef):
     colour: str | None = Field(default=None, min_length=1, max_length=40)
 
 
+class MoveArgs(PartnerRef):
+    ahead_m: float = Field(ge=-1000, le=1000, description="metres further ahead of where it is (negative: back)")
+    left_m: float = Field(ge=-1000, le=1000, description="metres further to the left (negative: right)")
+
+
 class LoadPartnersArgs(AgentArgs):
     file: str = Field(min_length=1, max_length=200, description="file registry id of a partners file")
 
@@ -212,6 +217,14 @@ def make_tools(env: Env) -> list:
         position = {"ego": [ahead_m, left_m, 0.0]}
         return _place(runtime, normalise_id(partner_id), position, orientation, category, colour, "relative")
 
+    def move_partner(partner_id: str, ahead_m: float, left_m: float, runtime: Any = None) -> tuple[str, dict]:
+        """By an offset from where the partner is now (the ego's axes), keeping its orientation."""
+        scene = env.draft(runtime)
+        partner = find_partner(scene, partner_id)
+        x, y, z = partner.ego_xyz or partner_to_ego(scene.ego, partner.position)
+        position = {"ego": [x + ahead_m, y + left_m, z]}
+        return _place(runtime, partner.id, position, None, None, None, "relative")
+
     def load_partners_file(file: str, runtime: Any = None) -> tuple[str, dict]:
         ctx = env.context(runtime)
         entry = ctx.files.get(file, "partners")
@@ -267,6 +280,12 @@ def make_tools(env: Env) -> list:
             "place_partner_relative",
             PlaceRelativeArgs,
             "Place (or move) a partner by its offset from the ego (metres ahead, metres to the left).",
+        ),
+        make_tool(
+            move_partner,
+            "move_partner",
+            MoveArgs,
+            "Move a partner by metres ahead and to the left of where it is now (it keeps its heading).",
         ),
         make_tool(
             load_partners_file,

@@ -367,3 +367,17 @@ def test_to_see_a_hidden_partner_through_the_buildings_draws_it_again(graph, art
     assert payload["ops"][0]["partner"]["shown"] is True
     out = _say(graph, "show car 5 through the building", thread="through")
     assert out["scene"].partner("5").shown and out["scene"].partner("5").see_through
+
+
+def test_correcting_a_move_moves_the_other_partner_by_the_same_offset(graph):
+    """'move car 3 5 m forward', then 'actually car 1': car 3 is back, car 1 went 5 m from its own place."""
+    for text in ("Stitch the surround view from the sample street", "load the sample partners"):
+        start = _say(graph, text, thread="move-fix")["scene"]
+    _say(graph, "move car 3 5 m forward", thread="move-fix")
+    out = _say(graph, "actually car 1", thread="move-fix")
+    assert out["turn"].error is None, out["turn"].error
+    assert out["scene"].partner("3") == start.partner("3")
+    before, after = start.partner("1").ego_xyz, out["scene"].partner("1").ego_xyz
+    assert after[0] == pytest.approx(before[0] + 5, abs=0.06) and after[1] == pytest.approx(
+        before[1], abs=0.06
+    )

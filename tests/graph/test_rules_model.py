@@ -794,7 +794,7 @@ PLANS = [
                 {
                     "agent": "relative_pose",
                     "partner_id": "7",
-                    "instruction": "Place partner 7 17.4 m ahead and 3.2 m to the right of the ego.",
+                    "instruction": "Move partner 7 by 5 m ahead and 0 m to the left.",
                 }
             ]
         },
@@ -805,7 +805,57 @@ PLANS = [
         "plan_tasks",
         {"tasks": [{"partner_id": "12", "instruction": "~20 m ahead and 2 m to the left"}]},
     ),
-    ("move car 7 2 m to the left", {"partners": TWO}, "reply", {"text": "~do not know where car 7 is"}),
+    (  # the tool adds the offset to where the partner is; to a place, an unnamed axis is kept
+        "move car 7 2 m to the left",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Move partner 7 by 0 m ahead and 2 m to the left."}]},
+    ),
+    (
+        "move car 7 to 20 metres ahead",
+        {"partners": [{**TWO[0], "ego_xy": [12.4, -3.2]}, TWO[1]]},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Place partner 7 20 m ahead and 3.2 m to the right of the ego."}]},
+    ),
+    ("move car 7 to 20 m ahead", {"partners": TWO}, "reply", {"text": "~do not know where car 7 is"}),
+    (  # along the line to the ego: 13 m away, 5 m closer
+        "move car 7 5 m closer",
+        {"partners": [{**TWO[0], "ego_xy": [12, -5]}, TWO[1]]},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Move partner 7 by 4.6 m behind and 1.9 m to the left."}]},
+    ),
+    (
+        "move car 7 20 m closer",
+        {"partners": [{**TWO[0], "ego_xy": [12, -5]}]},
+        "reply",
+        {"text": "~only 13 m away"},
+    ),
+    (
+        "shift the van back 3 metres",
+        {"partners": TWO},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"partner_id": "12", "instruction": "Move partner 12 by 3 m behind and 0 m to the left."}
+            ]
+        },
+    ),
+    (
+        "nudge car 7 half a metre to the right",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Move partner 7 by 0 m ahead and 0.5 m to the right."}]},
+    ),
+    ("move it", {"partners": TWO, "focus": "7"}, "reply", {"text": "~How far, and which way?"}),
+    # a description that fits no partner acts on none (not on the one "it" means)
+    ("delete the white sedan", {"partners": TWO, "focus": "7"}, "reply", {"text": "~No partner fits"}),
+    ("make the green suv blue", {"partners": THREE, "focus": "4"}, "reply", {"text": "~No partner fits"}),
+    (
+        "hide a truck",
+        {"partners": THREE},
+        "ask_user",
+        {"options": ["car 3 (silver truck)", "car 5 (black truck)"]},
+    ),
     ("move car 9 2 m to the left", {"partners": TWO}, "reply", {"text": "~There is no car 9"}),
     (
         "move all partners 5 m forward",
@@ -813,8 +863,8 @@ PLANS = [
         "plan_tasks",
         {
             "tasks": [
-                {"instruction": "Place partner 7 17.4 m ahead and 3.2 m to the right of the ego."},
-                {"instruction": "Place partner 12 3 m behind and 2 m to the left of the ego."},
+                {"instruction": "Move partner 7 by 5 m ahead and 0 m to the left."},
+                {"instruction": "Move partner 12 by 5 m ahead and 0 m to the left."},
             ]
         },
     ),
@@ -949,6 +999,12 @@ SPECIALISTS = [
         "Show partner 5 through occluders.",
         "set_render_style",
         {"partner_id": "5", "see_through": True},
+    ),
+    (
+        "relative_pose",
+        "Move partner 3 by 5 m ahead and 2 m to the right.",
+        "move_partner",
+        {"partner_id": "3", "ahead_m": 5, "left_m": -2},
     ),
     (
         "foreground_rendering",
