@@ -794,9 +794,9 @@ class Agents:
                 "3D rendering is not available in this build, so the image shows the partners marked and "
                 "boxed; model, colour, view and see-through settings are kept for the renderer"
             )
-        elif touched:
-            looks = {"asset_management", "foreground_rendering"}
-            changed_ids = {str(c.args.get("partner_id")) for c in turn.calls if c.ok and c.agent in looks}
+        elif touched and not any(c.ok and c.name in PLACING_TOOLS for c in turn.calls):
+            # said when the user asked for a look a box cannot show, not for each new partner's model
+            changed_ids = {str(c.args.get("partner_id")) for c in turn.calls if c.ok and _asks_a_look(c)}
             everyone = "all" in changed_ids
             plain = [
                 p.id
@@ -849,6 +849,15 @@ class Agents:
             "clarify": None,
             "turn": turn,
         }
+
+
+PLACING_TOOLS = frozenset({"place_partner_gps", "place_partner_relative", "load_partners_file"})
+
+
+def _asks_a_look(call: CallRecord) -> bool:
+    """A colour, a model or an opacity: what only a partner drawn with its 3D model shows."""
+    opacity = call.name == "set_render_style" and bool({"opacity", "opacity_change"} & set(call.args))
+    return call.name in ("set_colour", "choose_asset") or opacity
 
 
 DERIVED_VERBS = {

@@ -100,7 +100,11 @@ HISTORY_RE = re.compile(
     r"(?:\s+(?:that|it|this|please|again|the|last|changes?|steps?|times|everything|all"
     r"|twice|thrice|two|three|four|five|\d+))*\s*[.!?]*\s*"
 )
-EXCEPT_RE = re.compile(r"\b(?:except|but not|other than|apart from|excluding)\b|,\s*not\b", re.I)
+EXCEPT_RE = re.compile(
+    r"\b(?:except|but not|other than|apart from|excluding)\b|,\s*not\b"
+    r"|(?<=\ball)\s+but\b|(?<=\beverything)\s+but\b|(?<=\beveryone)\s+but\b",  # "hide all but car 4"
+    re.I,
+)
 # one more new partner in the same command: "... and a van 10 m behind", "..., and another bus at ..."
 ANOTHER_ONE = rf"(?:an?|another)\s+(?:[a-z]+\s+){{0,3}}?{VEHICLE}\b(?=[^,;]*?(?:\d\s*m\b|\bat\s+{NUM}))"
 # "remove car 3 and make car 2 blue": a new clause starts where a command verb follows
@@ -126,12 +130,16 @@ PLURAL_RE = re.compile(
 ONE_OF_RE = re.compile(rf"\b(?:one|either)\s+of\b|\beither\b|\ban?\s+(?:[a-z]+\s+)?{VEHICLE}\b")
 # hiding a partner from the picture (it stays in the scene) and drawing it again; "hidden" is
 # something else: behind a building
+_PICTURE = r"(?:the\s+)?(?:picture|image|panorama|view|render(?:ing)?|composite)\b"
 HIDE_RE = (
-    r"\b(?:hide|conceal)\b|\b(?:don't|do not|stop|no longer)\s+(?:draw|show|display)(?:ing)?\b"
-    r"|\bfrom the (?:picture|image|panorama)\b"
+    r"\b(?:hide|conceal)\b|\binvisible\b"
+    r"|\b(?:don't|do not|stop|no longer)\s+(?:draw|show|display|render)(?:ing)?\b"
+    rf"|\b(?:from|out of)\s+{_PICTURE}"
+    rf"|\b(?:remove|take|drop|get rid of|leave)\b.*\bin\s+{_PICTURE}"
 )
 SHOW_AGAIN_RE = (
-    r"\bunhide\b|\b(?:show|draw|display)\b.*\bagain\b|\bvisible\b|\bbring\s+(?:\S+\s+){0,3}?back\b"
+    r"\bunhide\b|\bstop hiding\b|\b(?:show|draw|display|render)(?:ing)?\b.*\bagain\b|\bvisible\b"
+    r"|\b(?:bring|put)\s+(?:\S+\s+){0,3}?back\b"
 )
 HIDDEN_WORD = r"\b(?:hidden|occluded)\b"
 HIDDEN_RE = re.compile(HIDDEN_WORD + r"|\bbehind\s+(?:the\s+|a\s+)?(?:buildings?|walls?|houses?)\b")
@@ -151,7 +159,15 @@ CORRECTION_RE = re.compile(
     r"(?:[,\s]+(?:instead|rather|actually|please|then))*\s*[.!]*\s*",
     re.I,
 )
-CORRECTING_WORD = re.compile(r"\b(?:no|nope|actually|rather|instead|meant|mean|sorry|oops|make that)\b")
+CORRECTING_WORD = re.compile(r"\b(?:no|nope|actually|rather|instead|meant|mean|sorry|oops|wait|make that)\b")
+# the last change again, for one more partner: "and car 4 too", "also the van", "same for car 3"
+ALSO_RE = re.compile(
+    r"\s*(?:(?:and|also|plus|now|ok|okay)[,]?\s+)*(?:(?:do\s+)?(?:the\s+)?same\s+(?:for|with)\s+)?"
+    rf"(?:{VEHICLE}s?\s*#?\s*\d+|#\d+|the\s+(?:other\s+)?[a-z]+(?:\s+[a-z]+)?)"
+    r"(?:[,\s]+(?:too|as well|also|please))*\s*[.!]*\s*",
+    re.I,
+)
+ALSO_WORD = re.compile(r"\b(?:also|too|as well|same)\b")
 _SUBJECT = r"(?:it|him|her|them|car\s*#?\d+|#\d+)"
 _TO_END = r"\s*[.!]*$"
 _NOT_A_DEGREE = r"(?!(?:tiny\s+)?(?:bit|little|touch|tad|lot)\b)"  # "make it a bit more ...": no model
@@ -182,7 +198,9 @@ MODEL_PHRASES = tuple(
     )
 )
 ALL_RE = re.compile(
-    r"\b(all|every|each)\b\s*(?:the\s+)?(?:partners?|cars?|vehicles?|of them)|\bthem all\b", re.I
+    r"\b(all|every|each)\b\s*(?:the\s+)?(?:partners?|cars?|vehicles?|of them)|\bthem all\b"
+    r"|\beverything\b|\beveryone\b|\beverybody\b",
+    re.I,
 )
 METHODS = ("homography", "identity", "calibrated", "svudis")
 CATEGORY_WORDS = (
@@ -588,7 +606,7 @@ class _Planner:
         excluded = EXCEPT_RE.search(text)
         if excluded:  # "every car except car 3", "make car 2 red, not car 3"
             head = text[: excluded.start()]
-            everyone = ALL_RE.search(head) or re.search(r"\bevery\b", head, re.I)
+            everyone = ALL_RE.search(head) or re.search(r"\b(?:every|all)\b", head, re.I)
             kept = [p["id"] for p in self.partners] if everyone else self.resolve(head, describe=describe)
             if isinstance(kept, AIMessage):
                 return kept
@@ -722,7 +740,7 @@ class _Planner:
             return self.none_hidden()
         listed = "; ".join(
             f"car {p['id']} ({' '.join(w for w in (p.get('color'), p.get('category')) if w) or 'vehicle'}"
-            + (", hidden" if p["id"] in hidden_ids and not hidden_only else "")
+            + (", behind a building" if p["id"] in hidden_ids and not hidden_only else "")
             + (", shown through buildings" if p.get("see_through") else "")
             + (", hidden from the picture" if p.get("shown") is False else "")
             + ")"
@@ -731,8 +749,9 @@ class _Planner:
         what = "hidden partner" if hidden_only else "partner"
         return f"{len(chosen)} {what}{'s' if len(chosen) != 1 else ''}: {listed}."
 
-    def about(self, ids: list[str], *, where: bool) -> str:
-        """'is car 5 hidden?', 'where is car 5?': answered from the scene (nothing is changed)."""
+    def about(self, ids: list[str], *, where: bool, colour: bool = False) -> str:
+        """'is car 5 hidden?', 'where is car 5?', 'what colour is car 2?': answered from the scene
+        (nothing is changed)."""
         known = {p["id"]: p for p in self.partners}
         hidden_ids = self.hidden_ids()
         lines = []
@@ -740,6 +759,9 @@ class _Planner:
             partner = known.get(ident)
             if partner is None:
                 lines.append(f"there is no car {ident}")
+                continue
+            if colour:
+                lines.append(f"{self.label(partner)} is {partner.get('color') or 'of no set colour'}")
                 continue
             state = "hidden behind a building" if ident in hidden_ids else "not counted as hidden"
             if partner.get("see_through"):
@@ -749,10 +771,9 @@ class _Planner:
             xy = partner.get("ego_xy")  # ego frame: x ahead, y to the left
             if where and xy is not None:
                 ahead, left = xy
-                place = (
-                    f"{abs(ahead):.0f} m {'ahead' if ahead >= 0 else 'behind'} and "
-                    f"{abs(left):.0f} m to the {'left' if left >= 0 else 'right'}"
-                )
+                along = f"{abs(ahead):.0f} m {'ahead' if ahead >= 0 else 'behind'}"
+                side = f"{abs(left):.0f} m to the {'left' if left >= 0 else 'right'}"
+                place = along if abs(left) < 0.5 else side if abs(ahead) < 0.5 else f"{along} and {side}"
                 seen = "in view" if partner.get("visible") else "out of view"
                 lines.append(f"{self.label(partner)} is {place}, {seen}, {state}")
             else:
@@ -788,8 +809,13 @@ class _Planner:
             return _reply("Hello! " + HELP)
         if re.match(r"^\s*(?:are|is)\s+(?:there\s+)?any\b", lowered) and re.search(HIDDEN_WORD, lowered):
             return _reply(self.inventory(True))
-        if re.match(r"^\s*(?:is|where is|where's)\b", lowered) and (asked := explicit_ids(text)):
-            return _reply(self.about(asked, where=lowered.lstrip().startswith("where")))
+        question = re.match(
+            r"^\s*(?:is|are|where is|where are|where's|what colou?r is|what colou?r are)\b", lowered
+        )
+        if question and (asked := explicit_ids(text)):
+            return _reply(
+                self.about(asked, where="where" in question.group(), colour="colo" in question.group())
+            )
         if re.match(
             r"^\s*(?:what|which|list|how many|show me the list of)\b.*\b(?:partners?|cars?|vehicles?)\b",
             lowered,
@@ -817,6 +843,8 @@ class _Planner:
             return self.correct(lowered)
         if CORRECTION_RE.fullmatch(lowered) and CORRECTING_WORD.search(lowered):
             return self.correct(lowered)
+        if ALSO_RE.fullmatch(lowered) and ALSO_WORD.search(lowered):
+            return self.correct(lowered, keep_last=True)
         clauses = [c for c in CLAUSE_RE.split(stripped) if c and c.strip()]
         if len(clauses) == 1:
             return self.command(stripped, lowered)
@@ -842,11 +870,13 @@ class _Planner:
             self.clause_ids = list(dict.fromkeys(ids)) or self.clause_ids
         return _answer("plan_tasks", {"tasks": self.tasks})
 
-    def correct(self, lowered: str) -> AIMessage:
+    def correct(self, lowered: str, *, keep_last: bool = False) -> AIMessage:
+        """The last change re-aimed at another partner; ``keep_last``: done for it too ("and car 4 too")."""
         last = self.ctx.get("last_tasks") or []
         previous = sorted({t["partner_id"] for t in last if t.get("partner_id")})
         if not last or not previous:
-            return _reply("There is no previous change about a partner to correct.")
+            what = "repeat for another partner" if keep_last else "correct"
+            return _reply(f"There is no previous change about a partner to {what}.")
         wanted = [i for i in explicit_ids(lowered) if i not in previous]
         if self.forced:
             wanted = [self.forced]
@@ -866,7 +896,7 @@ class _Planner:
             pid = item.get("partner_id")
             instruction = re.sub(rf"\bpartner {re.escape(old)}\b", f"partner {new}", item["instruction"])
             tasks.append({**item, "instruction": instruction, "partner_id": new if pid == old else pid})
-        return _answer("plan_tasks", {"tasks": tasks, "revert_last": True})
+        return _answer("plan_tasks", {"tasks": tasks, "revert_last": not keep_last})
 
     def command(self, text: str, lowered: str) -> AIMessage:
         """The plan for one command (or one clause of it); ``self.understood`` says whether any part
@@ -991,6 +1021,12 @@ class _Planner:
                 return targets
             if not targets:
                 return _reply("There are no partners yet.")
+            gone = [i for i in targets if i != "all" and i not in self.ids]
+            if gone:
+                return _reply(
+                    f"There is no car {', '.join(gone)} in the scene (partners: "
+                    f"{', '.join(self.ids) or 'none'}); if you removed it, 'undo' brings it back."
+                )
             for ident in targets:
                 if hide:
                     self.task("foreground_rendering", f"Hide partner {ident} from the picture.", ident)
@@ -1193,9 +1229,12 @@ class _Planner:
                 return targets
             if not targets:
                 return _reply("There are no partners yet; tell me where one is (GPS or metres ahead/left).")
+            shown_word = re.search(r"\b(?:show|see|display)\b", lowered)
             for ident in targets:
-                if self.user_hidden(ident):
-                    self.show_again(ident)
+                if self.user_hidden(ident) or (
+                    shown_word and ident in self.hidden_ids() and not self.shown_through(ident)
+                ):
+                    self.show_again(ident)  # drawn again, or seen through the building that hides it
                 else:
                     self.task("relative_pose", f"Re-measure partner {ident} on the panorama.", ident)
             handled.add("mark")

@@ -53,7 +53,9 @@ def make_tools(env: Env) -> list:
                 boxed=True,
             )
             ops.append(put_partner(boxed))
-            dims = f"{boxed.length_m:g} x {boxed.width_m:g} x {boxed.height_m:g} m"
+            dims = (
+                " x ".join(f"{round(v, 1):g}" for v in (boxed.length_m, boxed.width_m, boxed.height_m)) + " m"
+            )
             if projection.bbox is None:
                 lines.append(f"partner {boxed.id}: box {dims} is outside every camera")
             else:

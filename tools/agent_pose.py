@@ -67,7 +67,9 @@ class PlaceRelativeArgs(PartnerRef):
 
 
 class MoveArgs(PartnerRef):
-    ahead_m: float = Field(ge=-1000, le=1000, description="metres further ahead of where it is (negative: back)")
+    ahead_m: float = Field(
+        ge=-1000, le=1000, description="metres further ahead of where it is (negative: back)"
+    )
     left_m: float = Field(ge=-1000, le=1000, description="metres further to the left (negative: right)")
 
 

@@ -381,3 +381,22 @@ def test_correcting_a_move_moves_the_other_partner_by_the_same_offset(graph):
     assert after[0] == pytest.approx(before[0] + 5, abs=0.06) and after[1] == pytest.approx(
         before[1], abs=0.06
     )
+
+
+def test_the_box_note_comes_with_a_look_the_box_cannot_show(graph):
+    """'drawn as a box; the 3D model, colour and opacity show ...' answers a colour, model or opacity
+    asked for a boxed partner, and no other turn (a new partner's model, drawing one again)."""
+    note = "drawn as a box"
+    for text in ("Stitch the surround view from the sample street", "load the sample partners"):
+        _say(graph, text, thread="note")
+    said = {
+        text: _say(graph, text, thread="note")["messages"][-1].content
+        for text in (
+            "hide car 2",
+            "show car 2 again",
+            "add a white sedan 30 m ahead and 5 m to the left",
+            "make car 3 red",
+            "make car 3 more transparent",
+        )
+    }
+    assert [note in answer for answer in said.values()] == [False, False, False, True, True], said

@@ -228,7 +228,7 @@ PLANS = [
         "what partners are there?",
         {"partners": TWO, "hidden": {"ids": ["12"], "definition": "x"}},
         "reply",
-        {"text": "2 partners: car 7 (red suv); car 12 (black van, hidden)."},
+        {"text": "2 partners: car 7 (red suv); car 12 (black van, behind a building)."},
     ),
     (
         "which cars are hidden?",
@@ -918,6 +918,93 @@ PLANS = [
         "reply",
         {"text": "~car 12 (black van, hidden from the picture)"},
     ),
+    # more ways to hide from the picture (never a removal) and to draw again
+    (
+        "take car 12 out of the picture",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Hide partner 12 from the picture."}]},
+    ),
+    (
+        "remove car 12 from the view",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Hide partner 12 from the picture."}]},
+    ),
+    (
+        "get rid of car 12 in the picture for now",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Hide partner 12 from the picture."}]},
+    ),
+    (
+        "make car 12 invisible",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Hide partner 12 from the picture."}]},
+    ),
+    (
+        "don't render car 12",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Hide partner 12 from the picture."}]},
+    ),
+    (
+        "hide all but car 4",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "3"}, {"partner_id": "5"}, {"partner_id": "7"}, {"partner_id": "2"}]},
+    ),
+    ("hide everything", {"partners": TWO, "focus": "7"}, "plan_tasks", {"tasks": [{"partner_id": "all"}]}),
+    *[
+        (
+            wording,
+            {"partners": [TWO[0], {**TWO[1], "shown": False}]},
+            "plan_tasks",
+            {"tasks": [{"instruction": "Show partner 12 in the picture again."}]},
+        )
+        for wording in (
+            "put car 12 back",
+            "stop hiding car 12",
+            "start drawing car 12 again",
+            "put the van back in the picture",
+        )
+    ],
+    ("bring back car 9", {"partners": TWO}, "reply", {"text": "~'undo' brings it back"}),
+    (  # "show" a partner behind a building: through it
+        "show car 12",
+        {"partners": TWO, "hidden": {"ids": ["12"], "definition": "x"}},
+        "plan_tasks",
+        {"tasks": [{"agent": "view_change"}, {"instruction": "Show partner 12 through occluders."}]},
+    ),
+    # the last change for one more partner
+    (
+        "and car 7 too",
+        AFTER_PAINTING_3,
+        "plan_tasks",
+        {"revert_last": False, "tasks": [{"partner_id": "7", "instruction": "Paint partner 7 green."}]},
+    ),
+    ("also the van", AFTER_PAINTING_3, "plan_tasks", {"revert_last": False, "tasks": [{"partner_id": "2"}]}),
+    (
+        "same for car 4",
+        AFTER_PAINTING_3,
+        "plan_tasks",
+        {"revert_last": False, "tasks": [{"partner_id": "4"}]},
+    ),
+    ("wait, car 4", AFTER_PAINTING_3, "plan_tasks", {"revert_last": True, "tasks": [{"partner_id": "4"}]}),
+    # questions about several partners, and about a colour
+    (
+        "where are car 7 and car 12",
+        {"partners": [{**TWO[0], "ego_xy": [12.4, 0.2]}, {**TWO[1], "ego_xy": [-3, 4]}]},
+        "reply",
+        {
+            "text": (
+                "Car 7 (red suv) is 12 m ahead, out of view, not counted as hidden; car 12 (black van) is "
+                "3 m behind and 4 m to the left, out of view, not counted as hidden."
+            )
+        },
+    ),
+    ("what colour is car 12", {"partners": TWO}, "reply", {"text": "Car 12 (black van) is black."}),
     ("undo", {}, "undo", {"steps": 1}),
     ("undo the last 3 changes", {}, "undo", {"steps": 3}),
     ("redo", {}, "redo", {"steps": 1}),
