@@ -1259,7 +1259,7 @@ class _Planner:
         known = {p["id"]: p for p in self.partners}
         if targets == ["all"]:  # each by the same offset from where it is
             targets = list(known)
-        to_place = re.search(rf"\bto\s+(?:be\s+)?{NUM}\s*{LENGTH_UNIT}\b", lowered)
+        to_place = re.search(rf"\b(?:to|at)\s+(?:be\s+)?{NUM}\s*{LENGTH_UNIT}\b", lowered)
         axes = offset_axes(lowered)
         for ident in targets:
             if ident not in known:

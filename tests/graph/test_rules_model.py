@@ -818,6 +818,12 @@ PLANS = [
         {"tasks": [{"instruction": "Place partner 7 20 m ahead and 3.2 m to the right of the ego."}]},
     ),
     ("move car 7 to 20 m ahead", {"partners": TWO}, "reply", {"text": "~do not know where car 7 is"}),
+    (
+        "reposition car 7 at 12 m ahead and 4 m right",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Place partner 7 12 m ahead and 4 m to the right of the ego."}]},
+    ),
     (  # along the line to the ego: 13 m away, 5 m closer
         "move car 7 5 m closer",
         {"partners": [{**TWO[0], "ego_xy": [12, -5]}, TWO[1]]},
