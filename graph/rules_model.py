@@ -230,7 +230,8 @@ AGENT_BY_TOOL = {
 HELP = (
     "I can stitch a rig ('stitch the surround view from the sample street'), place partners by GPS "
     "or by offset ('add a white sedan 30 m ahead and 5 m to the left'), load a partners file, box "
-    "them, choose their 3D model and colour, show them through buildings, remove them, and undo/redo."
+    "them, choose their 3D model and colour, show them through buildings, move them ('move car 3 5 m "
+    "forward'), hide them from the picture and show them again, remove them, and undo/redo."
 )
 
 
