@@ -101,7 +101,9 @@ HISTORY_RE = re.compile(
     r"|twice|thrice|two|three|four|five|\d+))*\s*[.!?]*\s*"
 )
 EXCEPT_RE = re.compile(
-    r"\b(?:except|but not|other than|apart from|excluding)\b|,\s*not\b"
+    r"\b(?:except|but not|and not|other than|apart from|excluding)\b|,\s*not\b"
+    r"|\bbut\s+(?:leave|keep)\b"  # "make car 3 red but leave car 1 alone", "hide car 3 but keep car 4"
+    rf"|\bbut\s+(?=(?:{VEHICLE}|#|the)\b)"  # "hide all trucks but car 4"
     r"|(?<=\ball)\s+but\b|(?<=\beverything)\s+but\b|(?<=\beveryone)\s+but\b",  # "hide all but car 4"
     re.I,
 )
@@ -109,9 +111,10 @@ EXCEPT_RE = re.compile(
 ANOTHER_ONE = rf"(?:an?|another)\s+(?:[a-z]+\s+){{0,3}}?{VEHICLE}\b(?=[^,;]*?(?:\d\s*m\b|\bat\s+{NUM}))"
 # "remove car 3 and make car 2 blue": a new clause starts where a command verb follows
 CLAUSE_RE = re.compile(
-    r"\s*(?:,\s*and then|,\s*then|,\s*and|;|\band then\b|\bthen\b|\band also\b|\band\b|,)\s+"
-    r"(?=(?:please\s+)?(?:make|paint|colou?r|show|use|remove|delete|add|set|turn|change|give|put|place|spawn"
-    r"|render|load|stitch|swap|replace)\b"
+    r"\s*(?:,\s*and then|,\s*then|,\s*and|;|\band then\b|\bthen\b|\band also\b|\band\b|,|[.!?])\s+"
+    r"(?=(?:please\s+)?(?:make|paint|colou?r|show|use|remove|delete|erase|add|set|turn|change|give|put|place"
+    r"|spawn|render|load|stitch|swap|replace|hide|unhide|move|shift|push|nudge|drive|bring|take|drop|undo"
+    r"|redo|restore|reposition|relocate|let\s+me|get\s+rid)\b"
     rf"|{VEHICLE}\s*#?\s*\d+\s+(?:more|less|fully|half|a bit|\d)"  # "... and car 4 more transparent"
     rf"|{ANOTHER_ONE})",  # "add a bus 20 m ahead and a van 10 m behind"
     re.I,
@@ -516,6 +519,12 @@ def ego_place(ahead_m: float, left_m: float) -> str:
     )
 
 
+def before_exception(text: str) -> str:
+    """The text up to an exclusion ('... except car 3', '..., not blue'): what the command asks for."""
+    found = EXCEPT_RE.search(text)
+    return text if found is None else text[: found.start()]
+
+
 def path_tokens(text: str) -> list[str]:
     return [m.group(1) for m in PATH_RE.finditer(text) if "/" in m.group(1) or m.group(1).endswith(".json")]
 
@@ -605,13 +614,21 @@ class _Planner:
         if self.forced:
             return [self.forced]
         excluded = EXCEPT_RE.search(text)
-        if excluded:  # "every car except car 3", "make car 2 red, not car 3"
-            head = text[: excluded.start()]
-            everyone = ALL_RE.search(head) or re.search(r"\b(?:every|all)\b", head, re.I)
-            kept = [p["id"] for p in self.partners] if everyone else self.resolve(head, describe=describe)
+        if excluded:  # "every car except car 3", "make car 2 red, not car 3", "every truck but the black one"
+            head, tail = text[: excluded.start()], text[excluded.start() :]
+            every_kind = re.search(
+                r"\b(?:every|each|all(?:\s+the)?)\s+(?!partners?\b|cars?\b|vehicles?\b)([a-z]+)", head
+            )
+            kinds = self.described("the " + every_kind.group(1)) if every_kind else None
+            if kinds is not None:
+                kept = [p["id"] for p in kinds]
+            elif ALL_RE.search(head) or re.search(r"\b(?:every|all)\b", head, re.I):
+                kept = [p["id"] for p in self.partners]
+            else:
+                kept = self.resolve(head, describe=describe)
             if isinstance(kept, AIMessage):
                 return kept
-            dropped = set(explicit_ids(text[excluded.start() :]))
+            dropped = set(explicit_ids(tail)) | {p["id"] for p in self.described(tail) or []}
             if kept == ["all"]:
                 kept = [p["id"] for p in self.partners]
             return [i for i in kept if i not in dropped]
@@ -799,7 +816,10 @@ class _Planner:
                 times = {"twice": 2, "two": 2, "three": 3, "thrice": 3, "four": 4, "five": 5}
                 steps = next((n for word, n in times.items() if re.search(rf"\b{word}\b", lowered)), 1)
             return _answer("redo" if history.group("verb") == "redo" else "undo", {"steps": steps})
-        if re.match(r"^\s*(?:undo|redo|revert)\b", lowered) and not re.search(r"\bstitch", lowered):
+        mixed = re.search(r"(?:\bthen|\band|,)\s+(?:undo|redo)\b", lowered)  # "make car 4 blue, then undo"
+        if (re.match(r"^\s*(?:undo|redo|revert)\b", lowered) or mixed) and not re.search(
+            r"\bstitch", lowered
+        ):
             return _reply(
                 "I can undo or redo whole changes, newest first ('undo', 'undo 2', 'redo'), and nothing "
                 "else in the same command. Nothing was changed."
@@ -1016,6 +1036,9 @@ class _Planner:
         # Hide from the picture (kept in the scene), or draw again --------------------------------
         hide = re.search(HIDE_RE, lowered)
         again = re.search(SHOW_AGAIN_RE, lowered)
+        keep_drawn = re.search(r"\b(?:don't|do not|never|no need to)\s+(?:hide|conceal)\b", lowered)
+        if keep_drawn:
+            hide, again = None, hide  # "don't hide car 3": drawn, as it is or again
         if (hide or again) and not re.search(THROUGH_OCCLUDERS + r"|see[- ]?through", lowered):
             targets = self.resolve(lowered)
             if isinstance(targets, AIMessage):
@@ -1031,8 +1054,13 @@ class _Planner:
             for ident in targets:
                 if hide:
                     self.task("foreground_rendering", f"Hide partner {ident} from the picture.", ident)
-                else:
+                elif not keep_drawn or self.user_hidden(ident):  # "don't hide car 3" when it is: drawn again
                     self.show_again(ident)
+            if keep_drawn and not self.tasks:
+                return _reply(
+                    f"OK, {' and '.join(f'car {i}' for i in targets)} stays in the picture; "
+                    "nothing was changed."
+                )
             handled.add("hide")
         # Remove --------------------------------------------------------------------------
         if re.match(r"^\s*(?:never ?mind|forget (?:it|that)|cancel|nothing)\b", lowered):
@@ -1092,7 +1120,7 @@ class _Planner:
             stop = re.search(
                 r"\b(?:no longer|stop|don't|do not|not|never|disable|without)\b|\bno more\b"
                 r"|\b(?:turn|switch|shut)\s+(?:\w+\s+){0,4}?off\b|\boff\b",
-                lowered,
+                before_exception(lowered),  # "... but not car 2" excludes car 2; it is no "stop"
             )
             for ident in targets:
                 if stop and not degree_only:
@@ -1132,7 +1160,7 @@ class _Planner:
         if "define" not in handled and (
             re.search(r"\b(make|paint|colou?r|turn|change|set|recolou?r|should be)\b", painted) or bare
         ):
-            colour = last_colour(painted)
+            colour = last_colour(before_exception(painted))  # "make car 1 red, not blue": red
             described = self.colour_by_description(about)
             if isinstance(described, AIMessage):
                 return described

@@ -232,6 +232,7 @@ def make_tools(env: Env) -> list:
         scene = env.draft(runtime)
         chosen = targets(scene, partner_id)
         ops, changes, notes = [], [], []
+        alike: list[PartnerState] = []
         for partner in chosen:
             fields: dict[str, Any] = {}
             if see_through is not None:
@@ -254,7 +255,7 @@ def make_tools(env: Env) -> list:
                 fields["opacity"] = min(1.0, max(MIN_OPACITY, new))
             after = updated(partner, **fields)
             if after == partner:
-                notes.append(f"{partner.label()} already looks that way")
+                alike.append(partner)
                 continue
             ops.append(put_partner(after))
             words = []
@@ -269,6 +270,11 @@ def make_tools(env: Env) -> list:
             changes.append(f"{partner.label()}: {', '.join(words)}")
         if len(changes) > 3:
             changes = [f"{len(changes)} partners: " + changes[0].split(": ", 1)[1]]
+        if len(alike) == 1:
+            notes.append(f"{alike[0].label()} already looks that way")
+        elif alike:
+            ids = [p.id for p in alike]
+            notes.append(f"cars {', '.join(ids[:-1])} and {ids[-1]} already look that way")
         return "; ".join(changes + notes) or "no change", patch(*ops, changes=changes, notes=notes)
 
     def render_partners(partner_id: str, renderer: str = "mesh", runtime: Any = None) -> tuple[str, dict]:

@@ -1011,6 +1011,103 @@ PLANS = [
         },
     ),
     ("what colour is car 12", {"partners": TWO}, "reply", {"text": "Car 12 (black van) is black."}),
+    # two actions in one sentence: each on its own partner
+    (
+        "make car 7 red and hide car 12",
+        {"partners": TWO},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"partner_id": "7", "instruction": "Paint partner 7 red."},
+                {"partner_id": "12", "instruction": "Hide partner 12 from the picture."},
+            ]
+        },
+    ),
+    (
+        "remove car 12 and hide car 7",
+        {"partners": TWO},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"partner_id": "12", "instruction": "Remove partner 12."},
+                {"partner_id": "7", "instruction": "Hide partner 7 from the picture."},
+            ]
+        },
+    ),
+    (
+        "move car 7 2 m left and hide car 12",
+        {"partners": TWO},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"partner_id": "7", "instruction": "Move partner 7 by 0 m ahead and 2 m to the left."},
+                {"partner_id": "12", "instruction": "Hide partner 12 from the picture."},
+            ]
+        },
+    ),
+    (
+        "hide car 7. make car 12 blue.",
+        {"partners": TWO},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"partner_id": "7", "agent": "foreground_rendering"},
+                {"partner_id": "12", "agent": "asset_management"},
+            ]
+        },
+    ),
+    (
+        "make car 7 blue, then undo",
+        {"partners": TWO},
+        "reply",
+        {"text": "~and nothing else in the same command"},
+    ),
+    # exclusions and negations
+    ("don't hide car 7", {"partners": TWO}, "reply", {"text": "~stays in the picture"}),
+    (
+        "don't hide car 12",
+        {"partners": [TWO[0], {**TWO[1], "shown": False}]},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Show partner 12 in the picture again."}]},
+    ),
+    (
+        "hide every truck except car 5",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "3", "instruction": "Hide partner 3 from the picture."}]},
+    ),
+    ("hide all trucks but car 5", {"partners": THREE}, "plan_tasks", {"tasks": [{"partner_id": "3"}]}),
+    (
+        "hide the trucks except the black one",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "3"}]},
+    ),
+    (
+        "make every partner red except the trucks",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "7"}, {"partner_id": "2"}, {"partner_id": "4"}]},
+    ),
+    (
+        "make car 3 blue but leave car 7 alone",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Paint partner 3 blue."}]},
+    ),
+    ("hide car 3 but keep car 7", {"partners": THREE}, "plan_tasks", {"tasks": [{"partner_id": "3"}]}),
+    (
+        "show car 12 through the building but not car 7",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"agent": "view_change"}, {"instruction": "Show partner 12 through occluders."}]},
+    ),
+    (
+        "make car 7 green, not blue",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Paint partner 7 green."}]},
+    ),
     ("undo", {}, "undo", {"steps": 1}),
     ("undo the last 3 changes", {}, "undo", {"steps": 3}),
     ("redo", {}, "redo", {"steps": 1}),
