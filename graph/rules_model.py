@@ -21,7 +21,6 @@ No network, no randomness: the same messages give the same answer.
 from __future__ import annotations
 
 import json
-import math
 import re
 from collections.abc import Sequence
 from typing import Any
@@ -510,13 +509,17 @@ def offset_from(text: str) -> tuple[float, float] | None:
     return _num(ahead_m or 0.0), _num(left_m or 0.0)
 
 
-def ego_place(ahead_m: float, left_m: float) -> str:
-    """'30 m ahead and 5 m to the left' (to 0.1 m), as the Relative Pose instructions say it."""
-    ahead, left = round(ahead_m, 1), round(left_m, 1)
-    return (
-        f"{_fmt(abs(ahead))} m {'ahead' if ahead >= 0 else 'behind'} and "
-        f"{_fmt(abs(left))} m to the {'left' if left >= 0 else 'right'}"
-    )
+def ego_place(ahead_m: float | None, left_m: float | None) -> str:
+    """'30 m ahead and 5 m to the left' (to 0.1 m), as the Relative Pose instructions say it; an
+    axis that is None is left out ('20 m ahead')."""
+    parts = []
+    if ahead_m is not None:
+        ahead = round(ahead_m, 1)
+        parts.append(f"{_fmt(abs(ahead))} m {'ahead' if ahead >= 0 else 'behind'}")
+    if left_m is not None:
+        left = round(left_m, 1)
+        parts.append(f"{_fmt(abs(left))} m to the {'left' if left >= 0 else 'right'}")
+    return " and ".join(parts)
 
 
 def before_exception(text: str) -> str:
@@ -1289,31 +1292,19 @@ class _Planner:
         if targets == ["all"]:  # each by the same offset from where it is
             targets = list(known)
         to_place = re.search(rf"\b(?:to|at)\s+(?:be\s+)?{NUM}\s*{LENGTH_UNIT}\b", lowered)
-        axes = offset_axes(lowered)
+        # the instruction holds what was asked, not where that puts this partner: a correction
+        # ("car 4 instead") or "and car 2 too" moves the other partner the same way from its own place
+        if to_place:
+            instruction = f"Place partner {{ident}} {ego_place(*offset_axes(lowered))} of the ego."
+        elif radial:
+            way = "closer" if radial.group(2) in ("closer", "nearer") else "further away"
+            instruction = f"Move partner {{ident}} {_fmt(float(radial.group(1)))} m {way}."
+        else:
+            instruction = f"Move partner {{ident}} by {ego_place(*offset_from(lowered))}."
         for ident in targets:
             if ident not in known:
                 return _reply(f"There is no car {ident} in the scene (partners: {', '.join(known)}).")
-            now = known[ident].get("ego_xy")
-            if ((to_place and None in axes) or radial) and now is None:
-                return _reply(f"I do not know where car {ident} is now, so I cannot move it that way.")
-            if to_place:
-                ahead, left = (now[i] if axes[i] is None else axes[i] for i in (0, 1))
-                self.task(
-                    "relative_pose", f"Place partner {ident} {ego_place(ahead, left)} of the ego.", ident
-                )
-                continue
-            if radial:
-                distance, step = math.hypot(*now), float(radial.group(1))
-                if radial.group(2) in ("closer", "nearer"):
-                    if step >= distance:
-                        return _reply(
-                            f"Car {ident} is only {distance:.0f} m away; it cannot come {step:g} m closer."
-                        )
-                    step = -step
-                ahead, left = now[0] / distance * step, now[1] / distance * step
-            else:
-                ahead, left = offset_from(lowered)
-            self.task("relative_pose", f"Move partner {ident} by {ego_place(ahead, left)}.", ident)
+            self.task("relative_pose", instruction.format(ident=ident), ident)
         return None
 
     def user_hidden(self, ident: str) -> bool:
@@ -1429,16 +1420,20 @@ def specialist_call(agent: str, instruction: str, ctx: dict) -> tuple[str, dict]
             if heading is not None:
                 args["heading_deg"] = heading
             return "place_partner_gps", {**args, **_tags(text)}
+        radial = RADIAL_RE.search(text)
+        if radial and re.match(r"\s*move\b", lowered):
+            step = _num(radial.group(1))
+            return "move_partner", {
+                "partner_id": pid,
+                "closer_m": step if radial.group(2) in ("closer", "nearer") else -step,
+            }
         offset = offset_from(text)
         if offset is not None and re.match(r"\s*move\b.*\bby\b", lowered):
             return "move_partner", {"partner_id": pid, "ahead_m": offset[0], "left_m": offset[1]}
-        if offset is not None:
-            return "place_partner_relative", {
-                "partner_id": pid,
-                "ahead_m": offset[0],
-                "left_m": offset[1],
-                **_tags(text),
-            }
+        ahead, left = offset_axes(text)
+        if ahead is not None or left is not None:  # an axis not named is kept (a partner that moves)
+            named = {k: _num(v) for k, v in (("ahead_m", ahead), ("left_m", left)) if v is not None}
+            return "place_partner_relative", {"partner_id": pid, **named, **_tags(text)}
         return "locate_partner", {"partner_id": pid}
     if agent == "perspective":
         if pid is None:

@@ -13,7 +13,7 @@ import math
 from typing import Any
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from chatstitch.errors import InputError
 from chatstitch.graph.scene import PartnerState, Scene
@@ -54,8 +54,12 @@ class PlaceGpsArgs(PartnerRef):
 
 
 class PlaceRelativeArgs(PartnerRef):
-    ahead_m: float = Field(ge=-1000, le=1000, description="metres in front of the ego (negative: behind)")
-    left_m: float = Field(ge=-1000, le=1000, description="metres to the ego's left (negative: right)")
+    ahead_m: float | None = Field(
+        default=None, ge=-1000, le=1000, description="metres in front of the ego (negative: behind)"
+    )
+    left_m: float | None = Field(
+        default=None, ge=-1000, le=1000, description="metres to the ego's left (negative: right)"
+    )
     yaw_deg: float | None = Field(
         default=None,
         ge=-360,
@@ -65,12 +69,31 @@ class PlaceRelativeArgs(PartnerRef):
     category: str | None = Field(default=None, min_length=1, max_length=40)
     colour: str | None = Field(default=None, min_length=1, max_length=40)
 
+    @model_validator(mode="after")
+    def _a_place(self) -> PlaceRelativeArgs:
+        if self.ahead_m is None and self.left_m is None:
+            raise ValueError(
+                "give ahead_m or left_m (an axis not given: 0 for a new partner, kept for one that moves)"
+            )
+        return self
+
 
 class MoveArgs(PartnerRef):
     ahead_m: float = Field(
-        ge=-1000, le=1000, description="metres further ahead of where it is (negative: back)"
+        default=0.0, ge=-1000, le=1000, description="metres further ahead of where it is (negative: back)"
     )
-    left_m: float = Field(ge=-1000, le=1000, description="metres further to the left (negative: right)")
+    left_m: float = Field(
+        default=0.0, ge=-1000, le=1000, description="metres further to the left (negative: right)"
+    )
+    closer_m: float = Field(
+        default=0.0, ge=-1000, le=1000, description="then metres closer to the ego (negative: further away)"
+    )
+
+    @model_validator(mode="after")
+    def _a_move(self) -> MoveArgs:
+        if self.ahead_m == self.left_m == self.closer_m == 0:
+            raise ValueError("give ahead_m, left_m or closer_m")
+        return self
 
 
 class LoadPartnersArgs(AgentArgs):
@@ -149,6 +172,10 @@ def locate(env: Env, runtime: Any, scene: Scene, partner: PartnerState) -> Partn
     )
 
 
+def _ego_point(scene: Scene, partner: PartnerState) -> tuple[float, float, float]:
+    return partner.ego_xyz or partner_to_ego(scene.ego, partner.position)
+
+
 def _where(partner: PartnerState) -> str:
     if partner.pixel is None:
         return "not in any camera's view"
@@ -208,24 +235,38 @@ def make_tools(env: Env) -> list:
 
     def place_partner_relative(
         partner_id: str,
-        ahead_m: float,
-        left_m: float,
+        ahead_m: float | None = None,
+        left_m: float | None = None,
         yaw_deg: float | None = None,
         category: str | None = None,
         colour: str | None = None,
         runtime: Any = None,
     ) -> tuple[str, dict]:
+        ident = normalise_id(partner_id)
+        scene = env.draft(runtime)
+        existing = scene.partner(ident)
+        now = (0.0, 0.0, 0.0) if existing is None else _ego_point(scene, existing)
+        ahead, left = (now[0] if ahead_m is None else ahead_m), (now[1] if left_m is None else left_m)
         orientation = None if yaw_deg is None else {"yaw_deg": yaw_deg, "heading_deg": None}
-        position = {"ego": [ahead_m, left_m, 0.0]}
-        return _place(runtime, normalise_id(partner_id), position, orientation, category, colour, "relative")
+        position = {"ego": [ahead, left, 0.0]}
+        return _place(runtime, ident, position, orientation, category, colour, "relative")
 
-    def move_partner(partner_id: str, ahead_m: float, left_m: float, runtime: Any = None) -> tuple[str, dict]:
-        """By an offset from where the partner is now (the ego's axes), keeping its orientation."""
+    def move_partner(
+        partner_id: str, ahead_m: float = 0.0, left_m: float = 0.0, closer_m: float = 0.0, runtime: Any = None
+    ) -> tuple[str, dict]:
+        """By an offset from where the partner is now (the ego's axes), then along the line to the
+        ego; it keeps its orientation."""
         scene = env.draft(runtime)
         partner = find_partner(scene, partner_id)
-        x, y, z = partner.ego_xyz or partner_to_ego(scene.ego, partner.position)
-        position = {"ego": [x + ahead_m, y + left_m, z]}
-        return _place(runtime, partner.id, position, None, None, None, "relative")
+        x, y, z = _ego_point(scene, partner)
+        x, y = x + ahead_m, y + left_m
+        distance = math.hypot(x, y)
+        if closer_m >= distance:
+            raise InputError(
+                f"car {partner.id} is {distance:.0f} m away; it cannot come {closer_m:g} m closer"
+            )
+        scale = (distance - closer_m) / distance if distance > 0 else 1.0
+        return _place(runtime, partner.id, {"ego": [x * scale, y * scale, z]}, None, None, None, "relative")
 
     def load_partners_file(file: str, runtime: Any = None) -> tuple[str, dict]:
         ctx = env.context(runtime)

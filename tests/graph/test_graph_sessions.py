@@ -400,3 +400,40 @@ def test_the_box_note_comes_with_a_look_the_box_cannot_show(graph):
         )
     }
     assert [note in answer for answer in said.values()] == [False, False, False, True, True], said
+
+
+@pytest.mark.parametrize(
+    ("first", "then", "expected"),
+    [
+        # the same offset from the other partner's own place, whichever way the move was asked
+        ("move car 3 5 m closer", "and car 1 too", lambda car: _closer(car, 5)),
+        ("move car 3 5 m closer", "hmm, car 1 instead", lambda car: _closer(car, 5)),
+        ("move car 4 to 10 m ahead", "hmm, car 3 instead", lambda car: (10.0, car[1])),
+        ("move car 3 to 2 m to the left", "and car 1 too", lambda car: (car[0], 2.0)),
+    ],
+)
+def test_a_move_repeated_or_corrected_is_worked_out_for_the_other_partner(graph, first, then, expected):
+    thread = f"{first}/{then}"
+    for text in ("Stitch the surround view from the sample street", "load the sample partners"):
+        start = _say(graph, text, thread=thread)["scene"]
+    _say(graph, first, thread=thread)
+    out = _say(graph, then, thread=thread)
+    assert out["turn"].error is None, out["turn"].error
+    target = "1" if "car 1" in then else "3"
+    want = expected(start.partner(target).ego_xyz)
+    assert out["scene"].partner(target).ego_xyz[:2] == pytest.approx(want, abs=0.06)
+
+
+def _closer(xyz, metres):
+    import math
+
+    distance = math.hypot(xyz[0], xyz[1])
+    return xyz[0] * (distance - metres) / distance, xyz[1] * (distance - metres) / distance
+
+
+def test_a_partner_cannot_come_closer_than_the_ego(graph):
+    for text in ("Stitch the surround view from the sample street", "load the sample partners"):
+        before = _say(graph, text, thread="too-close")
+    out = _say(graph, "move car 4 50 m closer", thread="too-close")
+    assert "cannot come 50 m closer" in (out["turn"].error or ""), out["turn"].error
+    assert out["scene"] == before["scene"]

@@ -811,30 +811,23 @@ PLANS = [
         "plan_tasks",
         {"tasks": [{"instruction": "Move partner 7 by 0 m ahead and 2 m to the left."}]},
     ),
-    (
+    (  # the instruction says what was asked; the tools work out where that puts the partner
         "move car 7 to 20 metres ahead",
         {"partners": [{**TWO[0], "ego_xy": [12.4, -3.2]}, TWO[1]]},
         "plan_tasks",
-        {"tasks": [{"instruction": "Place partner 7 20 m ahead and 3.2 m to the right of the ego."}]},
+        {"tasks": [{"instruction": "Place partner 7 20 m ahead of the ego."}]},
     ),
-    ("move car 7 to 20 m ahead", {"partners": TWO}, "reply", {"text": "~do not know where car 7 is"}),
     (
-        "reposition car 7 at 12 m ahead and 4 m right",
+        "move car 7 5 m closer",
         {"partners": TWO},
         "plan_tasks",
-        {"tasks": [{"instruction": "Place partner 7 12 m ahead and 4 m to the right of the ego."}]},
-    ),
-    (  # along the line to the ego: 13 m away, 5 m closer
-        "move car 7 5 m closer",
-        {"partners": [{**TWO[0], "ego_xy": [12, -5]}, TWO[1]]},
-        "plan_tasks",
-        {"tasks": [{"instruction": "Move partner 7 by 4.6 m behind and 1.9 m to the left."}]},
+        {"tasks": [{"instruction": "Move partner 7 5 m closer."}]},
     ),
     (
-        "move car 7 20 m closer",
-        {"partners": [{**TWO[0], "ego_xy": [12, -5]}]},
-        "reply",
-        {"text": "~only 13 m away"},
+        "push car 7 10 m further away",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Move partner 7 10 m further away."}]},
     ),
     (
         "shift the van back 3 metres",
@@ -1197,6 +1190,24 @@ SPECIALISTS = [
         {"partner_id": "3", "ahead_m": 5, "left_m": -2},
     ),
     (
+        "relative_pose",
+        "Move partner 3 5 m closer.",
+        "move_partner",
+        {"partner_id": "3", "closer_m": 5},
+    ),
+    (
+        "relative_pose",
+        "Move partner 3 10 m further away.",
+        "move_partner",
+        {"partner_id": "3", "closer_m": -10},
+    ),
+    (
+        "relative_pose",
+        "Place partner 3 20 m ahead of the ego.",
+        "place_partner_relative",
+        {"partner_id": "3", "ahead_m": 20},
+    ),
+    (
         "foreground_rendering",
         "Hide partner 3 from the picture.",
         "set_render_style",
@@ -1283,3 +1294,9 @@ def test_an_answer_keeps_the_rest_of_the_command():
     name, args = _answered("make the van blue and the truck red", "car 5", partners=THREE)
     assert name == "plan_tasks"
     assert [t["instruction"] for t in args["tasks"]] == ["Paint partner 2 blue.", "Paint partner 5 red."]
+
+
+def test_an_axis_the_instruction_does_not_name_is_left_to_the_tool():
+    """'Place partner 3 20 m ahead of the ego.': no left_m, so the partner keeps its side offset."""
+    name, args = specialist_call("relative_pose", "Place partner 3 20 m ahead of the ego.", {"files": FILES})
+    assert (name, args) == ("place_partner_relative", {"partner_id": "3", "ahead_m": 20})
