@@ -21,6 +21,7 @@ No network, no randomness: the same messages give the same answer.
 from __future__ import annotations
 
 import json
+import math
 import re
 from collections.abc import Sequence
 from typing import Any
@@ -127,7 +128,17 @@ OPACITY_CHANGE = (
 )
 PLURAL_RE = re.compile(
     r"\bboth\b|\bthe\s+(?:[a-z]+\s+)?(?:sedans|hatchbacks|suvs|vans|pickups|trucks|buses|jeeps|lorries|coaches|ones)\b"
+    r"|\b(?:every|each|all)\s+(?:the\s+)?[a-z]+"  # "every truck", "all silver cars"
 )
+# where a partner is, as seen from the ego: "the nearest truck", "the car in front of us", "the one
+# on the left" ("30 m ahead", "to the left" are offsets, not descriptions)
+FRONT_RE = re.compile(
+    r"\bin front\b(?!\s+of\s+(?:the\s+)?(?:car|partner|truck|van|bus|building))|\bahead of us\b"
+)
+BEHIND_US_RE = re.compile(r"\bbehind\s+(?:us|me|the ego|our car)\b")
+SIDE_WORD_RE = re.compile(r"\bon\s+(?:the|our|my)\s+(left|right)\b")
+MARGIN_M = 1.0  # a partner this close to the ego's axis is neither left nor right of it
+NEAREST_RE = re.compile(r"\b(nearest|closest|farthest|furthest)\b")
 # "one of the trucks", "either van": one partner among those described, not all of them
 ONE_OF_RE = re.compile(rf"\b(?:one|either)\s+of\b|\beither\b|\ban?\s+(?:[a-z]+\s+)?{VEHICLE}\b")
 # hiding a partner from the picture (it stays in the scene) and drawing it again; "hidden" is
@@ -647,6 +658,13 @@ class _Planner:
         known = {p["id"]: p for p in self.partners}
         lowered = text.lower()
         described = self.described(text) if describe else None
+        placed = self.by_place(lowered, self.partners if described is None else described)
+        if placed is not None:  # "the nearest truck", "the car in front of us"
+            if not placed:
+                return _reply("No partner is there. Nothing was changed.")
+            if len(placed) == 1 or PLURAL_RE.search(lowered):
+                return [p["id"] for p in placed]
+            return self.ask_which(placed)
         if described is not None:
             if len(described) > 1 and ONE_OF_RE.search(lowered):
                 return self.ask_which(described)
@@ -708,6 +726,28 @@ class _Planner:
             out.append((ident, following))
         return out[::-1]
 
+    def by_place(self, lowered: str, candidates: list[dict]) -> list[dict] | None:
+        """The candidates where the text says ('in front of us', 'behind us', 'on the left', the
+        nearest or farthest of them); None when it says nowhere."""
+        picked = [p for p in candidates if p.get("ego_xy") is not None]
+        said = False
+        if FRONT_RE.search(lowered):
+            picked, said = [p for p in picked if p["ego_xy"][0] > MARGIN_M], True
+        if BEHIND_US_RE.search(lowered):
+            picked, said = [p for p in picked if p["ego_xy"][0] < -MARGIN_M], True
+        side = SIDE_WORD_RE.search(lowered)
+        if side:
+            left = side.group(1) == "left"
+            picked, said = (
+                [p for p in picked if abs(p["ego_xy"][1]) > MARGIN_M and (p["ego_xy"][1] > 0) == left],
+                True,
+            )
+        extreme = NEAREST_RE.search(lowered)
+        if extreme and picked:
+            rank = min if extreme.group(1) in ("nearest", "closest") else max
+            picked, said = [rank(picked, key=lambda p: math.hypot(*p["ego_xy"]))], True
+        return picked if said or extreme else None
+
     def hidden_ids(self) -> list[str]:
         """The partners the scene counts as hidden, in its order."""
         return [str(i) for i in (self.ctx.get("hidden") or {}).get("ids") or []]
@@ -720,7 +760,8 @@ class _Planner:
         """Partners matching 'the red one', 'the truck', 'both trucks' (None: the text describes none)."""
         lowered = text.lower()
         match = re.search(
-            r"\b(?:the|both|either|an?)\s+(?:other\s+)?(?!of\b)([a-z]+)(?:\s+([a-z]+))?", lowered
+            r"\b(?:the|both|either|an?|every|each|all(?:\s+the)?)\s+(?:other\s+)?(?!of\b)([a-z]+)(?:\s+([a-z]+))?",
+            lowered,
         )
         if not match:
             return None
@@ -901,7 +942,16 @@ class _Planner:
         if not last or not previous:
             what = "repeat for another partner" if keep_last else "correct"
             return _reply(f"There is no previous change about a partner to {what}.")
-        wanted = [i for i in explicit_ids(lowered) if i not in previous]
+        negated = re.findall(r"\bnot\s+(?:car|partner|vehicle)?\s*#?(\d+)\b", lowered)  # "not car 5, car 2"
+        replaced = [i for i in negated if i in previous]
+        if len(previous) > 1 and not replaced and not keep_last:
+            return _reply(
+                f"The last change was about {' and '.join(f'car {i}' for i in previous)}; say which one "
+                f"to change, e.g. 'not car {previous[0]}, car N'. Nothing was changed."
+            )
+        if negated and not replaced and not keep_last:
+            return _reply(f"The last change was not about car {negated[0]}. Nothing was changed.")
+        wanted = [i for i in explicit_ids(lowered) if i not in previous and i not in negated]
         if self.forced:
             wanted = [self.forced]
         if not wanted:
@@ -914,12 +964,14 @@ class _Planner:
             if len(others) > 1:
                 return self.ask_which(others)
             wanted = [others[0]["id"]]
-        old, new = previous[0], wanted[0]
+        old, new = (replaced or previous)[0], wanted[0]
         tasks = []
         for item in last:
             pid = item.get("partner_id")
             instruction = re.sub(rf"\bpartner {re.escape(old)}\b", f"partner {new}", item["instruction"])
             tasks.append({**item, "instruction": instruction, "partner_id": new if pid == old else pid})
+        if keep_last:  # only what the last change did to the one partner, now for the other
+            tasks = [t for t in tasks if t.get("partner_id") == new]
         return _answer("plan_tasks", {"tasks": tasks, "revert_last": not keep_last})
 
     def command(self, text: str, lowered: str) -> AIMessage:
@@ -959,7 +1011,8 @@ class _Planner:
             re.I,
         ) or re.search(  # "car 7: black bus, 39.95715, ...", "partner 6, a white sedan at ..."
             rf"\b{VEHICLE}\s*(?:car\s*|vehicle\s*)?#?\s*(\d+)\s*[:,]\s*(?:is\s+)?(?:an?\s+|the\s+)?"
-            rf"([a-z][a-z ]*?)\s*(?:,|\bat\b|\blocated\b)\s*\(?\s*{NUM}",
+            rf"([a-z][a-z ]*?)\s*(?:,\s*)?(?:\b(?:at|located(?:\s+at)?|gps|position)\b\s*[:=]?\s*)?"
+            rf"(?:\blat(?:itude)?\b\s*[:=]?\s*)?\(?\s*{NUM}",  # "car 9: white van, lat 39.95 lon ..."
             text,
             re.I,
         )

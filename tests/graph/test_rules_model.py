@@ -33,10 +33,26 @@ SILVER = [
     {"id": "3", "category": "hatchback", "color": "silver"},
 ]
 
+# the sample street's layout: ahead (x) and left (y) of the ego, in metres
+PLACED = [
+    {"id": "2", "category": "van", "color": "green", "ego_xy": [18, 0.1]},
+    {"id": "3", "category": "hatchback", "color": "silver", "ego_xy": [19.4, 3.5]},
+    {"id": "4", "category": "truck", "color": "black", "ego_xy": [6.4, -3.5]},
+    {"id": "5", "category": "suv", "color": "silver", "ego_xy": [-40, -8]},
+    {"id": "6", "category": "truck", "color": "silver", "ego_xy": [-18, 0]},
+]
+
 # the scene after "make car 3 green": what a correction corrects
 AFTER_PAINTING_3 = {
     "partners": THREE,
     "last_tasks": [{"agent": "asset_management", "instruction": "Paint partner 3 green.", "partner_id": "3"}],
+}
+AFTER_PAINTING_3_AND_7 = {
+    "partners": THREE,
+    "last_tasks": [
+        {"agent": "asset_management", "instruction": "Paint partner 3 green.", "partner_id": "3"},
+        {"agent": "asset_management", "instruction": "Paint partner 7 green.", "partner_id": "7"},
+    ],
 }
 
 
@@ -1100,6 +1116,87 @@ PLANS = [
         {"partners": TWO},
         "plan_tasks",
         {"tasks": [{"instruction": "Paint partner 7 green."}]},
+    ),
+    # where a partner is, as a description
+    (
+        "hide the nearest partner",
+        {"partners": PLACED, "focus": "2"},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "4"}]},
+    ),
+    (
+        "make the farthest partner red",
+        {"partners": PLACED, "focus": "3"},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "5"}]},
+    ),
+    ("make the closest truck white", {"partners": PLACED}, "plan_tasks", {"tasks": [{"partner_id": "4"}]}),
+    (
+        "hide the car in front of us",
+        {"partners": PLACED, "focus": "2"},
+        "ask_user",
+        {"options": ["car 2 (green van)", "car 3 (silver hatchback)", "car 4 (black truck)"]},
+    ),
+    ("remove the suv behind us", {"partners": PLACED}, "plan_tasks", {"tasks": [{"partner_id": "5"}]}),
+    (
+        "hide the car on the right",
+        {"partners": PLACED},
+        "ask_user",
+        {"options": ["car 4 (black truck)", "car 5 (silver suv)"]},
+    ),
+    ("hide the car on the left", {"partners": PLACED}, "plan_tasks", {"tasks": [{"partner_id": "3"}]}),
+    (
+        "hide every truck",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "3"}, {"partner_id": "5"}]},
+    ),
+    # a GPS definition with its description before a comma
+    (
+        "car 9: white van, lat 39.9569 lon 116.3105, heading 45°, 5 by 2 by 2.2 m",
+        {},
+        "plan_tasks",
+        {
+            "tasks": [
+                {
+                    "instruction": (
+                        "Place partner 9 (van, white) at GPS 39.9569, 116.3105 with heading 45 degrees."
+                    )
+                },
+                {"instruction": "Box partner 9 with size 5 by 2 by 2.2 m."},
+                {"instruction": "Choose the 3D asset for partner 9 matching 'white van'."},
+            ]
+        },
+    ),
+    (
+        "add car 12, a black jeep, at 39.95705, 116.31075",
+        {},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"instruction": "~(jeep, black)"},
+                {"agent": "perspective"},
+                {"instruction": "~'black jeep'"},
+            ]
+        },
+    ),
+    # a correction after a change to two partners asks which; "not car N" names the one
+    ("hmm, car 4 instead", AFTER_PAINTING_3_AND_7, "reply", {"text": "~say which one to change"}),
+    (
+        "not car 7, car 4",
+        AFTER_PAINTING_3_AND_7,
+        "plan_tasks",
+        {
+            "revert_last": True,
+            "tasks": [{"partner_id": "3"}, {"partner_id": "4", "instruction": "Paint partner 4 green."}],
+        },
+    ),
+    ("not car 5, car 2", AFTER_PAINTING_3, "reply", {"text": "~was not about car 5"}),
+    (
+        "and car 4 too",
+        AFTER_PAINTING_3_AND_7,
+        "plan_tasks",
+        {"revert_last": False, "tasks": [{"partner_id": "4"}]},
     ),
     ("undo", {}, "undo", {"steps": 1}),
     ("undo the last 3 changes", {}, "undo", {"steps": 3}),
