@@ -821,7 +821,8 @@ class Agents:
             revision = history.next_revision
             lineage = history.lineage[:-1] if turn.revert_last else list(history.lineage)
             own = changes[1:] if turn.revert_last else changes  # a correction's note is its own change
-            summary = "; ".join(own[:2]) or turn.command[:60]
+            more = f"; and {len(own) - 2} more" if len(own) > 2 else ""
+            summary = ("; ".join(own[:2]) + more) or turn.command[:60]
             update["scene"] = draft.model_copy(update={"revision": revision})
             update["history"] = history.model_copy(
                 update={

@@ -98,7 +98,7 @@ HISTORY_RE = re.compile(
     r"\s*(?:(?:oops|actually|ok|okay|please|can you|could you|would you)[,!]?\s+)*"
     r"(?P<verb>undo|redo|go back|revert|take (?:that|it) back)"
     r"(?:\s+(?:that|it|this|please|again|the|last|changes?|steps?|times|everything|all"
-    r"|twice|thrice|two|three|four|five|\d+))*\s*[.!?]*\s*"
+    r"|twice|thrice|both|two|three|four|five|\d+))*\s*[.!?]*\s*"
 )
 EXCEPT_RE = re.compile(
     r"\b(?:except|but not|and not|other than|apart from|excluding)\b|,\s*not\b"
@@ -151,7 +151,7 @@ HIDE_RE = (
     rf"|\b(?:remove|take|drop|get rid of|leave)\b.*\bin\s+{_PICTURE}"
 )
 SHOW_AGAIN_RE = (
-    r"\bunhide\b|\bstop hiding\b|\b(?:show|draw|display|render)(?:ing)?\b.*\bagain\b|\bvisible\b"
+    r"\bunhide\b|\bstop hiding\b|\brestore\b|\b(?:show|draw|display|render)(?:ing)?\b.*\bagain\b|\bvisible\b"
     r"|\b(?:bring|put)\s+(?:\S+\s+){0,3}?back\b"
 )
 HIDDEN_WORD = r"\b(?:hidden|occluded)\b"
@@ -754,7 +754,7 @@ class _Planner:
 
     def none_hidden(self) -> str:
         definition = (self.ctx.get("hidden") or {}).get("definition", "no partners yet")
-        return f"No partner counts as hidden: {definition}."
+        return f"No partner counts as hidden here. Hidden means: {definition}."
 
     def described(self, text: str) -> list[dict] | None:
         """Partners matching 'the red one', 'the truck', 'both trucks' (None: the text describes none)."""
@@ -857,7 +857,7 @@ class _Planner:
             elif re.search(r"\b(?:everything|all)\b", lowered):
                 steps = 50  # the most one call takes; the history stops at the first scene
             else:
-                times = {"twice": 2, "two": 2, "three": 3, "thrice": 3, "four": 4, "five": 5}
+                times = {"twice": 2, "two": 2, "both": 2, "three": 3, "thrice": 3, "four": 4, "five": 5}
                 steps = next((n for word, n in times.items() if re.search(rf"\b{word}\b", lowered)), 1)
             return _answer("redo" if history.group("verb") == "redo" else "undo", {"steps": steps})
         mixed = re.search(r"(?:\bthen|\band|,)\s+(?:undo|redo)\b", lowered)  # "make car 4 blue, then undo"
@@ -1120,10 +1120,12 @@ class _Planner:
             handled.add("hide")
         # Remove --------------------------------------------------------------------------
         if re.match(r"^\s*(?:never ?mind|forget (?:it|that)|cancel|nothing)\b", lowered):
-            return _reply("OK, nothing was changed.")
+            return _reply("OK, nothing was changed ('undo' takes back the last change).")
+        if re.search(rf"\b(?:don't|do not|never)\s+{MOVE_VERB}", lowered):
+            return _reply("OK, it stays where it is; nothing was changed.")
         if (
             "hide" not in handled
-            and re.search(r"\b(remove|delete|drop|forget|get rid of)\b|\btake\b.*\bout\b", lowered)
+            and re.search(r"\b(remove|delete|erase|drop|forget|get rid of)\b|\btake\b.*\bout\b", lowered)
             and not re.search(
                 r"\b(?:remove|delete|drop|forget|get rid of)\s+(?:the\s+|its\s+|car\s*#?\d+'s\s+)?"
                 r"(?:transparency|opacity|see-?through|x-?ray|box|boxes|marks?|colou?rs?|models?|highlight)\b",

@@ -437,3 +437,11 @@ def test_a_partner_cannot_come_closer_than_the_ego(graph):
     out = _say(graph, "move car 4 50 m closer", thread="too-close")
     assert "cannot come 50 m closer" in (out["turn"].error or ""), out["turn"].error
     assert out["scene"] == before["scene"]
+
+
+def test_undo_says_how_many_changes_it_did_not_name(graph):
+    for text in ("Stitch the surround view from the sample street", "load the sample partners"):
+        _say(graph, text, thread="undo-count")
+    _say(graph, "make cars 1, 3, 4 and 5 red", thread="undo-count")
+    answer = _say(graph, "undo", thread="undo-count")["messages"][-1].content
+    assert answer == "Undid: car 1 is now red; car 3 is now red; and 2 more.", answer
