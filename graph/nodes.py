@@ -168,8 +168,15 @@ def context_block(ctx: Context, scene: Scene, history: History) -> str:
         "last_tasks": [
             t.model_dump(include={"agent", "instruction", "partner_id"}) for t in history.last_tasks
         ],
+        # after an undo (or a redo to another revision) the last change is no longer the newest one
+        "last_change_correctable": correctable(history),
     }
     return "<context>\n" + json.dumps(data, separators=(",", ":")) + "\n</context>"
+
+
+def correctable(history: History) -> bool:
+    """Whether the last tasks made the scene as it is now (what a correction takes back and re-aims)."""
+    return bool(history.last_tasks) and history.last_tasks_revision == history.lineage[-1]
 
 
 def tool_error_text(error: Exception) -> str:
@@ -376,7 +383,7 @@ class Agents:
             update.get("draft_artifacts", state.get("draft_artifacts") or artifacts),
         )
         if args_model.revert_last:
-            if len(history.lineage) < 2 or not history.last_tasks:
+            if len(history.lineage) < 2 or not correctable(history):
                 error = "there is no earlier change to correct (an undo or redo ends what can be corrected)"
                 return {**update, "turn": turn.model_copy(update={"error": error}), "route": "respond"}
             found = self._revision(config, history.lineage[-2])
@@ -518,8 +525,7 @@ class Agents:
         return {
             "scene": scene,
             "artifacts": artifacts,
-            # a correction re-aims the newest change; after an undo or redo that is not the last tasks'
-            "history": history.model_copy(update={"lineage": lineage, "redo": redo, "last_tasks": []}),
+            "history": history.model_copy(update={"lineage": lineage, "redo": redo}),
             "turn": turn.model_copy(update={"changes": [change]}),
         }
 
@@ -830,6 +836,7 @@ class Agents:
                     "redo": [],
                     "next_revision": revision + 1,
                     "last_tasks": [t for t in turn.tasks if not t.derived],
+                    "last_tasks_revision": revision,
                     "notes": {**history.notes, revision: summary},
                 }
             )

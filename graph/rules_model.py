@@ -111,8 +111,10 @@ EXCEPT_RE = re.compile(
 ANOTHER_ONE = rf"(?:an?|another)\s+(?:[a-z]+\s+){{0,3}}?{VEHICLE}\b(?=[^,;]*?(?:\d\s*m\b|\bat\s+{NUM}))"
 # "remove car 3 and make car 2 blue": a new clause starts where a command verb follows
 CLAUSE_RE = re.compile(
-    r"\s*(?:,\s*and then|,\s*then|,\s*and|;|\band then\b|\bthen\b|\band also\b|\band\b|,|[.!?])\s+"
-    r"(?=(?:please\s+)?(?:make|paint|colou?r|show|use|remove|delete|erase|add|set|turn|change|give|put|place"
+    r"\s*(?:,\s*and then|,\s*then|,\s*and|;|\band then\b|\bthen\b|\band also\b|\band\b|,|[.!?]"
+    r"|,?\s*but(?=\s+(?:don't|do not|never|keep|leave)\b))\s+"
+    r"(?=(?:please\s+)?(?:don't|do not|never|keep|leave|make|paint|colou?r|show|use|remove|delete|erase"
+    r"|add|set|turn|change|give|put|place"
     r"|spawn|render|load|stitch|swap|replace|hide|unhide|move|shift|push|nudge|drive|bring|take|drop|undo"
     r"|redo|restore|reposition|relocate|let\s+me|get\s+rid)\b"
     rf"|{VEHICLE}\s*#?\s*\d+\s+(?:more|less|fully|half|a bit|\d)"  # "... and car 4 more transparent"
@@ -120,6 +122,20 @@ CLAUSE_RE = re.compile(
     re.I,
 )
 ADD_VERB = r"(?:add|put|place|spawn|insert|create|there is|there's|new)"  # a new partner
+# a clause that asks for nothing to happen: "don't remove car 3", "keep car 3" (in "keep car 3, remove
+# car 4"), "... but don't remove it"; hiding and see-through read their own negations
+NEGATED_RE = re.compile(
+    r"\s*(?:(?:please|i said|and|but|so|ok|okay|wait|no|oh|hmm|actually|sorry)[,!]?\s+)*"
+    r"(?:(?:don't|do not|never|no need to)\s+"
+    r"(?:remove|delete|erase|drop|get rid of|make|paint|colou?r|change|turn|set|add|put|place|move|shift|push"
+    r"|use|load|stitch|box)\b|(?:keep|leave)\s+(?!.*\bout of\b))",
+    re.I,
+)
+# the command takes itself back: "remove car 3 - no wait, don't"
+CANCELLED_RE = re.compile(
+    r"\b(?:no|wait|actually|oh|hmm)\b[\s,!.-]*(?:wait[\s,!.-]*)?"
+    r"(?:don't|do not|cancel|never ?mind|forget it)\W*$"
+)
 PAINT_VERB = re.compile(r"\b(?:make|paint|colou?r|turn|change|set|recolou?r)\b")
 MOVE_VERB = r"\b(?:move|shift|push|nudge|slide|bring|pull|drive|reposition|relocate)\b"  # one that exists
 # "increase the transparency of car 2", "lower car 3's opacity" (a change; "... to 30 %" is a level)
@@ -647,6 +663,9 @@ class _Planner:
                 kept = [p["id"] for p in self.partners]
             return [i for i in kept if i not in dropped]
         ids = explicit_ids(text)
+        mixed = self.listed(text)  # "the van and car 3", "the green van and the black truck"
+        if mixed:
+            return mixed
         if ids:
             return ids
         if self.new_ids:
@@ -687,11 +706,12 @@ class _Planner:
             return self.ask_which()
         if self.clause_ids:  # "show car 5 through the building and make it blue": the same partner
             return list(self.clause_ids)
-        if re.search(r"\b(?:them|both|those|these|the two)\b", lowered):
-            last = [t.get("partner_id") for t in self.ctx.get("last_tasks") or []]
-            named = [i for i in dict.fromkeys(last) if i in known]
-            if len(named) > 1:  # the partners the last change was about
-                return named
+        last = [t.get("partner_id") for t in self.ctx.get("last_tasks") or []]
+        named = [i for i in dict.fromkeys(last) if i in known]
+        if re.search(r"\b(?:them|both|those|these|the two)\b", lowered) and len(named) > 1:
+            return named  # the partners the last change was about
+        if len(named) > 1 and self.focus not in named:  # "make it red" after a change to two partners
+            return self.ask_which([known[i] for i in named])
         if self.focus in known:
             return [self.focus]
         if len(self.partners) == 1:
@@ -708,7 +728,9 @@ class _Planner:
         named: list[tuple[str, str | None]] = []
         for part in parts:
             colour = last_colour(part)
-            kept = re.sub(rf"\b{re.escape(colour)}\s*$", "", part) if colour else part  # not its description
+            if colour and not re.search(rf"\b{re.escape(colour)}\W*$", part):
+                colour = None  # "make the green van and ... blue": green describes the van
+            kept = re.sub(rf"\b{re.escape(colour)}\W*$", "", part) if colour else part
             described = self.described(kept)
             if not described:
                 return []
@@ -725,6 +747,28 @@ class _Planner:
                 return []
             out.append((ident, following))
         return out[::-1]
+
+    def listed(self, text: str) -> list[str]:
+        """The partners of a list whose items are ids or descriptions ('the van and car 3'), in its
+        order; [] unless it has two items or more and at least one is a description."""
+        parts = [p for p in re.split(r"\s*(?:,\s*and|,|\band\b|&)\s*", text) if p.strip()]
+        if len(parts) < 2:
+            return []
+        named: list[str] = []
+        described = 0
+        for part in parts:
+            ids = explicit_ids(part)
+            found = None if ids else self.described(part)
+            if ids:
+                named += ids
+            elif found and (len(found) == 1 or PLURAL_RE.search(part.lower())):
+                named += [p["id"] for p in found]
+                described += 1
+            elif named:  # the rest of the command after the list ("... through the building")
+                break
+            else:
+                return []
+        return list(dict.fromkeys(named)) if described and len(named) > 1 else []
 
     def by_place(self, lowered: str, candidates: list[dict]) -> list[dict] | None:
         """The candidates where the text says ('in front of us', 'behind us', 'on the left', the
@@ -910,7 +954,11 @@ class _Planner:
             return self.correct(lowered)
         if ALSO_RE.fullmatch(lowered) and ALSO_WORD.search(lowered):
             return self.correct(lowered, keep_last=True)
+        if CANCELLED_RE.search(lowered):
+            return _reply("OK, nothing was changed.")
         clauses = [c for c in CLAUSE_RE.split(stripped) if c and c.strip()]
+        if len(clauses) == 1 and NEGATED_RE.match(lowered):
+            return self.nothing_for(stripped) or _reply("OK, nothing was changed.")
         if len(clauses) == 1:
             return self.command(stripped, lowered)
         pending = ""
@@ -918,6 +966,11 @@ class _Planner:
             if index and re.match(ANOTHER_ONE, clause, re.I):
                 clause = "add " + clause  # the verb of the command's first new partner
             clause = pending + clause
+            if NEGATED_RE.match(clause):  # "don't remove car 3, make it red": nothing for car 3 but "it"
+                refused = self.nothing_for(clause)
+                if refused is not None:
+                    return refused
+                continue
             before = len(self.tasks)
             answer = self.command(clause, clause.lower())
             added = self.tasks[before:]
@@ -935,10 +988,28 @@ class _Planner:
             self.clause_ids = list(dict.fromkeys(ids)) or self.clause_ids
         return _answer("plan_tasks", {"tasks": self.tasks})
 
+    def nothing_for(self, clause: str) -> AIMessage | None:
+        """A clause that asks for nothing ('don't remove car 3'): what it names is what 'it' means in
+        the next clause; a reply when it names a partner that is not there (it may have just gone)."""
+        ids = explicit_ids(clause)
+        gone = [i for i in ids if i not in self.ids]
+        if gone:
+            return _reply(
+                f"Car {gone[0]} is not in the scene; if it was just removed, 'undo' brings it back. "
+                "Nothing was changed."
+            )
+        self.clause_ids = ids or self.clause_ids
+        return None
+
     def correct(self, lowered: str, *, keep_last: bool = False) -> AIMessage:
         """The last change re-aimed at another partner; ``keep_last``: done for it too ("and car 4 too")."""
         last = self.ctx.get("last_tasks") or []
         previous = sorted({t["partner_id"] for t in last if t.get("partner_id")})
+        if not keep_last and self.ctx.get("last_change_correctable") is False:
+            return _reply(
+                "The last change was undone or redone, so there is no newest change to correct; say the "
+                "whole command again for the partner you mean. Nothing was changed."
+            )
         if not last or not previous:
             what = "repeat for another partner" if keep_last else "correct"
             return _reply(f"There is no previous change about a partner to {what}.")
@@ -1121,8 +1192,6 @@ class _Planner:
         # Remove --------------------------------------------------------------------------
         if re.match(r"^\s*(?:never ?mind|forget (?:it|that)|cancel|nothing)\b", lowered):
             return _reply("OK, nothing was changed ('undo' takes back the last change).")
-        if re.search(rf"\b(?:don't|do not|never)\s+{MOVE_VERB}", lowered):
-            return _reply("OK, it stays where it is; nothing was changed.")
         if (
             "hide" not in handled
             and re.search(r"\b(remove|delete|erase|drop|forget|get rid of)\b|\btake\b.*\bout\b", lowered)

@@ -101,6 +101,9 @@ class History(BaseModel):
     redo: list[int] = Field(default_factory=list)
     next_revision: int = 1
     last_tasks: list[Task] = Field(default_factory=list)
+    last_tasks_revision: int | None = Field(
+        default=None, description="the revision the last tasks made; a correction needs it to be current"
+    )
     notes: dict[int, str] = Field(default_factory=dict, description="revision -> what that change did")
 
 

@@ -296,7 +296,7 @@ def test_a_correction_after_an_undo_takes_back_nothing_else(graph):
     _say(graph, "undo", thread="re-aim")
     out = _say(graph, "car 3 instead", thread="re-aim")
     assert len(out["scene"].partners) == 5 and out["scene"].partner("3").color == "silver"
-    assert "no previous change" in out["messages"][-1].content.lower(), out["messages"][-1].content
+    assert "undone or redone" in out["messages"][-1].content.lower(), out["messages"][-1].content
 
 
 def test_chained_corrections_name_only_what_each_took_back(graph):
@@ -445,3 +445,19 @@ def test_undo_says_how_many_changes_it_did_not_name(graph):
     _say(graph, "make cars 1, 3, 4 and 5 red", thread="undo-count")
     answer = _say(graph, "undo", thread="undo-count")["messages"][-1].content
     assert answer == "Undid: car 1 is now red; car 3 is now red; and 2 more.", answer
+
+
+def test_them_after_undo_and_redo_and_a_correction_after_redo(graph):
+    """An undo keeps who the last change was about ('them'); a redo brings the change back, so it can
+    be corrected again."""
+    for text in ("Stitch the surround view from the sample street", "load the sample partners"):
+        _say(graph, text, thread="them")
+    _say(graph, "make car 1 and car 4 red", thread="them")
+    _say(graph, "undo", thread="them")
+    _say(graph, "redo", thread="them")
+    out = _say(graph, "make them blue", thread="them")
+    assert sorted(c.args["partner_id"] for c in out["turn"].calls if c.name == "set_colour") == ["1", "4"]
+    fixed = _say(graph, "not car 4, car 3", thread="them")
+    assert fixed["turn"].error is None, fixed["turn"].error
+    colours = {p.id: p.color for p in fixed["scene"].partners}
+    assert (colours["1"], colours["3"], colours["4"]) == ("blue", "blue", "red"), colours

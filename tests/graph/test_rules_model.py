@@ -56,7 +56,15 @@ AFTER_PAINTING_3_AND_7 = {
 }
 
 
-def _context(partners=(), focus=None, stitched=True, last_tasks=(), hidden=None, video=False) -> str:
+def _context(
+    partners=(),
+    focus=None,
+    stitched=True,
+    last_tasks=(),
+    hidden=None,
+    video=False,
+    last_change_correctable=None,
+) -> str:
     data = {
         "scene": {
             "rig": {"id": "street"} if stitched else None,
@@ -69,6 +77,8 @@ def _context(partners=(), focus=None, stitched=True, last_tasks=(), hidden=None,
         "hidden": hidden or {"ids": [], "definition": "none"},
         "last_tasks": list(last_tasks),
     }
+    if last_change_correctable is not None:
+        data["last_change_correctable"] = last_change_correctable
     return "<context>\n" + json.dumps(data) + "\n</context>"
 
 
@@ -1198,7 +1208,30 @@ PLANS = [
         "plan_tasks",
         {"revert_last": False, "tasks": [{"partner_id": "4"}]},
     ),
-    ("do not move car 7", {"partners": TWO}, "reply", {"text": "~stays where it is"}),
+    # a clause that asks for nothing to happen
+    ("do not move car 7", {"partners": TWO}, "reply", {"text": "OK, nothing was changed."}),
+    ("don't remove car 7", {"partners": TWO}, "reply", {"text": "OK, nothing was changed."}),
+    ("please don't make car 7 red", {"partners": TWO}, "reply", {"text": "OK, nothing was changed."}),
+    ("remove car 7 - no wait, don't", {"partners": TWO}, "reply", {"text": "OK, nothing was changed."}),
+    ("wait, don't remove car 9", {"partners": TWO}, "reply", {"text": "~'undo' brings it back"}),
+    (
+        "don't remove car 7, make it blue",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Paint partner 7 blue."}]},
+    ),
+    (
+        "make car 12 blue but don't remove it",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Paint partner 12 blue."}]},
+    ),
+    (
+        "keep car 7, remove car 12",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Remove partner 12."}]},
+    ),
     ("erase car 12", {"partners": TWO}, "plan_tasks", {"tasks": [{"instruction": "Remove partner 12."}]}),
     (
         "restore car 12",
@@ -1207,6 +1240,44 @@ PLANS = [
         {"tasks": [{"instruction": "Show partner 12 in the picture again."}]},
     ),
     ("redo both", {}, "redo", {"steps": 2}),
+    # a list of ids and descriptions: every one of them
+    (
+        "make the green van and the black truck blue",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Paint partner 2 blue."}, {"instruction": "Paint partner 5 blue."}]},
+    ),
+    (
+        "hide the van and car 3",
+        {"partners": THREE},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "2"}, {"partner_id": "3"}]},
+    ),
+    (
+        "show car 7 and the van through the building",
+        {"partners": THREE},
+        "plan_tasks",
+        {
+            "tasks": [
+                {"agent": "view_change", "partner_id": "7"},
+                {"agent": "foreground_rendering", "partner_id": "7"},
+                {"agent": "view_change", "partner_id": "2"},
+                {"agent": "foreground_rendering", "partner_id": "2"},
+            ]
+        },
+    ),
+    (  # "it" after a change to two partners: one of those two
+        "make it red",
+        {**AFTER_PAINTING_3_AND_7, "focus": "4"},
+        "ask_user",
+        {"options": ["car 3 (silver truck)", "car 7 (red suv)"]},
+    ),
+    (
+        "hmm, car 4 instead",
+        {**AFTER_PAINTING_3, "last_change_correctable": False},
+        "reply",
+        {"text": "~undone or redone"},
+    ),
     ("undo", {}, "undo", {"steps": 1}),
     ("undo the last 3 changes", {}, "undo", {"steps": 3}),
     ("redo", {}, "redo", {"steps": 1}),
