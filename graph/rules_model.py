@@ -1074,6 +1074,15 @@ class _Planner:
                 return _reply(f"Which partners file? Allowed partners files: {choices}.")
             self.task("relative_pose", f"Load partners from file '{source}'.")
             handled.add("load")
+        several = re.search(
+            rf"\b{ADD_VERB}\s+(?:two|three|four|five|several|some|a few|\d+)\s+(?:[a-z]+\s+)?{VEHICLE}s\b",
+            lowered,
+        )
+        if several:  # "add two white sedans 30 m ahead": where would each one go?
+            return _reply(
+                "I add one partner at a time, each with its own place: 'add a white sedan 30 m ahead and "
+                "a white sedan 40 m ahead'. Nothing was changed."
+            )
         # A partner defined by GPS ------------------------------------------------------------
         gps = gps_from(text)
         defined = re.search(
@@ -1328,8 +1337,11 @@ class _Planner:
                 r"|\b(?:decrease|reduce|lower|drop)\s+(?:\S+\s+){0,2}?opacity\b",
                 lowered,
             )
+            by = re.search(rf"({NUM})\s*(?:%|percent|per cent)\s+(?:more|less)\b", lowered)  # "50% more ..."
             amount = (
-                0.1
+                float(by.group(1)) / 100
+                if by
+                else 0.1
                 if re.search(r"\b(a bit|a little|slightly|a touch|tiny bit|little bit)\b", lowered)
                 else (0.3 if re.search(r"\b(much|a lot|far)\b", lowered) else 0.2)
             )

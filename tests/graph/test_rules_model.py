@@ -1278,6 +1278,13 @@ PLANS = [
         "reply",
         {"text": "~undone or redone"},
     ),
+    (
+        "make car 7 50% more transparent",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Make partner 7 more transparent by 0.5."}]},
+    ),
+    ("add two white sedans 30 m ahead", {}, "reply", {"text": "~one partner at a time"}),
     ("undo", {}, "undo", {"steps": 1}),
     ("undo the last 3 changes", {}, "undo", {"steps": 3}),
     ("redo", {}, "redo", {"steps": 1}),
