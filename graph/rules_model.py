@@ -109,14 +109,18 @@ EXCEPT_RE = re.compile(
 )
 # one more new partner in the same command: "... and a van 10 m behind", "..., and another bus at ..."
 ANOTHER_ONE = rf"(?:an?|another)\s+(?:[a-z]+\s+){{0,3}}?{VEHICLE}\b(?=[^,;]*?(?:\d\s*m\b|\bat\s+{NUM}))"
+# the verbs a command (or one clause of it) starts with
+COMMAND_VERB = (
+    r"(?:don't|do not|never|keep|leave|make|paint|colou?r|show|use|remove|delete|erase"
+    r"|add|set|turn|change|give|put|place"
+    r"|spawn|render|load|stitch|swap|replace|hide|unhide|move|shift|push|nudge|drive|bring|take|drop|undo"
+    r"|redo|restore|reposition|relocate|let\s+me|get\s+rid)"
+)
 # "remove car 3 and make car 2 blue": a new clause starts where a command verb follows
 CLAUSE_RE = re.compile(
     r"\s*(?:,\s*and then|,\s*then|,\s*and|;|\band then\b|\bthen\b|\band also\b|\band\b|,|[.!?]"
     r"|,?\s*but(?=\s+(?:don't|do not|never|keep|leave)\b))\s+"
-    r"(?=(?:please\s+)?(?:don't|do not|never|keep|leave|make|paint|colou?r|show|use|remove|delete|erase"
-    r"|add|set|turn|change|give|put|place"
-    r"|spawn|render|load|stitch|swap|replace|hide|unhide|move|shift|push|nudge|drive|bring|take|drop|undo"
-    r"|redo|restore|reposition|relocate|let\s+me|get\s+rid)\b"
+    rf"(?=(?:please\s+)?{COMMAND_VERB}\b"
     rf"|{VEHICLE}\s*#?\s*\d+\s+(?:more|less|fully|half|a bit|\d)"  # "... and car 4 more transparent"
     rf"|{ANOTHER_ONE})",  # "add a bus 20 m ahead and a van 10 m behind"
     re.I,
@@ -129,6 +133,11 @@ NEGATED_RE = re.compile(
     r"(?:(?:don't|do not|never|no need to)\s+"
     r"(?:remove|delete|erase|drop|get rid of|make|paint|colou?r|change|turn|set|add|put|place|move|shift|push"
     r"|use|load|stitch|box)\b|(?:keep|leave)\s+(?!.*\bout of\b))",
+    re.I,
+)
+KEEP_DRAWN_RE = re.compile(
+    r"\s*(?:(?:please|i said|and|but|so|ok|okay|wait|no|oh|hmm|actually|sorry)[,!]?\s+)*"
+    r"(?:don't|do not|never|no need to)\s+(?:hide|conceal)\b",
     re.I,
 )
 # the command takes itself back: "remove car 3 - no wait, don't"
@@ -549,6 +558,17 @@ def ego_place(ahead_m: float | None, left_m: float | None) -> str:
     return " and ".join(parts)
 
 
+def without_removed(tasks: list[dict]) -> list[dict]:
+    """The plan without the other tasks for a partner it removes ('make car 3 yellow and remove it':
+    removing runs first, so painting it would fail the whole turn, and would show nowhere)."""
+    removed = {t["partner_id"] for t in tasks if t["instruction"].startswith("Remove partner")}
+    return [
+        t
+        for t in tasks
+        if t.get("partner_id") not in removed or t["instruction"].startswith("Remove partner")
+    ]
+
+
 def before_exception(text: str) -> str:
     """The text up to an exclusion ('... except car 3', '..., not blue'): what the command asks for."""
     found = EXCEPT_RE.search(text)
@@ -658,7 +678,12 @@ class _Planner:
                 kept = self.resolve(head, describe=describe)
             if isinstance(kept, AIMessage):
                 return kept
-            dropped = set(explicit_ids(tail)) | {p["id"] for p in self.described(tail) or []}
+            spared = self.by_place(tail.lower(), [p for p in self.partners if p["id"] in kept]) or []
+            dropped = (
+                set(explicit_ids(tail))
+                | {p["id"] for p in self.described(tail) or []}
+                | {p["id"] for p in spared}  # "every car except the nearest one"
+            )
             if kept == ["all"]:
                 kept = [p["id"] for p in self.partners]
             return [i for i in kept if i not in dropped]
@@ -816,6 +841,8 @@ class _Planner:
             return find_category(word)
 
         word, noun = match.group(1), match.group(2)
+        if NEAREST_RE.fullmatch(word) and noun:  # "the farthest truck": where is by_place's, the kind is this
+            word, noun = noun, None
         colour = find_colour(word)
         if (
             colour is not None
@@ -941,6 +968,9 @@ class _Planner:
                 "Video is not available yet in this build (there is no video writer); I can show the "
                 "current frame with its partners marked and boxed."
             )
+        redone = self.instead(stripped)  # "no, make car 3 blue instead": the whole command, in its place
+        if redone is not None:
+            return redone
         correction = re.match(
             r"^\s*(no|nope|not that|wrong|not this|i meant|not (?:car|partner)\s*#?\d+)\b", lowered
         )
@@ -966,7 +996,12 @@ class _Planner:
             if index and re.match(ANOTHER_ONE, clause, re.I):
                 clause = "add " + clause  # the verb of the command's first new partner
             clause = pending + clause
-            if NEGATED_RE.match(clause):  # "don't remove car 3, make it red": nothing for car 3 but "it"
+            keeps_drawn = KEEP_DRAWN_RE.match(clause) and not any(
+                self.user_hidden(i) for i in explicit_ids(clause)
+            )
+            if (
+                NEGATED_RE.match(clause) or keeps_drawn
+            ):  # "don't remove car 3, make it red": nothing for car 3
                 refused = self.nothing_for(clause)
                 if refused is not None:
                     return refused
@@ -986,7 +1021,26 @@ class _Planner:
                 )
             ids = [t["partner_id"] for t in added if t.get("partner_id") not in (None, "all")]
             self.clause_ids = list(dict.fromkeys(ids)) or self.clause_ids
-        return _answer("plan_tasks", {"tasks": self.tasks})
+        return _answer("plan_tasks", {"tasks": without_removed(self.tasks)})
+
+    def instead(self, text: str) -> AIMessage | None:
+        """'no, make car 3 blue instead', 'no, just hide it': a whole command after a correcting word
+        is planned as it stands, and takes the last change back when it says so ('no', 'instead')."""
+        lead = re.match(r"\s*(?:(?:no|nope|actually|wait|sorry|hmm|oh)[,!]?\s+)+", text, re.I)
+        if not lead:
+            return None
+        rest = re.sub(r"[,\s]*\binstead\b[.!]*\s*$", "", text[lead.end() :], flags=re.I)
+        rest = re.sub(r"^(?:just|rather|please)\s+", "", rest, flags=re.I)
+        if not re.match(rf"{COMMAND_VERB}\b", rest, re.I):
+            return None
+        answer = _Planner(self.ctx, self.forced).plan(rest)
+        takes_back = re.match(r"\s*(?:no|nope)\b", text, re.I) or re.search(
+            r"\b(?:instead|rather)\b", text, re.I
+        )
+        call = answer.tool_calls[0] if answer.tool_calls else None
+        if takes_back and call and call["name"] == "plan_tasks" and self.ctx.get("last_change_correctable"):
+            return _answer("plan_tasks", {**call["args"], "revert_last": True})
+        return answer
 
     def nothing_for(self, clause: str) -> AIMessage | None:
         """A clause that asks for nothing ('don't remove car 3'): what it names is what 'it' means in
@@ -1022,7 +1076,10 @@ class _Planner:
             )
         if negated and not replaced and not keep_last:
             return _reply(f"The last change was not about car {negated[0]}. Nothing was changed.")
-        wanted = [i for i in explicit_ids(lowered) if i not in previous and i not in negated]
+        named = [i for i in explicit_ids(lowered) if i not in negated]
+        if named and set(named) <= set(previous) and not self.forced:
+            return _reply(f"The last change was already about {' and '.join(f'car {i}' for i in named)}.")
+        wanted = [i for i in named if i not in previous]
         if self.forced:
             wanted = [self.forced]
         if not wanted:
@@ -1414,7 +1471,7 @@ class _Planner:
         self.understood = bool(handled)
         if not self.tasks:
             return _reply(f"I did not understand {text[:80]!r}. {HELP}")
-        return _answer("plan_tasks", {"tasks": self.tasks})
+        return _answer("plan_tasks", {"tasks": without_removed(self.tasks)})
 
     def move(self, lowered: str, radial: re.Match | None) -> AIMessage | None:
         """The tasks of 'move car 3 5 m forward' (an offset from where it is), 'move it to 20 m

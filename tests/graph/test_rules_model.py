@@ -1285,6 +1285,47 @@ PLANS = [
         {"tasks": [{"instruction": "Make partner 7 more transparent by 0.5."}]},
     ),
     ("add two white sedans 30 m ahead", {}, "reply", {"text": "~one partner at a time"}),
+    # a whole command after a correcting word, in place of the last change
+    (
+        "no, make car 7 blue instead",
+        {**AFTER_PAINTING_3, "last_change_correctable": True},
+        "plan_tasks",
+        {"revert_last": True, "tasks": [{"instruction": "Paint partner 7 blue."}]},
+    ),
+    (
+        "actually, remove car 7",
+        AFTER_PAINTING_3,
+        "plan_tasks",
+        {"tasks": [{"instruction": "Remove partner 7."}]},
+    ),
+    ("and car 3 too", AFTER_PAINTING_3, "reply", {"text": "The last change was already about car 3."}),
+    # positions with a kind, and in exclusions
+    ("hide the farthest truck", {"partners": PLACED}, "plan_tasks", {"tasks": [{"partner_id": "6"}]}),
+    (
+        "hide every car except the nearest one",
+        {"partners": PLACED},
+        "plan_tasks",
+        {"tasks": [{"partner_id": "2"}, {"partner_id": "3"}, {"partner_id": "5"}, {"partner_id": "6"}]},
+    ),
+    (
+        "make the trucks red except the one behind us",
+        {"partners": PLACED},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Paint partner 4 red."}]},
+    ),
+    # a partner removed in the same command needs nothing else
+    (
+        "make car 7 yellow and remove it",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Remove partner 7."}]},
+    ),
+    (
+        "don't hide car 7, hide car 12",
+        {"partners": TWO},
+        "plan_tasks",
+        {"tasks": [{"instruction": "Hide partner 12 from the picture."}]},
+    ),
     ("undo", {}, "undo", {"steps": 1}),
     ("undo the last 3 changes", {}, "undo", {"steps": 3}),
     ("redo", {}, "redo", {"steps": 1}),
@@ -1484,3 +1525,9 @@ def test_an_axis_the_instruction_does_not_name_is_left_to_the_tool():
     """'Place partner 3 20 m ahead of the ego.': no left_m, so the partner keeps its side offset."""
     name, args = specialist_call("relative_pose", "Place partner 3 20 m ahead of the ego.", {"files": FILES})
     assert (name, args) == ("place_partner_relative", {"partner_id": "3", "ahead_m": 20})
+
+
+def test_after_an_undo_a_command_with_instead_takes_nothing_back():
+    name, args = plan("no, make car 7 blue instead", **AFTER_PAINTING_3, last_change_correctable=False)
+    assert (name, args.get("revert_last")) == ("plan_tasks", None)
+    assert [t["instruction"] for t in args["tasks"]] == ["Paint partner 7 blue."]
