@@ -773,9 +773,10 @@ class _Planner:
             out.append((ident, following))
         return out[::-1]
 
-    def listed(self, text: str) -> list[str]:
+    def listed(self, text: str) -> list[str] | AIMessage:
         """The partners of a list whose items are ids or descriptions ('the van and car 3'), in its
-        order; [] unless it has two items or more and at least one is a description."""
+        order; [] unless it has two items or more and at least one is a description; a question
+        back when an item fits several ('the van and the truck', with two trucks)."""
         parts = [p for p in re.split(r"\s*(?:,\s*and|,|\band\b|&)\s*", text) if p.strip()]
         if len(parts) < 2:
             return []
@@ -789,6 +790,8 @@ class _Planner:
             elif found and (len(found) == 1 or PLURAL_RE.search(part.lower())):
                 named += [p["id"] for p in found]
                 described += 1
+            elif found and named:
+                return self.ask_which(found)
             elif named:  # the rest of the command after the list ("... through the building")
                 break
             else:

@@ -1248,6 +1248,12 @@ PLANS = [
         {"tasks": [{"instruction": "Paint partner 2 blue."}, {"instruction": "Paint partner 5 blue."}]},
     ),
     (
+        "hide the van and the truck",
+        {"partners": THREE},
+        "ask_user",
+        {"options": ["car 3 (silver truck)", "car 5 (black truck)"]},
+    ),
+    (
         "hide the van and car 3",
         {"partners": THREE},
         "plan_tasks",
