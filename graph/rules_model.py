@@ -1030,7 +1030,7 @@ class _Planner:
         """'no, make car 3 blue instead', 'no, just hide it': a whole command after a correcting word
         is planned as it stands, and takes the last change back when it says so ('no', 'instead')."""
         lead = re.match(r"\s*(?:(?:no|nope|actually|wait|sorry|hmm|oh)[,!]?\s+)+", text, re.I)
-        if not lead:
+        if not lead or CANCELLED_RE.search(text.lower()):  # "no wait, don't": nothing at all
             return None
         rest = re.sub(r"[,\s]*\binstead\b[.!]*\s*$", "", text[lead.end() :], flags=re.I)
         rest = re.sub(r"^(?:just|rather|please)\s+", "", rest, flags=re.I)

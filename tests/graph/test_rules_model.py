@@ -1213,6 +1213,7 @@ PLANS = [
     ("don't remove car 7", {"partners": TWO}, "reply", {"text": "OK, nothing was changed."}),
     ("please don't make car 7 red", {"partners": TWO}, "reply", {"text": "OK, nothing was changed."}),
     ("remove car 7 - no wait, don't", {"partners": TWO}, "reply", {"text": "OK, nothing was changed."}),
+    ("no wait, don't", {"partners": TWO}, "reply", {"text": "OK, nothing was changed."}),
     ("wait, don't remove car 9", {"partners": TWO}, "reply", {"text": "~'undo' brings it back"}),
     (
         "don't remove car 7, make it blue",
