@@ -126,17 +126,19 @@ CLAUSE_RE = re.compile(
     re.I,
 )
 ADD_VERB = r"(?:add|put|place|spawn|insert|create|there is|there's|new)"  # a new partner
+# words a clause may start with before what it asks ("please", "and", "wait, ...")
+_LEAD_IN = r"\s*(?:(?:please|i said|and|but|so|ok|okay|wait|no|oh|hmm|actually|sorry)[,!]?\s+)*"
 # a clause that asks for nothing to happen: "don't remove car 3", "keep car 3" (in "keep car 3, remove
 # car 4"), "... but don't remove it"; hiding and see-through read their own negations
 NEGATED_RE = re.compile(
-    r"\s*(?:(?:please|i said|and|but|so|ok|okay|wait|no|oh|hmm|actually|sorry)[,!]?\s+)*"
+    rf"{_LEAD_IN}"
     r"(?:(?:don't|do not|never|no need to)\s+"
     r"(?:remove|delete|erase|drop|get rid of|make|paint|colou?r|change|turn|set|add|put|place|move|shift|push"
     r"|use|load|stitch|box)\b|(?:keep|leave)\s+(?!.*\bout of\b))",
     re.I,
 )
 KEEP_DRAWN_RE = re.compile(
-    r"\s*(?:(?:please|i said|and|but|so|ok|okay|wait|no|oh|hmm|actually|sorry)[,!]?\s+)*"
+    rf"{_LEAD_IN}"
     r"(?:don't|do not|never|no need to)\s+(?:hide|conceal)\b",
     re.I,
 )
