@@ -69,13 +69,13 @@ GPS_AT_RE = re.compile(
 HEADING_RE = re.compile(
     rf"\bheading\s*(?:of\s*|is\s*|=\s*|:\s*)?({NUM})|({NUM})\s*(?:deg(?:rees)?|°)\s*heading", re.I
 )
+LENGTH_UNIT = r"(?:m|metres|meters|metre|meter)"
 SIZE3_RE = re.compile(rf"({NUM})\s*(?:m\s*)?(?:by|x|×|\*)\s*({NUM})\s*(?:m\s*)?(?:by|x|×|\*)\s*({NUM})", re.I)
 SIZE_WORD_RE = {
-    "length_m": re.compile(rf"({NUM})\s*(?:m|metres|meters|metre|meter)\s+long", re.I),
-    "width_m": re.compile(rf"({NUM})\s*(?:m|metres|meters|metre|meter)\s+wide", re.I),
-    "height_m": re.compile(rf"({NUM})\s*(?:m|metres|meters|metre|meter)\s+(?:high|tall)", re.I),
+    "length_m": re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+long", re.I),
+    "width_m": re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+wide", re.I),
+    "height_m": re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(?:high|tall)", re.I),
 }
-LENGTH_UNIT = r"(?:m|metres|meters|metre|meter)"
 AHEAD_RE = re.compile(
     rf"({NUM})\s*{LENGTH_UNIT}\s+(ahead|in front|forwards?|behind|back(?:wards)?|to the rear)", re.I
 )
@@ -86,9 +86,7 @@ AHEAD_FIRST_RE = re.compile(
 SIDE_FIRST_RE = re.compile(rf"\b(?:to\s+the\s+)?(left|right)\s+(?:by\s+)?({NUM})\s*{LENGTH_UNIT}\b", re.I)
 # along the line to the ego: "move the truck 4 m closer", "push car 4 10 m further away"
 RADIAL_RE = re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(closer|nearer|further|farther)\b", re.I)
-SIDE_RE = re.compile(
-    rf"({NUM})\s*(?:m|metres|meters|metre|meter)\s+(?:to\s+(?:the|our|my)\s+|on\s+the\s+)?(left|right)", re.I
-)
+SIDE_RE = re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(?:to\s+(?:the|our|my)\s+|on\s+the\s+)?(left|right)", re.I)
 PATH_RE = re.compile(r"(?<![\w@])((?:~|\.{1,2})?(?:[\w.\-]+)?(?:[/\\][\w.\-]+)+|[\w.\-]+\.json)\b")
 PRONOUN_RE = re.compile(
     r"\b(it|its|it's|that one|this one|that car|this car|the car|the partner|him|her)\b", re.I
