@@ -197,7 +197,9 @@ CORRECTION_RE = re.compile(
     r"(?:[,\s]+(?:instead|rather|actually|please|then))*\s*[.!]*\s*",
     re.I,
 )
-CORRECTING_WORD = re.compile(r"\b(?:no|nope|actually|rather|instead|meant|mean|sorry|oops|wait|make that)\b")
+CORRECTING_WORD = re.compile(
+    r"\b(?:no|nope|actually|rather|instead|meant|mean|sorry|oops|wait|hmm+|make that)\b"
+)
 # the last change again, for one more partner: "and car 4 too", "also the van", "same for car 3"
 ALSO_RE = re.compile(
     r"\s*(?:(?:and|also|plus|now|ok|okay)[,]?\s+)*(?:(?:do\s+)?(?:the\s+)?same\s+(?:for|with)\s+)?"
@@ -661,8 +663,9 @@ class _Planner:
 
     def resolve(self, text: str, *, allow_all: bool = True, describe: bool = True) -> list[str] | AIMessage:
         """Partner ids the command is about, or an ask_user message when it is ambiguous."""
-        if self.forced:
-            return [self.forced]
+        if self.forced:  # the answer to 'which partner?'; the rest of a list stays ("the van and the truck")
+            mixed = self.listed(text)
+            return mixed if isinstance(mixed, list) and mixed else [self.forced]
         excluded = EXCEPT_RE.search(text)
         if excluded:  # "every car except car 3", "make car 2 red, not car 3", "every truck but the black one"
             head, tail = text[: excluded.start()], text[excluded.start() :]
@@ -790,7 +793,10 @@ class _Planner:
             elif found and (len(found) == 1 or PLURAL_RE.search(part.lower())):
                 named += [p["id"] for p in found]
                 described += 1
-            elif found and named:
+            elif found and any(p["id"] == self.forced for p in found):
+                named.append(str(self.forced))
+                described += 1
+            elif found and (named or any(explicit_ids(rest) for rest in parts)):
                 return self.ask_which(found)
             elif named:  # the rest of the command after the list ("... through the building")
                 break
@@ -1036,12 +1042,20 @@ class _Planner:
         rest = re.sub(r"^(?:just|rather|please)\s+", "", rest, flags=re.I)
         if not re.match(rf"{COMMAND_VERB}\b", rest, re.I):
             return None
-        answer = _Planner(self.ctx, self.forced).plan(rest)
-        takes_back = re.match(r"\s*(?:no|nope)\b", text, re.I) or re.search(
-            r"\b(?:instead|rather)\b", text, re.I
-        )
+        takes_back = (
+            re.match(r"\s*(?:no|nope)\b", text, re.I) or re.search(r"\b(?:instead|rather)\b", text, re.I)
+        ) and self.ctx.get("last_change_correctable")
+        ctx = self.ctx
+        if takes_back:  # planned on the scene before the last change: what it removed is there again
+            last = [t["partner_id"] for t in ctx.get("last_tasks") or []]
+            last = list(dict.fromkeys(i for i in last if i not in (None, "all")))
+            back = [{"id": i} for i in last if i not in self.ids]
+            ctx = {**ctx, "scene": {**(ctx.get("scene") or {}), "partners": [*self.partners, *back]}}
+            if last and re.search(r"\b(?:it|them)\b", rest, re.I):  # "no, just hide it": what it was about
+                rest = re.sub(r"\b(?:it|them)\b", "car " + " and car ".join(last), rest, flags=re.I)
+        answer = _Planner(ctx, self.forced).plan(rest)
         call = answer.tool_calls[0] if answer.tool_calls else None
-        if takes_back and call and call["name"] == "plan_tasks" and self.ctx.get("last_change_correctable"):
+        if takes_back and call and call["name"] == "plan_tasks":
             return _answer("plan_tasks", {**call["args"], "revert_last": True})
         return answer
 
@@ -1090,6 +1104,12 @@ class _Planner:
             described = self.described(lowered)  # "no, the other truck", "I meant the black truck"
             if described is not None:
                 others = [p for p in others if p in described]
+            elif re.search(r"\bthe other (?:one|car|partner|vehicle)\b", lowered) and len(previous) == 1:
+                kinds = {p.get("category") for p in self.partners if p["id"] in previous}
+                alike = [
+                    p for p in others if p.get("category") in kinds
+                ]  # "no, the other one" after "the truck"
+                others = alike if len(alike) == 1 else others
             if not others:
                 return _reply("There is no other partner in the scene like that.")
             if len(others) > 1:

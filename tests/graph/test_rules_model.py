@@ -1333,6 +1333,19 @@ PLANS = [
         "plan_tasks",
         {"tasks": [{"instruction": "Hide partner 12 from the picture."}]},
     ),
+    (
+        "hide the truck and car 7",
+        {"partners": THREE},
+        "ask_user",
+        {"options": ["car 3 (silver truck)", "car 5 (black truck)"]},
+    ),
+    (  # "no, the other one" after a change to one truck: the other truck
+        "no, the other one",
+        AFTER_PAINTING_3,
+        "plan_tasks",
+        {"revert_last": True, "tasks": [{"partner_id": "5", "instruction": "Paint partner 5 green."}]},
+    ),
+    ("hmm, car 7", AFTER_PAINTING_3, "plan_tasks", {"revert_last": True, "tasks": [{"partner_id": "7"}]}),
     ("undo", {}, "undo", {"steps": 1}),
     ("undo the last 3 changes", {}, "undo", {"steps": 3}),
     ("redo", {}, "redo", {"steps": 1}),
@@ -1538,3 +1551,22 @@ def test_after_an_undo_a_command_with_instead_takes_nothing_back():
     name, args = plan("no, make car 7 blue instead", **AFTER_PAINTING_3, last_change_correctable=False)
     assert (name, args.get("revert_last")) == ("plan_tasks", None)
     assert [t["instruction"] for t in args["tasks"]] == ["Paint partner 7 blue."]
+
+
+def test_an_answer_keeps_the_rest_of_a_list():
+    """'hide the van and the truck' -> which truck? -> 'car 5': the van is hidden too."""
+    name, args = _answered("hide the van and the truck", "car 5", partners=THREE)
+    assert name == "plan_tasks"
+    assert [t["partner_id"] for t in args["tasks"]] == ["2", "5"]
+
+
+def test_a_command_in_place_of_a_removal_is_planned_on_the_scene_before_it():
+    """'remove car 12', then 'no, just hide it': car 12 comes back (revert_last) and is hidden."""
+    removed = {
+        "partners": [TWO[0]],
+        "last_tasks": [{"agent": "relative_pose", "instruction": "Remove partner 12.", "partner_id": "12"}],
+        "last_change_correctable": True,
+    }
+    name, args = plan("no, just hide it", **removed)
+    assert (name, args["revert_last"]) == ("plan_tasks", True)
+    assert [t["instruction"] for t in args["tasks"]] == ["Hide partner 12 from the picture."]
