@@ -246,6 +246,13 @@ def _track_samples(seq: LoadedSequence, key: str) -> np.ndarray:
     return _samples(fixes)
 
 
+def tracked_ids(sequence: str | Path) -> set[str]:
+    """The partner ids with at least one GPS fix in the sequence (its frames or its tracks)."""
+    seq = load_sequence(sequence)
+    ids = {str(record.id) for frame in seq.file.frames for record in frame.partners}
+    return ids | {key for key in seq.file.tracks if key != "ego"}
+
+
 # --------------------------------------------------------------------------- partner sizes
 
 

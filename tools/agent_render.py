@@ -312,7 +312,7 @@ def make_tools(env: Env) -> list:
         return "; ".join(lines), patch(*ops, notes=notes)
 
     def make_video(fps: float | None = None, renderer: str = "mesh", runtime: Any = None) -> tuple[str, dict]:
-        from chatstitch.rendering.video import find_sequence_file, write_video
+        from chatstitch.rendering.video import find_sequence_file, tracked_ids, write_video
 
         scene = env.draft(runtime)
         panorama = require_panorama(env, runtime, scene)
@@ -326,13 +326,27 @@ def make_tools(env: Env) -> list:
                 f"rig {scene.rig.id} has no time sequence (no sequence/sequence.json beside its rig.json), "
                 "so there is nothing to make a video of"
             ) from None
-        wanted = [p for p in scene.partners if p.shown]
-        if not wanted:
+        shown = [p for p in scene.partners if p.shown]
+        if not shown:
             raise InputError(
                 "every partner is hidden from the picture; show one again first ('show car N again')"
                 if scene.partners
                 else "there are no partners to show in a video; place or load some first"
             )
+        # the video places partners by their GPS tracks over time: one placed by hand has none
+        tracked = tracked_ids(sequence.parent)
+        wanted = [p for p in shown if p.id in tracked]
+        untracked = [p.id for p in shown if p.id not in tracked]
+        if not wanted:
+            raise InputError(
+                f"the sequence has no GPS track for car(s) {', '.join(untracked)}, so none of the partners "
+                "shown can move through the video; load the sequence's partners first"
+            )
+        left_out = (
+            [f"car(s) {', '.join(untracked)} have no GPS track in the sequence and are left out of the video"]
+            if untracked
+            else []
+        )
         bank = env.bank(runtime)
         assets = {p.id: _asset_and_colour(bank, p, renderer) for p in wanted}
         store = env.store(runtime)
@@ -353,7 +367,7 @@ def make_tools(env: Env) -> list:
         )
         return report.summary(), patch(
             changes=[f"wrote a {report.frames}-frame video ({report.fps:g} fps)"],
-            notes=report.notes[:1],
+            notes=(left_out + report.notes)[:1],
             video=report.out,
         )
 
