@@ -60,7 +60,7 @@ from chatstitch.graph.state import (
     TurnReport,
 )
 from chatstitch.graph.titles import AGENT_TITLES
-from chatstitch.tools.agent_common import Env, apply_patch
+from chatstitch.tools.agent_common import Env, apply_patch, cars_phrase
 from chatstitch.tools.agent_render import renderer_available, video_available
 from chatstitch.tools.agent_tasks import PLANNER_SCHEMAS, PlanArgs, planner_tools
 
@@ -811,8 +811,8 @@ class Agents:
             ]
             if plain:
                 notes.append(
-                    f"{_cars(plain)} {'is' if len(plain) == 1 else 'are'} drawn as a box; the 3D model, "
-                    "colour and opacity show when shown through the buildings"
+                    f"{cars_phrase(plain)} {'is' if len(plain) == 1 else 'are'} drawn as a box; the 3D "
+                    "model, colour and opacity show when shown through the buildings"
                 )
         named = {t.partner_id for t in turn.tasks if t.partner_id and t.partner_id != "all"}
         if len(named) == 1 and draft.partner(next(iter(named))) is not None:
@@ -876,12 +876,6 @@ DERIVED_VERBS = {
 }
 
 
-def _cars(ids: list[str]) -> str:
-    if len(ids) == 1:
-        return f"car {ids[0]}"
-    return "cars " + ", ".join(ids[:-1]) + f" and {ids[-1]}"
-
-
 def derived_summary(turn: TurnReport, scene: Scene | None = None) -> list[str]:
     """One phrase per kind of derived step this turn ran ('boxed cars 1, 2 and 3')."""
     done: dict[str, list[str]] = {}
@@ -893,7 +887,7 @@ def derived_summary(turn: TurnReport, scene: Scene | None = None) -> list[str]:
                 continue  # its note says why it was not drawn
             if ident not in done.setdefault(call.name, []):
                 done[call.name].append(ident)
-    return [f"{DERIVED_VERBS[name]} {_cars(ids)}" for name, ids in done.items()]
+    return [f"{DERIVED_VERBS[name]} {cars_phrase(ids)}" for name, ids in done.items()]
 
 
 def _sentence(parts: list[str]) -> str:

@@ -49,13 +49,15 @@ NUMBER_WORDS = (
     "sixteen seventeen eighteen nineteen twenty"
 ).split()
 _TENS = "twenty thirty forty fifty sixty seventy eighty ninety".split()
+_IMPERIAL_UNIT = r"(?:feet|foot|ft|yards?|yds?)"
+_ANY_LENGTH = rf"(?:m|metres?|meters?|{_IMPERIAL_UNIT})"  # a distance's unit, metric or imperial
 # "ten metres", "twenty-five meters", "30 feet": distances as the tools take them (metres, digits)
 DISTANCE_WORDS_RE = re.compile(
     rf"\b((?:{'|'.join(_TENS)})(?:[- ](?:{'|'.join(NUMBER_WORDS[1:10])}))?|{'|'.join(NUMBER_WORDS)})"
-    r"(?=\s+(?:m|metres?|meters?|feet|foot|ft|yards?|yds?)\b)",
+    rf"(?=\s+{_ANY_LENGTH}\b)",
     re.I,
 )
-IMPERIAL_RE = re.compile(rf"({NUM})\s*(feet|foot|ft|yards?|yds?)(?![a-z])", re.I)
+IMPERIAL_RE = re.compile(rf"({NUM})\s*({_IMPERIAL_UNIT})(?![a-z])", re.I)
 METRES_PER = {"f": 0.3048, "y": 0.9144}
 NUMBER_WORD_RE = re.compile(rf"\b({VEHICLE}s?\s+(?:number\s+)?)({'|'.join(NUMBER_WORDS)})\b", re.I)
 _HEMI_NS = r"\s*°?\s*(?:([NS])(?![a-z]))?"
@@ -126,18 +128,19 @@ CLAUSE_RE = re.compile(
 ADD_VERB = r"(?:add|put|place|spawn|insert|create|there is|there's|new)"  # a new partner
 # words a clause may start with before what it asks ("please", "and", "wait, ...")
 _LEAD_IN = r"\s*(?:(?:please|i said|and|but|so|ok|okay|wait|no|oh|hmm|actually|sorry)[,!]?\s+)*"
+_NEGATION = r"(?:don't|do not|never|no need to)"
+_KEEP_DRAWN = rf"{_NEGATION}\s+(?:hide|conceal)\b"  # "don't hide car 3": drawn, as it is or again
 # a clause that asks for nothing to happen: "don't remove car 3", "keep car 3" (in "keep car 3, remove
 # car 4"), "... but don't remove it"; hiding and see-through read their own negations
 NEGATED_RE = re.compile(
     rf"{_LEAD_IN}"
-    r"(?:(?:don't|do not|never|no need to)\s+"
+    rf"(?:{_NEGATION}\s+"
     r"(?:remove|delete|erase|drop|get rid of|make|paint|colou?r|change|turn|set|add|put|place|move|shift|push"
     r"|use|load|stitch|box)\b|(?:keep|leave)\s+(?!.*\bout of\b))",
     re.I,
 )
 KEEP_DRAWN_RE = re.compile(
-    rf"{_LEAD_IN}"
-    r"(?:don't|do not|never|no need to)\s+(?:hide|conceal)\b",
+    rf"{_LEAD_IN}{_KEEP_DRAWN}",
     re.I,
 )
 # the command takes itself back: "remove car 3 - no wait, don't"
@@ -318,7 +321,7 @@ def metric_distances(text: str) -> str:
     text = re.sub(r"\bhalf an?\s+(?:metre|meter)\b", "0.5 m", text, flags=re.I)
     text = re.sub(r"\b(?:a|one)\s+(?:metre|meter)\b", "1 m", text, flags=re.I)
     text = re.sub(
-        r"\b(?:a|one)\s+hundred(?=\s+(?:m|metres?|meters?|feet|foot|ft|yards?|yds?)\b)",
+        rf"\b(?:a|one)\s+hundred(?=\s+{_ANY_LENGTH}\b)",
         "100",
         text,
         flags=re.I,
@@ -521,22 +524,22 @@ def size_from(text: str) -> dict[str, float]:
     return out
 
 
+def _metres_and_way(text: str, after: re.Pattern, before: re.Pattern) -> tuple[float, str] | None:
+    """('5 m ahead' by ``after``, else 'ahead 5 m' by ``before``) -> (5.0, 'ahead')."""
+    if found := after.search(text):
+        return float(found.group(1)), found.group(2).lower()
+    if found := before.search(text):
+        return float(found.group(2)), found.group(1).lower()
+    return None
+
+
 def offset_axes(text: str) -> tuple[float | None, float | None]:
     """(metres ahead, metres to the left) the text names; None for an axis it does not name."""
-    ahead_m = left_m = None
-    match = AHEAD_RE.search(text)
-    first = None if match else AHEAD_FIRST_RE.search(text)
-    if match or first:
-        value, word = (match.group(1), match.group(2)) if match else (first.group(2), first.group(1))
-        ahead_m = (
-            -float(value) if word.lower().startswith(("behind", "back", "to the rear")) else float(value)
-        )
-    match = SIDE_RE.search(text) or SIDE_FIRST_RE.search(text)
-    if match:
-        value, word = (
-            (match.group(1), match.group(2)) if match.re is SIDE_RE else (match.group(2), match.group(1))
-        )
-        left_m = float(value) if word.lower() == "left" else -float(value)
+    ahead = _metres_and_way(text, AHEAD_RE, AHEAD_FIRST_RE)
+    side = _metres_and_way(text, SIDE_RE, SIDE_FIRST_RE)
+    backwards = ahead is not None and ahead[1].startswith(("behind", "back", "to the rear"))
+    ahead_m = None if ahead is None else -ahead[0] if backwards else ahead[0]
+    left_m = None if side is None else side[0] if side[1] == "left" else -side[0]
     return ahead_m, left_m
 
 
@@ -1252,7 +1255,7 @@ class _Planner:
         # Hide from the picture (kept in the scene), or draw again --------------------------------
         hide = re.search(HIDE_RE, lowered)
         again = re.search(SHOW_AGAIN_RE, lowered)
-        keep_drawn = re.search(r"\b(?:don't|do not|never|no need to)\s+(?:hide|conceal)\b", lowered)
+        keep_drawn = re.search(rf"\b{_KEEP_DRAWN}", lowered)
         if keep_drawn:
             hide, again = None, hide  # "don't hide car 3": drawn, as it is or again
         if (hide or again) and not re.search(THROUGH_OCCLUDERS + r"|see[- ]?through", lowered):
@@ -1511,16 +1514,16 @@ class _Planner:
         # the instruction holds what was asked, not where that puts this partner: a correction
         # ("car 4 instead") or "and car 2 too" moves the other partner the same way from its own place
         if to_place:
-            instruction = f"Place partner {{ident}} {ego_place(*offset_axes(lowered))} of the ego."
+            verb, how = "Place", f"{ego_place(*offset_axes(lowered))} of the ego."
         elif radial:
             way = "closer" if radial.group(2) in ("closer", "nearer") else "further away"
-            instruction = f"Move partner {{ident}} {_fmt(float(radial.group(1)))} m {way}."
+            verb, how = "Move", f"{_fmt(float(radial.group(1)))} m {way}."
         else:
-            instruction = f"Move partner {{ident}} by {ego_place(*offset_from(lowered))}."
+            verb, how = "Move", f"by {ego_place(*offset_from(lowered))}."
         for ident in targets:
             if ident not in known:
                 return _reply(f"There is no car {ident} in the scene (partners: {', '.join(known)}).")
-            self.task("relative_pose", instruction.format(ident=ident), ident)
+            self.task("relative_pose", f"{verb} partner {ident} {how}", ident)
         return None
 
     def user_hidden(self, ident: str) -> bool:

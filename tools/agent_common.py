@@ -175,6 +175,13 @@ def apply_patch(scene: Scene, ops: list[dict]) -> Scene:
 # ---------------------------------------------------------------------- shared partner helpers
 
 
+def cars_phrase(ids: list[str]) -> str:
+    """'car 3', 'cars 1, 2 and 4'."""
+    if len(ids) == 1:
+        return f"car {ids[0]}"
+    return "cars " + ", ".join(ids[:-1]) + f" and {ids[-1]}"
+
+
 def normalise_id(partner_id: object) -> str:
     text = str(partner_id).strip().lstrip("#")
     for prefix in ("car ", "partner ", "vehicle "):

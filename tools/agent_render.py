@@ -34,6 +34,7 @@ from chatstitch.tools.agent_common import (
     AgentArgs,
     Env,
     as_partner,
+    cars_phrase,
     make_tool,
     patch,
     put_partner,
@@ -273,8 +274,7 @@ def make_tools(env: Env) -> list:
         if len(alike) == 1:
             notes.append(f"{alike[0].label()} already looks that way")
         elif alike:
-            ids = [p.id for p in alike]
-            notes.append(f"cars {', '.join(ids[:-1])} and {ids[-1]} already look that way")
+            notes.append(f"{cars_phrase([p.id for p in alike])} already look that way")
         return "; ".join(changes + notes) or "no change", patch(*ops, changes=changes, notes=notes)
 
     def render_partners(partner_id: str, renderer: str = "mesh", runtime: Any = None) -> tuple[str, dict]:
