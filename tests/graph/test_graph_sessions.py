@@ -33,6 +33,12 @@ def _say(graph, text, thread="t"):
     return graph.invoke({"messages": [("user", text)]}, {"configurable": {"thread_id": thread}})
 
 
+def _loaded(graph, thread: str) -> dict:
+    """A thread with the sample stitched and its partners loaded: the output of the load."""
+    _say(graph, "Stitch the surround view from the sample street", thread=thread)
+    return _say(graph, "load the sample partners", thread=thread)
+
+
 def _walk(value, seen=None):
     """Every leaf object in a (deserialized) state value."""
     seen = seen if seen is not None else set()
@@ -256,12 +262,8 @@ def test_answer_counts_the_changes_it_does_not_list():
 
 
 def test_after_undo_it_means_the_partner_the_undo_gave_back(graph):
-    for text in (
-        "Stitch the surround view from the sample street",
-        "load the sample partners",
-        "make car 1 red",
-    ):
-        _say(graph, text, thread="it")
+    _loaded(graph, "it")
+    _say(graph, "make car 1 red", thread="it")
     _say(graph, "remove car 3", thread="it")
     assert _say(graph, "undo", thread="it")["scene"].focus == "3"
     removed = _say(graph, "delete it", thread="it")
@@ -271,8 +273,7 @@ def test_after_undo_it_means_the_partner_the_undo_gave_back(graph):
 
 def test_asking_for_what_is_already_so_changes_nothing(graph):
     """The same model or colour again: said as it is ('already'), no new revision to undo."""
-    for text in ("Stitch the surround view from the sample street", "load the sample partners"):
-        _say(graph, text, thread="again")
+    _loaded(graph, "again")
     first = _say(graph, "use the bus model for car 1", thread="again")
     assert "now uses the bus" in first["messages"][-1].content.lower()
     again = _say(graph, "use the bus model for car 1", thread="again")
@@ -289,12 +290,8 @@ def test_asking_for_what_is_already_so_changes_nothing(graph):
 def test_a_correction_after_an_undo_takes_back_nothing_else(graph):
     """'undo' then 'car 3 instead': the undone change is gone, so there is nothing to re-aim (it must
     not take back the change before it, here loading the partners)."""
-    for text in (
-        "Stitch the surround view from the sample street",
-        "load the sample partners",
-        "make car 2 red",
-    ):
-        _say(graph, text, thread="re-aim")
+    _loaded(graph, "re-aim")
+    _say(graph, "make car 2 red", thread="re-aim")
     _say(graph, "undo", thread="re-aim")
     out = _say(graph, "car 3 instead", thread="re-aim")
     assert len(out["scene"].partners) == 5 and out["scene"].partner("3").color == "silver"
@@ -302,12 +299,8 @@ def test_a_correction_after_an_undo_takes_back_nothing_else(graph):
 
 
 def test_chained_corrections_name_only_what_each_took_back(graph):
-    for text in (
-        "Stitch the surround view from the sample street",
-        "load the sample partners",
-        "make car 2 red",
-    ):
-        _say(graph, text, thread="chain")
+    _loaded(graph, "chain")
+    _say(graph, "make car 2 red", thread="chain")
     first = _say(graph, "hmm, car 3 instead", thread="chain")["messages"][-1].content
     second = _say(graph, "actually car 4", thread="chain")
     assert first.startswith("Took back the last change (car 2 is now red); car 3 is now red."), first
@@ -335,8 +328,7 @@ def test_a_hidden_partner_is_not_drawn_and_comes_back_unchanged(graph):
     """Hiding keeps the partner in the scene but draws the picture as if it were gone; drawing it
     again gives back the very same picture (the composite is addressed by what it shows)."""
     for thread in ("hide", "gone"):
-        for text in ("Stitch the surround view from the sample street", "load the sample partners"):
-            loaded = _say(graph, text, thread=thread)
+        loaded = _loaded(graph, thread)
     hidden = _say(graph, "hide car 2", thread="hide")
     gone = _say(graph, "remove car 2", thread="gone")
     assert hidden["scene"].partner("2").shown is False and gone["scene"].partner("2") is None
@@ -354,8 +346,7 @@ def test_to_see_a_hidden_partner_through_the_buildings_draws_it_again(graph, art
     from chatstitch.tools import agent_render
     from chatstitch.tools.agent_common import Env
 
-    for text in ("Stitch the surround view from the sample street", "load the sample partners"):
-        _say(graph, text, thread="through")
+    _loaded(graph, "through")
     hidden = _say(graph, "hide car 5", thread="through")["scene"]
     assert hidden.partner("5").shown is False
     tools = {t.name: t for t in agent_render.make_tools(Env(default=Context(artifact_dir=artifact_dir)))}
@@ -373,8 +364,7 @@ def test_to_see_a_hidden_partner_through_the_buildings_draws_it_again(graph, art
 
 def test_correcting_a_move_moves_the_other_partner_by_the_same_offset(graph):
     """'move car 3 5 m forward', then 'actually car 1': car 3 is back, car 1 went 5 m from its own place."""
-    for text in ("Stitch the surround view from the sample street", "load the sample partners"):
-        start = _say(graph, text, thread="move-fix")["scene"]
+    start = _loaded(graph, "move-fix")["scene"]
     _say(graph, "move car 3 5 m forward", thread="move-fix")
     out = _say(graph, "actually car 1", thread="move-fix")
     assert out["turn"].error is None, out["turn"].error
@@ -389,8 +379,7 @@ def test_the_box_note_comes_with_a_look_the_box_cannot_show(graph):
     """'drawn as a box; the 3D model, colour and opacity show ...' answers a colour, model or opacity
     asked for a boxed partner, and no other turn (a new partner's model, drawing one again)."""
     note = "drawn as a box"
-    for text in ("Stitch the surround view from the sample street", "load the sample partners"):
-        _say(graph, text, thread="note")
+    _loaded(graph, "note")
     said = {
         text: _say(graph, text, thread="note")["messages"][-1].content
         for text in (
@@ -416,8 +405,7 @@ def test_the_box_note_comes_with_a_look_the_box_cannot_show(graph):
 )
 def test_a_move_repeated_or_corrected_is_worked_out_for_the_other_partner(graph, first, then, expected):
     thread = f"{first}/{then}"
-    for text in ("Stitch the surround view from the sample street", "load the sample partners"):
-        start = _say(graph, text, thread=thread)["scene"]
+    start = _loaded(graph, thread)["scene"]
     _say(graph, first, thread=thread)
     out = _say(graph, then, thread=thread)
     assert out["turn"].error is None, out["turn"].error
@@ -434,16 +422,14 @@ def _closer(xyz, metres):
 
 
 def test_a_partner_cannot_come_closer_than_the_ego(graph):
-    for text in ("Stitch the surround view from the sample street", "load the sample partners"):
-        before = _say(graph, text, thread="too-close")
+    before = _loaded(graph, "too-close")
     out = _say(graph, "move car 4 50 m closer", thread="too-close")
     assert "cannot come 50 m closer" in (out["turn"].error or ""), out["turn"].error
     assert out["scene"] == before["scene"]
 
 
 def test_undo_says_how_many_changes_it_did_not_name(graph):
-    for text in ("Stitch the surround view from the sample street", "load the sample partners"):
-        _say(graph, text, thread="undo-count")
+    _loaded(graph, "undo-count")
     _say(graph, "make cars 1, 3, 4 and 5 red", thread="undo-count")
     answer = _say(graph, "undo", thread="undo-count")["messages"][-1].content
     assert answer == "Undid: car 1 is now red; car 3 is now red; and 2 more.", answer
@@ -452,8 +438,7 @@ def test_undo_says_how_many_changes_it_did_not_name(graph):
 def test_them_after_undo_and_redo_and_a_correction_after_redo(graph):
     """An undo keeps who the last change was about ('them'); a redo brings the change back, so it can
     be corrected again."""
-    for text in ("Stitch the surround view from the sample street", "load the sample partners"):
-        _say(graph, text, thread="them")
+    _loaded(graph, "them")
     _say(graph, "make car 1 and car 4 red", thread="them")
     _say(graph, "undo", thread="them")
     _say(graph, "redo", thread="them")
