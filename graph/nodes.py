@@ -356,6 +356,10 @@ class Agents:
         name, args_model, _ = parsed
         turn = turn.model_copy(update={"calls": calls})
         if name == "reply":
+            about = args_model.about
+            if about is not None and about != scene.focus and scene.partner(about) is not None:
+                # "what colour is car 2?" then "make it yellow": no change, so no revision to undo
+                update["scene"] = scene.model_copy(update={"focus": about})
             return {
                 **update,
                 "turn": turn.model_copy(update={"notes": [args_model.text]}),
@@ -654,6 +658,8 @@ class Agents:
                 changes += [c for c in payload.get("changes", []) if c not in changes]
             notes += [n for n in payload.get("notes", []) if n not in notes]
         plan = self._stale_steps(list(state.get("plan") or []), before, draft)
+        plan, skipped = self._past_removals(plan, calls, draft)
+        notes += [n for n in skipped if n not in notes]
         return {
             "turn": turn.model_copy(update={"calls": calls, "changes": changes, "notes": notes}),
             "draft": draft,
@@ -661,6 +667,23 @@ class Agents:
             **next_task(plan),
             "route": "dispatch",
         }
+
+    @staticmethod
+    def _past_removals(
+        plan: list[Task], calls: list[CallRecord], draft: Scene
+    ) -> tuple[list[Task], list[str]]:
+        """The plan without its next steps for partners this turn removed, and a note for each.
+
+        A plan may ask for a removal and, later in stage order, for another change to the same
+        partner ("make car 3 yellow and remove it"): the removal runs first, and the rest cannot be
+        done. Checked step by step, so a partner placed again in the same turn keeps its steps.
+        """
+        removed = {str(c.args.get("partner_id")) for c in calls if c.ok and c.name == "remove_partner"}
+        notes = []
+        while plan and plan[0].partner_id in removed and draft.partner(plan[0].partner_id) is None:
+            notes.append(f"not done, as car {plan[0].partner_id} was removed: {plan[0].instruction}")
+            plan = plan[1:]
+        return plan, notes
 
     @staticmethod
     def _stale_steps(plan: list[Task], before: Scene, after: Scene) -> list[Task]:

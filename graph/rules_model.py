@@ -34,7 +34,7 @@ from langchain_core.utils.function_calling import convert_to_openai_tool
 
 CONTEXT_RE = re.compile(r"<context>\s*(\{.*\})\s*</context>", re.S)
 NUM = r"[-+]?\d+(?:\.\d+)?"
-VEHICLE = r"(?:partner|car|vehicle|truck|van|suv|sedan|bus|hatchback|pickup|jeep|lorry|coach|id)"
+VEHICLE = r"(?:partner|car|vehicle|truck|van|suv|sedan|bus|hatchback|pickup|jeep|lorry|coach|taxi|cab|id)"
 _NOT_A_UNIT = (
     r"(?![\d.]*\s*(?:m|metres|meters|metre|meter|km|deg|degrees|°|%|percent|per cent|pct)(?![a-z]))(?!\.\d)"
 )
@@ -92,6 +92,15 @@ SIDE_RE = re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(?:to\s+(?:the|our|my)\s+|on\s
 PATH_RE = re.compile(r"(?<![\w@])((?:~|\.{1,2})?(?:[\w.\-]+)?(?:[/\\][\w.\-]+)+|[\w.\-]+\.json)\b")
 PRONOUN_RE = re.compile(
     r"\b(it|its|it's|that one|this one|that car|this car|the car|the partner|him|her)\b", re.I
+)
+SAME_COLOUR_RE = re.compile(
+    rf"\b(?:(?:in|to)\s+)?(?:the\s+)?(?:same\s+colou?r\s+as|colou?r\s+of)\s+"
+    rf"(?P<ref>(?:the\s+)?{VEHICLE}\s*#?\s*\d+|#?\d+\b|the\s+[a-z]+(?:\s+(?!one\b)[a-z]+)?)",
+    re.I,
+)
+QUESTION_RE = re.compile(
+    r"^\s*(?P<word>is|are|where(?:'s| is| are)|what colou?r (?:is|are)"
+    r"|how far(?: away)?(?: from (?:us|me|the ego))? (?:is|are))\b"
 )
 # the whole command is an undo or redo: a count in it can only be the number of steps
 HISTORY_RE = re.compile(
@@ -189,6 +198,26 @@ THROUGH_OCCLUDERS = (
     r"through\s+(?:the\s+|a\s+)?(?:buildings?|walls?|occluders?|obstacles?|houses?)|x-?ray"
     r"|behind\s+(?:the\s+)?buildings?"
 )
+ORDINAL_WORDS = (
+    "first",
+    "second",
+    "third",
+    "fourth",
+    "fifth",
+    "sixth",
+    "1st",
+    "2nd",
+    "3rd",
+    "4th",
+    "5th",
+    "6th",
+)
+# answers to 'which partner?' that pick among the partners it offered
+EVERY_OFFERED_RE = re.compile(
+    r"(?:(?:both|all|each|every one|all of them|both of them|all (?:two|three|four|five|six))"
+    r"(?: of them| please)?|the two|the three)[.!]?"
+)
+ANSWER_ORDINAL_RE = re.compile(rf"(?:the\s+)?({'|'.join(ORDINAL_WORDS)}|last)(?:\s+(?:one|{VEHICLE}))?[.!]?")
 ORDINAL_RE = re.compile(
     rf"\b(?:first|second|third|fourth|fifth|sixth|last|1st|2nd|3rd|4th|5th)\s+(?:one|{VEHICLE})\b"
 )
@@ -258,6 +287,8 @@ CATEGORY_WORDS = (
     "car",
     "lorry",
     "coach",
+    "taxi",
+    "cab",
 )
 
 AGENT_BY_TOOL = {
@@ -455,7 +486,7 @@ def find_category(text: str) -> str | None:
     words = re.findall(r"[a-z]+", text.lower())
     for word in words:
         if word in CATEGORY_WORDS:
-            return {"lorry": "truck", "coach": "bus"}.get(word, word)
+            return {"lorry": "truck", "coach": "bus", "taxi": "sedan", "cab": "sedan"}.get(word, word)
     return None
 
 
@@ -563,17 +594,6 @@ def ego_place(ahead_m: float | None, left_m: float | None) -> str:
     return " and ".join(parts)
 
 
-def without_removed(tasks: list[dict]) -> list[dict]:
-    """The plan without the other tasks for a partner it removes ('make car 3 yellow and remove it':
-    removing runs first, so painting it would fail the whole turn, and would show nowhere)."""
-    removed = {t["partner_id"] for t in tasks if t["instruction"].startswith("Remove partner")}
-    return [
-        t
-        for t in tasks
-        if t.get("partner_id") not in removed or t["instruction"].startswith("Remove partner")
-    ]
-
-
 def before_exception(text: str) -> str:
     """The text up to an exclusion ('... except car 3', '..., not blue'): what the command asks for."""
     found = EXCEPT_RE.search(text)
@@ -592,8 +612,16 @@ def _answer(name: str, args: dict) -> AIMessage:
     return AIMessage(content="", tool_calls=[_tool_call(name, args)])
 
 
-def _reply(text: str) -> AIMessage:
-    return _answer("reply", {"text": text})
+def _reply(text: str, about: str | None = None) -> AIMessage:
+    return _answer("reply", {"text": text} if about is None else {"text": text, "about": about})
+
+
+def _place_words(xy: Sequence[float]) -> str:
+    """'20 m ahead and 11 m to the left' for a place in the ego frame (x ahead, y to the left)."""
+    ahead, left = xy
+    along = f"{abs(ahead):.0f} m {'ahead' if ahead >= 0 else 'behind'}"
+    side = f"{abs(left):.0f} m to the {'left' if left >= 0 else 'right'}"
+    return along if abs(left) < 0.5 else side if abs(ahead) < 0.5 else f"{along} and {side}"
 
 
 # ---------------------------------------------------------------------------- the planner
@@ -602,7 +630,7 @@ def _reply(text: str) -> AIMessage:
 class _Planner:
     """Reads one command against the context and produces the Task Management tool call."""
 
-    def __init__(self, ctx: dict, forced_target: str | None = None):
+    def __init__(self, ctx: dict, forced_targets: Sequence[str] = ()):
         scene = ctx.get("scene") or {}
         self.ctx = ctx
         self.partners: list[dict] = scene.get("partners") or []
@@ -612,7 +640,7 @@ class _Planner:
         self.rig = (scene.get("rig") or {}).get("id")
         self.files: list[dict] = ctx.get("files") or []
         self.caps: dict = ctx.get("capabilities") or {}
-        self.forced = forced_target
+        self.forced = list(forced_targets)  # the partners the user's answer to 'which partner?' named
         self.tasks: list[dict] = []
         self.new_ids: list[str] = []
         self.clause_ids: list[str] = []  # the partners the command's previous clause was about
@@ -668,7 +696,7 @@ class _Planner:
         """Partner ids the command is about, or an ask_user message when it is ambiguous."""
         if self.forced:  # the answer to 'which partner?'; the rest of a list stays ("the van and the truck")
             mixed = self.listed(text)
-            return mixed if isinstance(mixed, list) and mixed else [self.forced]
+            return mixed if isinstance(mixed, list) and mixed else list(self.forced)
         excluded = EXCEPT_RE.search(text)
         if excluded:  # "every car except car 3", "make car 2 red, not car 3", "every truck but the black one"
             head, tail = text[: excluded.start()], text[excluded.start() :]
@@ -766,7 +794,7 @@ class _Planner:
             if not described:
                 return []
             if len(described) > 1 and not PLURAL_RE.search(part):
-                answered = [p for p in described if p["id"] == self.forced]  # the answer to this question
+                answered = [p for p in described if p["id"] in self.forced]  # the answer to this question
                 if not answered:
                     return self.ask_which(described)
                 described = answered
@@ -796,8 +824,8 @@ class _Planner:
             elif found and (len(found) == 1 or PLURAL_RE.search(part.lower())):
                 named += [p["id"] for p in found]
                 described += 1
-            elif found and any(p["id"] == self.forced for p in found):
-                named.append(str(self.forced))
+            elif found and any(p["id"] in self.forced for p in found):
+                named += [p["id"] for p in found if p["id"] in self.forced]
                 described += 1
             elif found and (named or any(explicit_ids(rest) for rest in parts)):
                 return self.ask_which(found)
@@ -894,9 +922,9 @@ class _Planner:
         what = "hidden partner" if hidden_only else "partner"
         return f"{len(chosen)} {what}{'s' if len(chosen) != 1 else ''}: {listed}."
 
-    def about(self, ids: list[str], *, where: bool, colour: bool = False) -> str:
-        """'is car 5 hidden?', 'where is car 5?', 'what colour is car 2?': answered from the scene
-        (nothing is changed)."""
+    def about(self, ids: list[str], asked: str) -> str:
+        """'is car 5 hidden?', 'where is car 5?', 'what colour is car 2?', 'how far is the van?'
+        (``asked``: state, where, colour or distance): answered from the scene, nothing changed."""
         known = {p["id"]: p for p in self.partners}
         hidden_ids = self.hidden_ids()
         lines = []
@@ -905,7 +933,7 @@ class _Planner:
             if partner is None:
                 lines.append(f"there is no car {ident}")
                 continue
-            if colour:
+            if asked == "colour":
                 lines.append(f"{self.label(partner)} is {partner.get('color') or 'of no set colour'}")
                 continue
             state = "hidden behind a building" if ident in hidden_ids else "not counted as hidden"
@@ -914,21 +942,65 @@ class _Planner:
             if partner.get("shown") is False:
                 state += ", not drawn (hidden from the picture)"
             xy = partner.get("ego_xy")  # ego frame: x ahead, y to the left
-            if where and xy is not None:
-                ahead, left = xy
-                along = f"{abs(ahead):.0f} m {'ahead' if ahead >= 0 else 'behind'}"
-                side = f"{abs(left):.0f} m to the {'left' if left >= 0 else 'right'}"
-                place = along if abs(left) < 0.5 else side if abs(ahead) < 0.5 else f"{along} and {side}"
+            if asked in ("where", "distance") and xy is None:
+                lines.append(f"{self.label(partner)} has no known place yet")
+            elif asked == "distance":
+                lines.append(f"{self.label(partner)} is {math.hypot(*xy):.0f} m away ({_place_words(xy)})")
+            elif asked == "where":
                 seen = "in view" if partner.get("visible") else "out of view"
-                lines.append(f"{self.label(partner)} is {place}, {seen}, {state}")
+                lines.append(f"{self.label(partner)} is {_place_words(xy)}, {seen}, {state}")
             else:
                 lines.append(f"{self.label(partner)} is {state}")
         text = "; ".join(lines)
         return text[0].upper() + text[1:] + "."
 
+    def question(self, text: str) -> AIMessage | None:
+        """The answer to a question about named partners ('where is the black truck?'), a question
+        back when it could mean several, or None when ``text`` is no such question."""
+        lowered = text.lower()
+        asked = QUESTION_RE.match(lowered)
+        if asked is None:
+            return None
+        ids = explicit_ids(text)
+        if not ids:
+            described = self.described(lowered)
+            if described is None and self.by_place(lowered, self.partners) is None:
+                if not PRONOUN_RE.search(lowered):
+                    return None  # "is there anything new?": not about a partner
+            found = self.resolve(text, allow_all=False)
+            if isinstance(found, AIMessage):
+                return found
+            ids = found
+        if not ids:
+            return None
+        word = asked.group("word")
+        kinds = {"how": "distance", "what": "colour", "where": "where"}
+        kind = next((k for start, k in kinds.items() if word.startswith(start)), "state")
+        single = ids[0] if len(ids) == 1 and ids[0] in self.ids else None
+        return _reply(self.about(ids, kind), about=single)
+
     # -- the intents
+    def borrowed_colour(self, text: str) -> str | AIMessage:
+        """'make car 3 the same colour as car 4' -> 'make car 3 black' (car 4 is black); the text
+        as it is when it borrows no colour; a reply when the partner it names has none."""
+        match = SAME_COLOUR_RE.search(text)
+        if match is None:
+            return text
+        reference = match.group("ref")
+        ids = explicit_ids(reference)
+        found = [p for p in self.partners if p["id"] in ids] if ids else self.described(reference) or []
+        if len(found) != 1:
+            which = "could be " + " or ".join(self.label(p) for p in found) if found else "fits no partner"
+            return _reply(f"'{reference.strip()}' {which}; say whose colour to use. Nothing was changed.")
+        colour = found[0].get("color")
+        if not colour:
+            return _reply(f"{self.label(found[0])} has no colour set to copy. Nothing was changed.")
+        return text[: match.start()] + colour + text[match.end() :]
+
     def plan(self, text: str) -> AIMessage:
-        stripped = metric_distances(text.strip())
+        stripped = self.borrowed_colour(metric_distances(text.strip()))
+        if isinstance(stripped, AIMessage):
+            return stripped
         lowered = stripped.lower()
         if not stripped:
             return _reply("Please type a command. " + HELP)
@@ -957,13 +1029,9 @@ class _Planner:
             return _reply("Hello! " + HELP)
         if re.match(r"^\s*(?:are|is)\s+(?:there\s+)?any\b", lowered) and re.search(HIDDEN_WORD, lowered):
             return _reply(self.inventory(True))
-        question = re.match(
-            r"^\s*(?:is|are|where is|where are|where's|what colou?r is|what colou?r are)\b", lowered
-        )
-        if question and (asked := explicit_ids(text)):
-            return _reply(
-                self.about(asked, where="where" in question.group(), colour="colo" in question.group())
-            )
+        answer = self.question(stripped)
+        if answer is not None:
+            return answer
         if re.match(
             r"^\s*(?:what|which|list|how many|show me the list of)\b.*\b(?:partners?|cars?|vehicles?)\b",
             lowered,
@@ -1033,7 +1101,7 @@ class _Planner:
                 )
             ids = [t["partner_id"] for t in added if t.get("partner_id") not in (None, "all")]
             self.clause_ids = list(dict.fromkeys(ids)) or self.clause_ids
-        return _answer("plan_tasks", {"tasks": without_removed(self.tasks)})
+        return _answer("plan_tasks", {"tasks": self.tasks})
 
     def instead(self, text: str) -> AIMessage | None:
         """'no, make car 3 blue instead', 'no, just hide it': a whole command after a correcting word
@@ -1101,7 +1169,7 @@ class _Planner:
             return _reply(f"The last change was already about {' and '.join(f'car {i}' for i in named)}.")
         wanted = [i for i in named if i not in previous]
         if self.forced:
-            wanted = [self.forced]
+            wanted = list(self.forced)
         if not wanted:
             others = [p for p in self.partners if p["id"] not in previous]
             described = self.described(lowered)  # "no, the other truck", "I meant the black truck"
@@ -1377,7 +1445,7 @@ class _Planner:
             painted,
         )
         if "define" not in handled and (
-            re.search(r"\b(make|paint|colou?r|turn|change|set|recolou?r|should be)\b", painted) or bare
+            re.search(r"\b(make|paint|colou?r|turn|change|set|recolou?r|be|want|like)\b", painted) or bare
         ):
             colour = last_colour(before_exception(painted))  # "make car 1 red, not blue": red
             described = self.colour_by_description(about)
@@ -1497,7 +1565,7 @@ class _Planner:
         self.understood = bool(handled)
         if not self.tasks:
             return _reply(f"I did not understand {text[:80]!r}. {HELP}")
-        return _answer("plan_tasks", {"tasks": without_removed(self.tasks)})
+        return _answer("plan_tasks", {"tasks": self.tasks})
 
     def move(self, lowered: str, radial: re.Match | None) -> AIMessage | None:
         """The tasks of 'move car 3 5 m forward' (an offset from where it is), 'move it to 20 m
@@ -1555,20 +1623,32 @@ class _Planner:
         return str(max(numbers, default=0) + 1)
 
 
-def resolve_answer(answer: str, ctx: dict) -> str | None:
-    """The partner id a user's answer to 'which partner?' names ('3', 'car 3', 'the truck')."""
+def resolve_answer(answer: str, ctx: dict, question: str = "") -> list[str]:
+    """The partner ids a user's answer to 'which partner?' names: '3', 'car 3', 'the truck', 'car 2
+    and car 4', or, among the partners the question offered, 'both', 'all of them', 'the second
+    one'; [] when it names none."""
     planner = _Planner(ctx)
+    offered = [i for i in explicit_ids(question) if i in planner.ids]
     text = answer.strip().lower()
     bare = re.fullmatch(r"#?\s*(\w+)[.!]?", text)
     if bare and bare.group(1) in planner.ids:
-        return bare.group(1)
+        return [bare.group(1)]
     ids = [i for i in explicit_ids(text) if i in planner.ids]
     if ids:
-        return ids[0]
-    described = planner.described(text if text.startswith("the ") else f"the {text}")
-    if described and len(described) == 1:
-        return described[0]["id"]
-    return None
+        return ids
+    if offered and EVERY_OFFERED_RE.fullmatch(text):
+        return offered
+    position = ANSWER_ORDINAL_RE.fullmatch(text)
+    if offered and position:
+        word = position.group(1)
+        index = -1 if word == "last" else ORDINAL_WORDS.index(word) % 6
+        return [offered[index]] if index < len(offered) else []
+    described = planner.described(text if text.startswith(("the ", "both ", "all ")) else f"the {text}") or []
+    if len(described) > 1 and offered:  # "the black one", among the ones offered
+        described = [p for p in described if p["id"] in offered] if not PLURAL_RE.search(text) else described
+    if len(described) == 1 or (described and PLURAL_RE.search(text)):
+        return [p["id"] for p in described]
+    return []
 
 
 # ---------------------------------------------------------------------------- the specialists
@@ -1752,12 +1832,13 @@ class RulesChatModel(BaseChatModel):
         if not humans:
             return AIMessage(content="Nothing to do.")
         if agent == "task_management":
-            forced = None
+            forced: list[str] = []
             command = str(humans[0].content)
             if len(humans) > 1:  # [command, question, answer]: the answer names the partner
                 answer = str(humans[-1].content)
-                forced = resolve_answer(answer, ctx)
-                if forced is None:
+                asked = [m for m in conversation if isinstance(m, AIMessage)]
+                forced = resolve_answer(answer, ctx, str(asked[-1].content) if asked else "")
+                if not forced:
                     return _reply(
                         f"I still do not know which partner you mean by {answer!r}; nothing was changed."
                     )

@@ -106,10 +106,12 @@ def _span(axis: int, start: int, stop: int | None) -> tuple[slice, ...]:
 
 def _smoothness_terms(xp: Any, displacement: Array) -> tuple[Array, Array]:
     grad = xp.zeros_like(displacement)
-    value = 0.0
+    value = (displacement * 0).sum()  # 0 of the input's kind (dtype, device): a one-cell grid adds nothing
     for axis in (2, 1):  # along columns, then along rows
         after, middle, before = _span(axis, 2, None), _span(axis, 1, -1), _span(axis, 0, -2)
         bend = displacement[after] - 2 * displacement[middle] + displacement[before]
+        if math.prod(bend.shape) == 0:  # a grid one cell long on this axis cannot bend along it
+            continue
         value = value + (bend * bend).mean()
         bend_grad = bend * (2.0 / math.prod(bend.shape))
         grad[after] += bend_grad

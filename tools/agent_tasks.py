@@ -42,6 +42,11 @@ class StepsArgs(_Args):
 
 class ReplyArgs(_Args):
     text: str = Field(min_length=1, max_length=1000)
+    about: str | None = Field(
+        default=None,
+        max_length=40,
+        description="the partner id the answer is about, when it is about one: 'it' means that partner next",
+    )
 
 
 def _noop(**_: object) -> str:  # the graph acts on the validated arguments, not on a return value

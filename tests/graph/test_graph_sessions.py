@@ -448,3 +448,26 @@ def test_them_after_undo_and_redo_and_a_correction_after_redo(graph):
     assert fixed["turn"].error is None, fixed["turn"].error
     colours = {p.id: p.color for p in fixed["scene"].partners}
     assert (colours["1"], colours["3"], colours["4"]) == ("blue", "blue", "red"), colours
+
+
+def test_a_question_about_one_partner_makes_it_what_it_means_with_no_revision(graph):
+    """'what colour is car 2?' then 'make it yellow' paints car 2; the question is nothing to undo."""
+    loaded = _loaded(graph, "asked")
+    asked = _say(graph, "what colour is car 2?", thread="asked")
+    assert asked["messages"][-1].content == "Car 2 (silver truck) is silver."
+    assert asked["scene"].focus == "2" and asked["history"].lineage == loaded["history"].lineage
+    painted = _say(graph, "make it yellow", thread="asked")
+    assert painted["scene"].partner("2").color == "yellow", painted["messages"][-1].content
+    where = _say(graph, "where is the black truck?", thread="asked")
+    assert where["scene"].focus == "4" and where["turn"].calls[-1].name == "reply"
+
+
+def test_a_plan_that_removes_a_partner_skips_its_other_steps_and_says_so(graph):
+    """'make car 3 yellow and remove it': removal runs first (stage order); the paint step is left
+    out with a note instead of failing the turn."""
+    _loaded(graph, "gone")
+    out = _say(graph, "make car 3 yellow and remove it", thread="gone")
+    assert out["turn"].error is None and out["scene"].partner("3") is None
+    assert out["turn"].tool_names() == ["remove_partner"]
+    assert "not done, as car 3 was removed: paint partner 3 yellow" in out["messages"][-1].content.lower()
+    assert len(out["scene"].partners) == 4

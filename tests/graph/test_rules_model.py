@@ -1320,12 +1320,12 @@ PLANS = [
         "plan_tasks",
         {"tasks": [{"instruction": "Paint partner 4 red."}]},
     ),
-    # a partner removed in the same command needs nothing else
+    # both, as said: the graph skips what a removal leaves undoable (test_graph_sessions)
     (
         "make car 7 yellow and remove it",
         {"partners": TWO},
         "plan_tasks",
-        {"tasks": [{"instruction": "Remove partner 7."}]},
+        {"tasks": [{"instruction": "Paint partner 7 yellow."}, {"instruction": "Remove partner 7."}]},
     ),
     (
         "don't hide car 7, hide car 12",
@@ -1520,14 +1520,14 @@ def test_metric_distances(text, expected):
     assert metric_distances(text) == expected
 
 
-def _answered(command: str, answer: str, **context):
+def _answered(command: str, answer: str, question: str = "Which partner do you mean?", **context):
     """The plan after the user answered the planner's question ``which partner?``."""
     model = RulesChatModel().bind_tools(planner_tools())
     message = model.invoke(
         [
             SystemMessage("prompt\n" + _context(**context)),
             HumanMessage(command),
-            AIMessage("Which partner do you mean?"),
+            AIMessage(question),
             HumanMessage(answer),
         ]
     )
@@ -1570,3 +1570,89 @@ def test_a_command_in_place_of_a_removal_is_planned_on_the_scene_before_it():
     name, args = plan("no, just hide it", **removed)
     assert (name, args["revert_last"]) == ("plan_tasks", True)
     assert [t["instruction"] for t in args["tasks"]] == ["Hide partner 12 from the picture."]
+
+
+@pytest.mark.parametrize(
+    ("text", "answer", "about"),
+    [
+        ("where is the black truck?", "Car 4 (black truck) is 6 m ahead and 4 m to the right", "4"),
+        (
+            "how far is the black truck",
+            "Car 4 (black truck) is 7 m away (6 m ahead and 4 m to the right)",
+            "4",
+        ),
+        ("how far away is car 5?", "Car 5 (silver suv) is 41 m away (40 m behind and 8 m to the right)", "5"),
+        ("what colour is the van", "Car 2 (green van) is green", "2"),
+        ("is the van hidden?", "Car 2 (green van) is not counted as hidden", "2"),
+        ("where are the trucks", "Car 4 (black truck) is 6 m ahead", None),
+    ],
+)
+def test_a_question_names_the_partner_it_is_about(text, answer, about):
+    """Answered from the scene; one partner asked about becomes what 'it' means next."""
+    name, args = plan(text, partners=PLACED, focus="3")
+    assert name == "reply"
+    assert answer in args["text"], args
+    assert args.get("about") == about
+
+
+def test_a_question_that_could_mean_two_partners_asks_which():
+    assert plan("where is the truck?", partners=PLACED)[0] == "ask_user"
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("make car 3 the same colour as car 4", ("plan_tasks", "Paint partner 3 black.")),
+        ("paint car 7 the colour of the van", ("plan_tasks", "Paint partner 7 green.")),
+        (
+            "make it the same colour as the truck",
+            ("reply", "'the truck' could be car 3 (silver truck) or car 5"),
+        ),
+        ("make car 7 the same colour as car 9", ("reply", "'car 9' fits no partner")),
+    ],
+)
+def test_a_colour_copied_from_another_partner(text, expected):
+    partners = [*THREE[:3], {**THREE[3]}, {"id": "4", "category": "hatchback", "color": "black"}]
+    name, args = plan(text, partners=partners, focus="7")
+    assert name == expected[0]
+    found = args["tasks"][0]["instruction"] if name == "plan_tasks" else args["text"]
+    assert expected[1] in found, args
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["i want car 7 in pink", "I would like car 7 to be pink", "can car 7 be pink?", "car 7 in pink please"],
+)
+def test_a_colour_wished_for(text):
+    name, args = plan(text, partners=THREE)
+    assert name == "plan_tasks" and [t["instruction"] for t in args["tasks"]] == ["Paint partner 7 pink."]
+
+
+@pytest.mark.parametrize(
+    ("answer", "ids"),
+    [
+        ("both", ["3", "5"]),
+        ("both of them", ["3", "5"]),
+        ("the second one", ["5"]),
+        ("the first", ["3"]),
+        ("car 3 and car 5", ["3", "5"]),
+        ("the black one", ["5"]),
+        ("the last one", ["5"]),
+    ],
+)
+def test_answers_that_pick_among_the_partners_offered(answer, ids):
+    question = "Which partner do you mean: car 3 (silver truck), car 5 (black truck)?"
+    name, args = _answered("make the truck red", answer, question=question, partners=THREE)
+    assert name == "plan_tasks"
+    assert [t["partner_id"] for t in args["tasks"]] == ids
+
+
+def test_both_names_nobody_without_a_question_that_offered_partners():
+    name, args = _answered("make the truck red", "both", partners=THREE)
+    assert name == "reply" and "which partner you mean" in args["text"]
+
+
+def test_a_taxi_is_a_sedan():
+    name, args = plan("add a taxi 20 m ahead", partners=TWO)
+    assert name == "plan_tasks"
+    assert "(sedan)" in args["tasks"][0]["instruction"], args

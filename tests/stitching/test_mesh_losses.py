@@ -156,3 +156,17 @@ def test_a_half_precision_mesh_takes_the_torch_formulas():
         assert grad.dtype == dtype and torch.isclose(value.float(), want, rtol=0.02)
         # rounded halfway, a few edges land on the other side of a kink: compare the whole gradient
         assert (grad.float() - want_grad).norm() < 0.05 * want_grad.norm()
+
+
+@pytest.mark.parametrize(("rows", "cols"), [(1, 1), (1, 4), (4, 1)])
+def test_a_grid_one_cell_long_has_no_bending_along_that_axis(rows, cols):
+    """Second differences need three control points: a one-cell axis adds nothing (it divided by
+    zero before), the other axis still counts."""
+    mesh = regular_mesh(rows, cols, 40.0, 40.0)
+    bent = mesh.clone()
+    bent[:, rows // 2, cols // 2] += 1.0
+    bent.requires_grad_()
+    value = smoothness_loss(bent)
+    value.backward()
+    assert torch.isfinite(bent.grad).all()
+    assert (float(value) == 0) == (rows == 1 and cols == 1)
