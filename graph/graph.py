@@ -99,8 +99,21 @@ class SerialToolNode(ToolNode):
         return self.then(state, messages, runtime)
 
 
-def init_model(name: str) -> BaseChatModel:
-    """A chat model from a name: ``"rules"`` or any ``init_chat_model`` string (needs ``langchain``)."""
+RETRYING_PROVIDERS = frozenset({"openai", "azure_openai", "anthropic"})
+"""Providers whose langchain client takes ``timeout=`` and ``max_retries=``. The graph makes their
+clients with its deadline as the timeout and no retries, and retries transient errors itself
+within the deadline (``nodes.invoke_with_retries``): a call it gave up on stops instead of trying
+again in the background. Other providers keep their clients' own timeout and retries."""
+
+
+def owns_retries(name: str) -> bool:
+    """Whether the graph makes model ``name``'s client without retries, and retries it itself."""
+    return ":" in name and name.split(":", 1)[0] in RETRYING_PROVIDERS
+
+
+def init_model(name: str, timeout_s: float | None = None) -> BaseChatModel:
+    """A chat model from a name: ``"rules"`` or any ``init_chat_model`` string (needs ``langchain``);
+    ``timeout_s``: the graph's deadline for one call, which a retrying provider's client gets."""
     if name == "rules":
         from chatstitch.graph.rules_model import RulesChatModel
 
@@ -113,8 +126,9 @@ def init_model(name: str) -> BaseChatModel:
             "(pip install 'chatstitch[llm]' langchain-openai, or your provider's package); "
             "or use --model rules (offline)"
         ) from None
+    options = {"timeout": timeout_s, "max_retries": 0} if timeout_s is not None and owns_retries(name) else {}
     try:
-        return init_chat_model(name)
+        return init_chat_model(name, **options)
     except (ImportError, ValueError) as error:
         raise InputError(f"model {name!r}: {error}") from None
 

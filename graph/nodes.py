@@ -27,6 +27,7 @@ import functools
 import json
 import re
 import threading
+import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -73,19 +74,33 @@ class ModelError(ChatStitchError):
     """The LLM did not answer (timeout, network, provider error)."""
 
 
-def call_with_deadline(function: Callable[..., Any], args: tuple, seconds: float) -> Any:
-    """``function(*args)`` in this context, or ``TimeoutError`` after ``seconds``.
+TRANSIENT_STATUS = frozenset({408, 409, 429, 500, 502, 503, 504, 529})
+"""HTTP statuses of a provider error worth another try: timeouts, rate limits, overload, 5xx."""
+TRANSIENT_ERRORS = frozenset({"APIConnectionError", "APITimeoutError"})  # the OpenAI and Anthropic SDKs
+RETRY_DELAYS_S = (0.5, 1.0, 2.0)
+"""Waits before each further try of a call whose retries the graph owns (see ``init_model``)."""
+
+
+def transient(error: BaseException) -> bool:
+    """Whether a provider error may pass on its own (a rate limit, an overloaded server, a dropped link)."""
+    return getattr(error, "status_code", None) in TRANSIENT_STATUS or any(
+        kind.__name__ in TRANSIENT_ERRORS for kind in type(error).__mro__
+    )
+
+
+def call_with_deadline(function: Callable[[threading.Event], Any], seconds: float) -> Any:
+    """``function(abandoned)`` in this context, or ``TimeoutError`` after ``seconds``.
 
     A provider's client cannot be interrupted, so a call past its deadline runs on, abandoned, in
-    its own daemon thread: a pool would queue the next calls behind the ones that hang (and make
-    the process wait for them at exit).
+    its own daemon thread (a pool would queue the next calls behind the ones that hang, and make
+    the process wait for them at exit); ``abandoned`` is set then, so that it tries no more.
     """
     outcome: dict[str, Any] = {}
-    done = threading.Event()
+    done, abandoned = threading.Event(), threading.Event()
 
     def run() -> None:
         try:
-            outcome["value"] = function(*args)
+            outcome["value"] = function(abandoned)
         except BaseException as error:  # noqa: BLE001 - handed to the caller, which re-raises it
             outcome["error"] = error
         finally:
@@ -95,10 +110,28 @@ def call_with_deadline(function: Callable[..., Any], args: tuple, seconds: float
     thread.name = "chatstitch-llm"
     thread.start()
     if not done.wait(seconds):
+        abandoned.set()
         raise TimeoutError(f"no answer within {seconds:g} s")
     if "error" in outcome:
         raise outcome["error"]
     return outcome["value"]
+
+
+def invoke_with_retries(
+    call: Callable[[], Any], abandoned: threading.Event, *, deadline: float, delays: tuple[float, ...]
+) -> Any:
+    """``call()``, tried again after each of ``delays`` seconds following a transient error, while
+    there is time before ``deadline`` (``time.monotonic()``) and the caller still waits."""
+    for delay in (*delays, None):
+        try:
+            return call()
+        except Exception as error:
+            last_try = delay is None or time.monotonic() + delay >= deadline
+            if last_try or not transient(error) or abandoned.is_set():
+                raise
+        if abandoned.wait(delay):
+            raise TimeoutError("the caller stopped waiting")
+    raise AssertionError("unreachable: the last try returns or raises")
 
 
 def malformed_problem(bad: dict) -> str:
@@ -225,21 +258,35 @@ class Agents:
     instances: dict[str, BaseChatModel] = field(default_factory=dict)
     tools: dict[str, list] = field(default_factory=dict)
     graph: Any = None  # the compiled graph, for the checkpoint history (set by build_graph)
-    _by_name: dict[str, BaseChatModel] = field(default_factory=dict)
+    _by_name: dict[tuple[str, float], BaseChatModel] = field(default_factory=dict)
     _bound: dict[tuple[str, int], Any] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ models
-    def model(self, agent: str, ctx: Context) -> BaseChatModel:
+    def _given(self, agent: str, ctx: Context) -> BaseChatModel | None:
+        """The model object the caller gave for this agent, if any (else the agent's model is named)."""
         if agent in self.instances:
             return self.instances[agent]
         if "*" in self.instances and agent not in ctx.models:
             return self.instances["*"]
-        name = ctx.model_name(agent)
-        if name not in self._by_name:
+        return None
+
+    def model(self, agent: str, ctx: Context) -> BaseChatModel:
+        given = self._given(agent, ctx)
+        if given is not None:
+            return given
+        key = (ctx.model_name(agent), ctx.llm_timeout_s)  # the client's timeout is the graph's deadline
+        if key not in self._by_name:
             from chatstitch.graph.graph import init_model
 
-            self._by_name[name] = init_model(name)
-        return self._by_name[name]
+            self._by_name[key] = init_model(*key)
+        return self._by_name[key]
+
+    def owns_retries(self, agent: str, ctx: Context) -> bool:
+        """Whether the graph retries this agent's model itself (a named model of a provider whose
+        client it made with its deadline and no retries of its own)."""
+        from chatstitch.graph.graph import owns_retries
+
+        return self._given(agent, ctx) is None and owns_retries(ctx.model_name(agent))
 
     def bound(self, agent: str, ctx: Context, tools: list):
         """The agent's model with its tools bound (bound once per model: schemas are costly)."""
@@ -259,8 +306,15 @@ class Agents:
                 # thread, whose hand-off costs milliseconds per call on a busy machine
                 result = model.invoke(messages, config)
             else:
+                # retried here when the client was made without retries of its own
+                call = functools.partial(
+                    invoke_with_retries,
+                    functools.partial(model.invoke, messages, config),
+                    deadline=time.monotonic() + ctx.llm_timeout_s,
+                    delays=RETRY_DELAYS_S if self.owns_retries(agent, ctx) else (),
+                )
                 try:
-                    result = call_with_deadline(model.invoke, (messages, config), ctx.llm_timeout_s)
+                    result = call_with_deadline(call, ctx.llm_timeout_s)
                 except TimeoutError:
                     raise ModelError(
                         f"the {AGENT_TITLES[agent]} model did not answer within {ctx.llm_timeout_s:g} s"

@@ -99,7 +99,7 @@ SAME_COLOUR_RE = re.compile(
     re.I,
 )
 QUESTION_RE = re.compile(
-    r"^\s*(?P<word>is|are|where(?:'s| is| are)|what colou?r (?:is|are)"
+    r"^\s*(?P<word>is|are|where(?:'s| is| are)|what colou?r (?:is|are)|what(?:'s| is) the colou?r of"
     r"|how far(?: away)?(?: from (?:us|me|the ego))? (?:is|are))\b"
 )
 # the whole command is an undo or redo: a count in it can only be the number of steps
@@ -143,9 +143,9 @@ _KEEP_DRAWN = rf"{_NEGATION}\s+(?:hide|conceal)\b"  # "don't hide car 3": drawn,
 # car 4"), "... but don't remove it"; hiding and see-through read their own negations
 NEGATED_RE = re.compile(
     rf"{_LEAD_IN}"
-    rf"(?:{_NEGATION}\s+"
+    rf"(?:(?:i|we)\s+)?(?:{_NEGATION}\s+"
     r"(?:remove|delete|erase|drop|get rid of|make|paint|colou?r|change|turn|set|add|put|place|move|shift|push"
-    r"|use|load|stitch|box)\b|(?:keep|leave)\s+(?!.*\bout of\b))",
+    r"|use|load|stitch|box|(?:want|need|wish|like)(?!\s+to\s+see\b))\b|(?:keep|leave)\s+(?!.*\bout of\b))",
     re.I,
 )
 KEEP_DRAWN_RE = re.compile(
@@ -157,6 +157,11 @@ CANCELLED_RE = re.compile(
     r"\b(?:no|wait|actually|oh|hmm)\b[\s,!.-]*(?:wait[\s,!.-]*)?"
     r"(?:don't|do not|cancel|never ?mind|forget it)\W*$"
 )
+# the whole command says not to do what was just done
+TAKE_BACK_RE = re.compile(
+    r"\s*(?:(?:no|nope|wait|actually|oh|hmm|sorry|oops)[\s,!.-]+)*(?:please\s+)?(?:don't|do not)"
+    r"(?:\s+(?:do\s+)?(?:that|it|this))?(?:\s+please)?[\s.!]*"
+)
 PAINT_VERB = re.compile(r"\b(?:make|paint|colou?r|turn|change|set|recolou?r)\b")
 MOVE_VERB = r"\b(?:move|shift|push|nudge|slide|bring|pull|drive|reposition|relocate)\b"  # one that exists
 # "increase the transparency of car 2", "lower car 3's opacity" (a change; "... to 30 %" is a level)
@@ -164,7 +169,8 @@ OPACITY_CHANGE = (
     r"\b(?:increase|raise|boost|decrease|reduce|lower|drop)\s+(?:\S+\s+){0,2}?(?:transparency|opacity)\b"
 )
 PLURAL_RE = re.compile(
-    r"\bboth\b|\bthe\s+(?:[a-z]+\s+)?(?:sedans|hatchbacks|suvs|vans|pickups|trucks|buses|jeeps|lorries|coaches|ones)\b"
+    r"\bboth\b|\bthe\s+(?:[a-z]+\s+)?(?:sedans|hatchbacks|suvs|vans|pickups|trucks|buses|jeeps|lorries|coaches|ones"
+    r"|taxis|cabs)\b|\bthe\s+[a-z]+\s+(?:cars|vehicles|partners)\b"
     r"|\b(?:every|each|all)\s+(?:the\s+)?[a-z]+"  # "every truck", "all silver cars"
 )
 # where a partner is, as seen from the ego: "the nearest truck", "the car in front of us", "the one
@@ -184,6 +190,7 @@ _PICTURE = r"(?:the\s+)?(?:picture|image|panorama|view|render(?:ing)?|composite)
 HIDE_RE = (
     r"\b(?:hide|conceal)\b|\binvisible\b"
     r"|\b(?:don't|do not|stop|no longer)\s+(?:draw|show|display|render)(?:ing)?\b"
+    r"|\b(?:don't|do not)\s+(?:want|need|wish|like)\s+to\s+see\b"
     rf"|\b(?:from|out of)\s+{_PICTURE}"
     rf"|\b(?:remove|take|drop|get rid of|leave)\b.*\bin\s+{_PICTURE}"
 )
@@ -193,6 +200,12 @@ SHOW_AGAIN_RE = (
 )
 HIDDEN_WORD = r"\b(?:hidden|occluded)\b"
 HIDDEN_RE = re.compile(HIDDEN_WORD + r"|\bbehind\s+(?:the\s+|a\s+)?(?:buildings?|walls?|houses?)\b")
+# what a yes/no question about a partner asks, first match wins ("is car 3 red?": its colour)
+YES_NO_TOPICS = (
+    ("state", re.compile(HIDDEN_WORD + r"|\bbehind\b")),
+    ("see_through", re.compile(r"\bsee[- ]?through\b|\bthrough\b|\bx-?ray")),
+    ("view", re.compile(r"\bin view\b|\bvisible\b|\bseen\b|\bin (?:the )?picture\b|\bon (?:the )?screen\b")),
+)
 # what asks to see a partner through what hides it
 THROUGH_OCCLUDERS = (
     r"through\s+(?:the\s+|a\s+)?(?:buildings?|walls?|occluders?|obstacles?|houses?)|x-?ray"
@@ -224,13 +237,13 @@ ORDINAL_RE = re.compile(
 # the whole command re-aims the last change: "hmm, car 3 instead", "actually, the black truck"
 CORRECTION_RE = re.compile(
     r"\s*(?:(?:hmm+|oh|oops|sorry|well|um+|uh+|ah|wait|ok|okay|no|nope|actually|rather|i meant|i mean"
-    r"|make that)[,!.]*\s+)*"
+    r"|make that|just|only)[,!.]*\s+)*"
     rf"(?:{VEHICLE}s?\s*#?\s*\d+|#\d+|the\s+(?:other\s+)?[a-z]+(?:\s+[a-z]+)?)"
     r"(?:[,\s]+(?:instead|rather|actually|please|then))*\s*[.!]*\s*",
     re.I,
 )
 CORRECTING_WORD = re.compile(
-    r"\b(?:no|nope|actually|rather|instead|meant|mean|sorry|oops|wait|hmm+|make that)\b"
+    r"\b(?:no|nope|actually|rather|instead|meant|mean|sorry|oops|wait|hmm+|make that|just|only)\b"
 )
 # the last change again, for one more partner: "and car 4 too", "also the van", "same for car 3"
 ALSO_RE = re.compile(
@@ -239,6 +252,7 @@ ALSO_RE = re.compile(
     r"(?:[,\s]+(?:too|as well|also|please))*\s*[.!]*\s*",
     re.I,
 )
+ONLY_RE = re.compile(r"\b(?:just|only)\b")
 ALSO_WORD = re.compile(r"\b(?:also|too|as well|same)\b")
 _SUBJECT = r"(?:it|him|her|them|car\s*#?\d+|#\d+)"
 _TO_END = r"\s*[.!]*$"
@@ -922,9 +936,11 @@ class _Planner:
         what = "hidden partner" if hidden_only else "partner"
         return f"{len(chosen)} {what}{'s' if len(chosen) != 1 else ''}: {listed}."
 
-    def about(self, ids: list[str], asked: str) -> str:
-        """'is car 5 hidden?', 'where is car 5?', 'what colour is car 2?', 'how far is the van?'
-        (``asked``: state, where, colour or distance): answered from the scene, nothing changed."""
+    def about(self, ids: list[str], asked: str, colour: str | None = None) -> str:
+        """'is car 5 hidden?', 'where is car 5?', 'what colour is car 2?', 'how far is the van?',
+        'is car 5 see-through?', 'is the van in view?', 'is car 3 red?' (``asked``: state, where,
+        distance, see_through, view or colour; ``colour``: the one a yes/no question names):
+        answered from the scene, nothing changed."""
         known = {p["id"]: p for p in self.partners}
         hidden_ids = self.hidden_ids()
         lines = []
@@ -933,14 +949,25 @@ class _Planner:
             if partner is None:
                 lines.append(f"there is no car {ident}")
                 continue
+            own = partner.get("color")
             if asked == "colour":
-                lines.append(f"{self.label(partner)} is {partner.get('color') or 'of no set colour'}")
+                verdict = "" if colour is None else "yes: " if colour == own else "no: "
+                lines.append(f"{verdict}{self.label(partner)} is {own or 'of no set colour'}")
+                continue
+            if asked == "see_through":
+                shown = "is" if partner.get("see_through") else "is not"
+                lines.append(f"{self.label(partner)} {shown} shown through the buildings")
+                continue
+            if asked == "view":
+                seen = "in view" if partner.get("visible") else "out of every camera's view"
+                drawn = ", but taken out of the picture (not drawn)" if partner.get("shown") is False else ""
+                lines.append(f"{self.label(partner)} is {seen}{drawn}")
                 continue
             state = "hidden behind a building" if ident in hidden_ids else "not counted as hidden"
             if partner.get("see_through"):
                 state += ", shown through the buildings"
             if partner.get("shown") is False:
-                state += ", not drawn (hidden from the picture)"
+                state += ", taken out of the picture (not drawn)"
             xy = partner.get("ego_xy")  # ego frame: x ahead, y to the left
             if asked in ("where", "distance") and xy is None:
                 lines.append(f"{self.label(partner)} has no known place yet")
@@ -962,12 +989,13 @@ class _Planner:
         if asked is None:
             return None
         ids = explicit_ids(text)
+        rest = lowered[asked.end() :]  # "what's the colour of | the van": the partner is after the asking
         if not ids:
-            described = self.described(lowered)
-            if described is None and self.by_place(lowered, self.partners) is None:
-                if not PRONOUN_RE.search(lowered):
+            described = self.described(rest)
+            if described is None and self.by_place(rest, self.partners) is None:
+                if not PRONOUN_RE.search(rest):
                     return None  # "is there anything new?": not about a partner
-            found = self.resolve(text, allow_all=False)
+            found = self.resolve(rest, allow_all=False)
             if isinstance(found, AIMessage):
                 return found
             ids = found
@@ -976,15 +1004,22 @@ class _Planner:
         word = asked.group("word")
         kinds = {"how": "distance", "what": "colour", "where": "where"}
         kind = next((k for start, k in kinds.items() if word.startswith(start)), "state")
+        colour = None
+        if kind == "state":  # a yes/no question: about what?
+            kind = next((k for k, topic in YES_NO_TOPICS if topic.search(lowered)), "state")
+            either = re.search(r"\bor\b", rest)  # "is the suv red or silver?": no yes or no
+            colour = last_colour(rest) if kind == "state" and not either else None
+            kind = "colour" if either and last_colour(rest) else kind
+            kind = "colour" if colour else kind
         single = ids[0] if len(ids) == 1 and ids[0] in self.ids else None
-        return _reply(self.about(ids, kind), about=single)
+        return _reply(self.about(ids, kind, colour), about=single)
 
     # -- the intents
     def borrowed_colour(self, text: str) -> str | AIMessage:
         """'make car 3 the same colour as car 4' -> 'make car 3 black' (car 4 is black); the text
         as it is when it borrows no colour; a reply when the partner it names has none."""
         match = SAME_COLOUR_RE.search(text)
-        if match is None:
+        if match is None or QUESTION_RE.match(text.lower()):  # "what's the colour of the van?" asks
             return text
         reference = match.group("ref")
         ids = explicit_ids(reference)
@@ -1064,6 +1099,10 @@ class _Planner:
             return self.correct(lowered)
         if ALSO_RE.fullmatch(lowered) and ALSO_WORD.search(lowered):
             return self.correct(lowered, keep_last=True)
+        if TAKE_BACK_RE.fullmatch(lowered):  # "hide car 5", "actually, don't": the change just made
+            if self.ctx.get("last_change_correctable"):
+                return _answer("undo", {"steps": 1})
+            return _reply("OK, nothing was changed.")
         if CANCELLED_RE.search(lowered):
             return _reply("OK, nothing was changed.")
         clauses = [c for c in CLAUSE_RE.split(stripped) if c and c.strip()]
@@ -1155,6 +1194,13 @@ class _Planner:
         if not last or not previous:
             what = "repeat for another partner" if keep_last else "correct"
             return _reply(f"There is no previous change about a partner to {what}.")
+        if len(previous) > 1 and not keep_last and ONLY_RE.search(lowered):  # "no, just the van"
+            kept = [i for i in explicit_ids(lowered) if i in previous] or [
+                p["id"] for p in self.described(lowered) or [] if p["id"] in previous
+            ]
+            if kept and len(kept) < len(previous):
+                tasks = [t for t in last if t.get("partner_id") in (None, *kept)]
+                return _answer("plan_tasks", {"tasks": tasks, "revert_last": True})
         negated = re.findall(r"\bnot\s+(?:car|partner|vehicle)?\s*#?(\d+)\b", lowered)  # "not car 5, car 2"
         replaced = [i for i in negated if i in previous]
         if len(previous) > 1 and not replaced and not keep_last:
@@ -1445,7 +1491,8 @@ class _Planner:
             painted,
         )
         if "define" not in handled and (
-            re.search(r"\b(make|paint|colou?r|turn|change|set|recolou?r|be|want|like)\b", painted) or bare
+            re.search(r"\b(make|paint|colou?r|turn|change|set|recolou?r|be|want|like|give|use)\b", painted)
+            or bare
         ):
             colour = last_colour(before_exception(painted))  # "make car 1 red, not blue": red
             described = self.colour_by_description(about)
@@ -1838,6 +1885,10 @@ class RulesChatModel(BaseChatModel):
                 answer = str(humans[-1].content)
                 asked = [m for m in conversation if isinstance(m, AIMessage)]
                 forced = resolve_answer(answer, ctx, str(asked[-1].content) if asked else "")
+                if not forced and re.match(
+                    r"\W*(?:neither|none|cancel|never ?mind|forget it|nothing)\b", answer, re.I
+                ):
+                    return _reply("OK, nothing was changed.")
                 if not forced:
                     return _reply(
                         f"I still do not know which partner you mean by {answer!r}; nothing was changed."

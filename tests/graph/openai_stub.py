@@ -9,8 +9,9 @@ refuses, and records why:
 - a conversation where an assistant message with ``tool_calls`` is not followed by one ``tool``
   message per call id, or a ``tool`` message that answers no pending call.
 
-Each accepted request gets the next scripted item (a langchain ``AIMessage`` or a ``Sleep`` from
-``scripted_model``), sent as a ``chat.completion``; a malformed call (``invalid_tool_calls``)
+Each accepted request gets the next scripted item (a langchain ``AIMessage``, a ``Sleep`` from
+``scripted_model``, or a ``Refuse``: an error status such as a rate limit), sent as a
+``chat.completion``; a malformed call (``invalid_tool_calls``)
 goes out with its raw, unparsable arguments, as a model that wrote broken JSON would send it.
 """
 
@@ -21,11 +22,20 @@ import re
 import threading
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
 from langchain_core.messages import AIMessage
 from scripted_model import Sleep
+
+
+@dataclass(frozen=True)
+class Refuse:
+    """A script item: answer this request with an HTTP error (429: rate limited, 503: overloaded)."""
+
+    status: int
+
 
 TOOL_NAME = re.compile(r"^[a-zA-Z0-9_-]{1,64}$")
 ROLES = {"system", "developer", "user", "assistant", "tool"}
@@ -166,6 +176,9 @@ class OpenAIStub:
             for call in getattr(item, "tool_calls", None) or []:
                 if call["name"] not in names and not intentional:
                     self.problems.append(f"scripted call {call['name']} went to an agent offering {names}")
+        if isinstance(item, Refuse):
+            refusal = {"message": "scripted refusal", "type": "server_error", "code": None}
+            return item.status, {"error": refusal}
         if isinstance(item, Sleep):  # outside the lock: a late answer does not hold up the next request
             time.sleep(item.seconds)
             item = AIMessage(content="(too late)")

@@ -8,7 +8,7 @@ import json
 import pytest
 from langchain_core.messages import AIMessage
 from langgraph.checkpoint.memory import InMemorySaver
-from openai_stub import OpenAIStub, request_problems
+from openai_stub import OpenAIStub, Refuse, request_problems
 
 from chatstitch.graph.context import Context
 from chatstitch.graph.graph import build_graph
@@ -112,3 +112,32 @@ def test_hung_provider_calls_do_not_block_later_turns(stitch_turn):
             out = graph.invoke(STITCH, config)
     assert out["turn"].error is None and out["scene"].rig.id == "street"
     assert stub.problems == [] and stub.leftover() == 0
+    assert len(stub.requests) == hung + 2  # a call given up on is not tried again in the background
+
+
+def test_a_rate_limited_call_is_tried_again_within_the_deadline(stitch_turn):
+    """The client has the graph's deadline and no retries of its own; the graph retries a 429 or a
+    503 (after 0.5 s, then 1 s) and the turn succeeds. A 400 is not retried."""
+    script = [
+        Refuse(429),
+        Refuse(503),
+        _call("plan_tasks", STITCH_PLAN, "p"),
+        _call("stitch_surround_view", {"rig": "street"}, "s"),
+    ]
+    with OpenAIStub(script) as stub:
+        _, _, out = stitch_turn(stub, "openai-busy", llm_timeout_s=20)
+    assert out["turn"].error is None and out["scene"].rig.id == "street"
+    assert len(stub.requests) == 4 and stub.leftover() == 0
+    with OpenAIStub([Refuse(400)]) as stub:
+        _, _, out = stitch_turn(stub, "openai-bad", llm_timeout_s=20)
+    assert out["turn"].error.startswith("the Task Management model failed ("), out["turn"].error
+    assert "Error code: 400" in out["turn"].error
+    assert len(stub.requests) == 1
+
+
+def test_the_client_is_made_with_the_graph_deadline_and_no_retries(monkeypatch):
+    from chatstitch.graph.graph import init_model
+
+    monkeypatch.setenv("OPENAI_API_KEY", "sk-test")
+    client = init_model("openai:gpt-4o-mini", 2.5)
+    assert (client.request_timeout, client.max_retries) == (2.5, 0)

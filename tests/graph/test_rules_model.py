@@ -1656,3 +1656,71 @@ def test_a_taxi_is_a_sedan():
     name, args = plan("add a taxi 20 m ahead", partners=TWO)
     assert name == "plan_tasks"
     assert "(sedan)" in args["tasks"][0]["instruction"], args
+
+
+@pytest.mark.parametrize(
+    ("text", "kept"), [("no, just the suv", "7"), ("no, only car 3", "3"), ("just car 7", "7")]
+)
+def test_just_one_of_the_partners_of_the_last_change(text, kept):
+    """After a change to cars 3 and 7, 'no, just the suv' takes it back and does it for car 7 only."""
+    name, args = plan(text, **AFTER_PAINTING_3_AND_7, last_change_correctable=True)
+    assert (name, args.get("revert_last")) == ("plan_tasks", True), args
+    assert [t["instruction"] for t in args["tasks"]] == [f"Paint partner {kept} green."]
+
+
+@pytest.mark.parametrize(
+    ("text", "answer"),
+    [
+        ("is car 3 red?", "No: car 3 (silver truck) is silver."),
+        ("is car 5 black", "Yes: car 5 (black truck) is black."),
+        ("is the suv red or silver?", "Car 7 (red suv) is red."),
+        ("what's the colour of the van", "Car 2 (green van) is green."),
+        ("is car 7 see-through?", "Car 7 (red suv) is shown through the buildings."),
+        (
+            "is the van in view?",
+            "Car 2 (green van) is out of every camera's view, but taken out of the picture",
+        ),
+        (
+            "is car 2 hidden?",
+            "Car 2 (green van) is not counted as hidden, taken out of the picture (not drawn).",
+        ),
+    ],
+)
+def test_yes_no_questions_answer_what_they_ask(text, answer):
+    partners = [*THREE[:2], {**THREE[2], "see_through": True}, {**THREE[3], "shown": False}]
+    name, args = plan(text, partners=partners)
+    assert name == "reply" and args["text"].startswith(answer), args
+
+
+@pytest.mark.parametrize(
+    ("text", "tool", "expected"),
+    [
+        ("I don't want car 7 pink", "reply", "OK, nothing was changed."),
+        ("i don't want to see car 7", "plan_tasks", "Hide partner 7 from the picture."),
+        ("give car 7 the colour of car 12", "plan_tasks", "Paint partner 7 black."),
+        ("use the colour of car 12 for car 7", "plan_tasks", "Paint partner 7 black."),
+    ],
+)
+def test_wishes_and_negated_wishes(text, tool, expected):
+    name, args = plan(text, partners=TWO)
+    assert name == tool
+    assert (args["tasks"][0]["instruction"] if tool == "plan_tasks" else args["text"]) == expected, args
+
+
+def test_the_silver_cars_are_all_of_them():
+    name, args = plan("make the silver cars red", partners=PLACED)
+    assert name == "plan_tasks" and [t["partner_id"] for t in args["tasks"]] == ["3", "5", "6"]
+
+
+def test_a_bare_dont_takes_back_the_change_just_made():
+    assert plan("actually, don't", partners=TWO, last_change_correctable=True) == ("undo", {"steps": 1})
+    assert plan("no, don't", partners=TWO, last_change_correctable=False) == (
+        "reply",
+        {"text": "OK, nothing was changed."},
+    )
+
+
+def test_neither_as_an_answer_changes_nothing():
+    question = "Which partner do you mean: car 3 (silver truck), car 5 (black truck)?"
+    name, args = _answered("make the truck red", "neither", question=question, partners=THREE)
+    assert (name, args["text"]) == ("reply", "OK, nothing was changed.")
