@@ -204,6 +204,8 @@ def context_block(ctx: Context, scene: Scene, history: History) -> str:
         # after an undo (or a redo to another revision) the last change is no longer the newest one
         "last_change_correctable": correctable(history),
     }
+    if history.asked_about:
+        data["asked_about"] = history.asked_about
     return "<context>\n" + json.dumps(data, separators=(",", ":")) + "\n</context>"
 
 
@@ -349,7 +351,7 @@ class Agents:
             turn = TurnReport(command=command)
             update.update(
                 scene=scene,
-                history=history,
+                history=history.model_copy(update={"asked_about": []}),  # this command reads it, once
                 artifacts=artifacts,
                 draft=scene,
                 draft_artifacts=dict(artifacts),
@@ -410,10 +412,13 @@ class Agents:
         name, args_model, _ = parsed
         turn = turn.model_copy(update={"calls": calls})
         if name == "reply":
-            about = args_model.about
-            if about is not None and about != scene.focus and scene.partner(about) is not None:
-                # "what colour is car 2?" then "make it yellow": no change, so no revision to undo
-                update["scene"] = scene.model_copy(update={"focus": about})
+            # "what colour is car 2?" then "make it yellow", "where are the trucks?" then "hide them":
+            # what the question was about, with no revision to undo (nothing changed)
+            about = [i for i in dict.fromkeys(args_model.about) if scene.partner(i) is not None]
+            if len(about) == 1 and about[0] != scene.focus:
+                update["scene"] = scene.model_copy(update={"focus": about[0]})
+            if about:
+                update["history"] = history.model_copy(update={"asked_about": about})
             return {
                 **update,
                 "turn": turn.model_copy(update={"notes": [args_model.text]}),

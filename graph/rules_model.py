@@ -626,8 +626,8 @@ def _answer(name: str, args: dict) -> AIMessage:
     return AIMessage(content="", tool_calls=[_tool_call(name, args)])
 
 
-def _reply(text: str, about: str | None = None) -> AIMessage:
-    return _answer("reply", {"text": text} if about is None else {"text": text, "about": about})
+def _reply(text: str, about: Sequence[str] = ()) -> AIMessage:
+    return _answer("reply", {"text": text, "about": list(about)} if about else {"text": text})
 
 
 def _place_words(xy: Sequence[float]) -> str:
@@ -781,10 +781,15 @@ class _Planner:
             return list(self.clause_ids)
         last = [t.get("partner_id") for t in self.ctx.get("last_tasks") or []]
         named = [i for i in dict.fromkeys(last) if i in known]
-        if re.search(r"\b(?:them|both|those|these|the two)\b", lowered) and len(named) > 1:
-            return named  # the partners the last change was about
-        if len(named) > 1 and self.focus not in named:  # "make it red" after a change to two partners
-            return self.ask_which([known[i] for i in named])
+        # the partners a question just before was about ("where are the trucks?"), else the last change's
+        asked = [i for i in self.ctx.get("asked_about") or [] if i in known]
+        if len(asked) == 1:  # "is car 1 green?", then "make it red"
+            return asked
+        group = asked or named
+        if re.search(r"\b(?:them|both|those|these|the two)\b", lowered) and len(group) > 1:
+            return group
+        if len(group) > 1 and self.focus not in group:  # "make it red" after a change to two partners
+            return self.ask_which([known[i] for i in group])
         if self.focus in known:
             return [self.focus]
         if len(self.partners) == 1:
@@ -1011,8 +1016,7 @@ class _Planner:
             colour = last_colour(rest) if kind == "state" and not either else None
             kind = "colour" if either and last_colour(rest) else kind
             kind = "colour" if colour else kind
-        single = ids[0] if len(ids) == 1 and ids[0] in self.ids else None
-        return _reply(self.about(ids, kind, colour), about=single)
+        return _reply(self.about(ids, kind, colour), about=[i for i in ids if i in self.ids])
 
     # -- the intents
     def borrowed_colour(self, text: str) -> str | AIMessage:

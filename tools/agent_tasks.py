@@ -42,10 +42,10 @@ class StepsArgs(_Args):
 
 class ReplyArgs(_Args):
     text: str = Field(min_length=1, max_length=1000)
-    about: str | None = Field(
-        default=None,
-        max_length=40,
-        description="the partner id the answer is about, when it is about one: 'it' means that partner next",
+    about: list[str] = Field(
+        default_factory=list,
+        max_length=60,
+        description="the ids of the partners the answer is about: 'it' (one) or 'them' (several) next",
     )
 
 

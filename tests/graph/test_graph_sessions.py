@@ -460,6 +460,10 @@ def test_a_question_about_one_partner_makes_it_what_it_means_with_no_revision(gr
     assert painted["scene"].partner("2").color == "yellow", painted["messages"][-1].content
     where = _say(graph, "where is the black truck?", thread="asked")
     assert where["scene"].focus == "4" and where["turn"].calls[-1].name == "reply"
+    _say(graph, "where are the trucks?", thread="asked")
+    hidden = _say(graph, "hide them", thread="asked")
+    assert [c.args["partner_id"] for c in hidden["turn"].calls[1:]] == ["2", "4"], hidden["turn"].calls
+    assert hidden["history"].asked_about == []  # read once, by the command after the question
 
 
 def test_a_plan_that_removes_a_partner_skips_its_other_steps_and_says_so(graph):

@@ -64,6 +64,7 @@ def _context(
     hidden=None,
     video=False,
     last_change_correctable=None,
+    asked_about=(),
 ) -> str:
     data = {
         "scene": {
@@ -79,6 +80,8 @@ def _context(
     }
     if last_change_correctable is not None:
         data["last_change_correctable"] = last_change_correctable
+    if asked_about:
+        data["asked_about"] = list(asked_about)
     return "<context>\n" + json.dumps(data) + "\n</context>"
 
 
@@ -1575,16 +1578,20 @@ def test_a_command_in_place_of_a_removal_is_planned_on_the_scene_before_it():
 @pytest.mark.parametrize(
     ("text", "answer", "about"),
     [
-        ("where is the black truck?", "Car 4 (black truck) is 6 m ahead and 4 m to the right", "4"),
+        ("where is the black truck?", "Car 4 (black truck) is 6 m ahead and 4 m to the right", ["4"]),
         (
             "how far is the black truck",
             "Car 4 (black truck) is 7 m away (6 m ahead and 4 m to the right)",
-            "4",
+            ["4"],
         ),
-        ("how far away is car 5?", "Car 5 (silver suv) is 41 m away (40 m behind and 8 m to the right)", "5"),
-        ("what colour is the van", "Car 2 (green van) is green", "2"),
-        ("is the van hidden?", "Car 2 (green van) is not counted as hidden", "2"),
-        ("where are the trucks", "Car 4 (black truck) is 6 m ahead", None),
+        (
+            "how far away is car 5?",
+            "Car 5 (silver suv) is 41 m away (40 m behind and 8 m to the right)",
+            ["5"],
+        ),
+        ("what colour is the van", "Car 2 (green van) is green", ["2"]),
+        ("is the van hidden?", "Car 2 (green van) is not counted as hidden", ["2"]),
+        ("where are the trucks", "Car 4 (black truck) is 6 m ahead", ["4", "6"]),
     ],
 )
 def test_a_question_names_the_partner_it_is_about(text, answer, about):
@@ -1592,7 +1599,7 @@ def test_a_question_names_the_partner_it_is_about(text, answer, about):
     name, args = plan(text, partners=PLACED, focus="3")
     assert name == "reply"
     assert answer in args["text"], args
-    assert args.get("about") == about
+    assert args["about"] == about
 
 
 def test_a_question_that_could_mean_two_partners_asks_which():
@@ -1724,3 +1731,15 @@ def test_neither_as_an_answer_changes_nothing():
     question = "Which partner do you mean: car 3 (silver truck), car 5 (black truck)?"
     name, args = _answered("make the truck red", "neither", question=question, partners=THREE)
     assert (name, args["text"]) == ("reply", "OK, nothing was changed.")
+
+
+def test_them_after_a_question_about_several_partners_means_those():
+    """'where are the trucks?' then 'make them yellow': the trucks, not the last change's partners;
+    'make it red' after it asks which of them."""
+    context = {**AFTER_PAINTING_3_AND_7, "asked_about": ["3", "5"]}
+    name, args = plan("make them yellow", **context)
+    assert name == "plan_tasks" and [t["partner_id"] for t in args["tasks"]] == ["3", "5"]
+    name, args = plan("make it red", **context, focus="7")
+    assert name == "ask_user" and args["options"] == ["car 3 (silver truck)", "car 5 (black truck)"]
+    name, args = plan("make it red", **{**context, "asked_about": ["2"]}, focus="2")
+    assert [t["partner_id"] for t in args["tasks"]] == ["2"]
