@@ -20,6 +20,7 @@ No network, no randomness: the same messages give the same answer.
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
 import re
@@ -69,7 +70,7 @@ GPS_AT_RE = re.compile(
     re.I,
 )
 HEADING_RE = re.compile(
-    rf"\bheading\s*(?:of\s*|is\s*|=\s*|:\s*)?({NUM})|({NUM})\s*(?:deg(?:rees)?|°)\s*heading", re.I
+    rf"\b(?:heading|hdg)\s*(?:of\s*|is\s*|=\s*|:\s*)?({NUM})|({NUM})\s*(?:deg(?:rees)?|°)\s*heading", re.I
 )
 LENGTH_UNIT = r"(?:m|metres|meters|metre|meter)"
 SIZE3_RE = re.compile(rf"({NUM})\s*(?:m\s*)?(?:by|x|×|\*)\s*({NUM})\s*(?:m\s*)?(?:by|x|×|\*)\s*({NUM})", re.I)
@@ -79,14 +80,15 @@ SIZE_WORD_RE = {
     "height_m": re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(?:high|tall)", re.I),
 }
 AHEAD_RE = re.compile(
-    rf"({NUM})\s*{LENGTH_UNIT}\s+(ahead|in front|forwards?|behind|back(?:wards)?|to the rear)", re.I
+    rf"({NUM})\s*{LENGTH_UNIT}\s+(ahead|in front|forwards?|behind|back(?:wards?)?|to the rear)", re.I
 )
 # the direction first: "move car 3 forward 2 m", "shift the van back by 3 metres"
 AHEAD_FIRST_RE = re.compile(
-    rf"\b(ahead|forwards?|back(?:wards)?)\s+(?:by\s+)?({NUM})\s*{LENGTH_UNIT}\b", re.I
+    rf"\b(ahead|forwards?|back(?:wards?)?)\s+(?:by\s+)?({NUM})\s*{LENGTH_UNIT}\b", re.I
 )
 SIDE_FIRST_RE = re.compile(rf"\b(?:to\s+the\s+)?(left|right)\s+(?:by\s+)?({NUM})\s*{LENGTH_UNIT}\b", re.I)
 # along the line to the ego: "move the truck 4 m closer", "push car 4 10 m further away"
+DISTANCE_RE = re.compile(rf"\b{NUM}\s*{LENGTH_UNIT}(?![a-z])", re.I)
 RADIAL_RE = re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(closer|nearer|further|farther)\b", re.I)
 SIDE_RE = re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(?:to\s+(?:the|our|my)\s+|on\s+the\s+)?(left|right)", re.I)
 PATH_RE = re.compile(r"(?<![\w@])((?:~|\.{1,2})?(?:[\w.\-]+)?(?:[/\\][\w.\-]+)+|[\w.\-]+\.json)\b")
@@ -99,7 +101,8 @@ SAME_COLOUR_RE = re.compile(
     re.I,
 )
 QUESTION_RE = re.compile(
-    r"^\s*(?P<word>is|are|where(?:'s| is| are)|what colou?r (?:is|are)|what(?:'s| is) the colou?r of"
+    r"^\s*(?P<word>is|are|where(?:'s| is| are)|what colou?r (?:is|are)|what(?:'?s| is) the colou?r of"
+    r"|(?:what|which) (?:3d )?model (?:does|do|is|are)"
     r"|how far(?: away)?(?: from (?:us|me|the ego))? (?:is|are))\b"
 )
 # the whole command is an undo or redo: a count in it can only be the number of steps
@@ -164,6 +167,8 @@ TAKE_BACK_RE = re.compile(
 )
 PAINT_VERB = re.compile(r"\b(?:make|paint|colou?r|turn|change|set|recolou?r)\b")
 MOVE_VERB = r"\b(?:move|shift|push|nudge|slide|bring|pull|drive|reposition|relocate)\b"  # one that exists
+# "make it a little transparent": a step, as "a bit more transparent"
+SLIGHTLY_TRANSPARENT = r"\b(?:a (?:little )?bit|a little|slightly|somewhat|a touch)\s+(?:transparent|faded)\b"
 # "increase the transparency of car 2", "lower car 3's opacity" (a change; "... to 30 %" is a level)
 OPACITY_CHANGE = (
     r"\b(?:increase|raise|boost|decrease|reduce|lower|drop)\s+(?:\S+\s+){0,2}?(?:transparency|opacity)\b"
@@ -204,12 +209,41 @@ HIDDEN_RE = re.compile(HIDDEN_WORD + r"|\bbehind\s+(?:the\s+|a\s+)?(?:buildings?
 YES_NO_TOPICS = (
     ("state", re.compile(HIDDEN_WORD + r"|\bbehind\b")),
     ("see_through", re.compile(r"\bsee[- ]?through\b|\bthrough\b|\bx-?ray")),
+    ("boxed", re.compile(r"\bboxed\b|\bin a box\b")),
     ("view", re.compile(r"\bin view\b|\bvisible\b|\bseen\b|\bin (?:the )?picture\b|\bon (?:the )?screen\b")),
 )
 # what asks to see a partner through what hides it
 THROUGH_OCCLUDERS = (
     r"through\s+(?:the\s+|a\s+)?(?:buildings?|walls?|occluders?|obstacles?|houses?)|x-?ray"
     r"|behind\s+(?:the\s+)?buildings?"
+)
+# "which cars are silver?", "which one is closest?", "what partners are in view?"
+WHICH_RE = re.compile(
+    r"^\s*(?:which|what)\s+(?:of\s+the\s+)?(?:cars?|partners?|vehicles?|ones?)\s+(?:is|are)\s+(?P<what>.+)$"
+)
+DESCRIPTION_RE = re.compile(
+    r"\b(?:the|both|either|an?|every|each|all(?:\s+the)?)\s+(?:other\s+)?(?!of\b)([a-z]+)(?:\s+([a-z]+))?"
+)
+_NO_BOX = rf"(?:{_NEGATION}\s+box\b|without\s+(?:a\s+|the\s+)?box\b|no\s+box\b)"
+NO_BOX_RE = re.compile(rf"\b{_NO_BOX}")  # "add car 14 at ... without a box"
+NO_BOX_CLAUSE_RE = re.compile(rf"{_LEAD_IN}{_NO_BOX}")  # "..., but don't box it"
+KIND_ASKED_RE = re.compile(r"\ban?\s+([a-z]+)\W*$")
+THE_TYPO_RE = re.compile(r"\b(?:teh|hte|th)\b", re.I)
+OTHER_VEHICLES = (
+    "motorbike",
+    "motorcycle",
+    "bike",
+    "bicycle",
+    "scooter",
+    "tractor",
+    "ambulance",
+    "tram",
+    "train",
+)
+# a partner named by what no partner here is ("the motorbike", "the big one"): not 'it'
+UNFIT_RE = re.compile(
+    r"\bthe\s+(?!other\b|same\b|last\b|next\b|new\b|nearest\b|closest\b|farthest\b|furthest\b)[a-z]+\s+one\b"
+    rf"|\bthe\s+(?:{'|'.join(OTHER_VEHICLES)})s?\b"
 )
 ORDINAL_WORDS = (
     "first",
@@ -285,7 +319,7 @@ MODEL_PHRASES = tuple(
 )
 ALL_RE = re.compile(
     r"\b(all|every|each)\b\s*(?:the\s+)?(?:partners?|cars?|vehicles?|of them)|\bthem all\b"
-    r"|\beverything\b|\beveryone\b|\beverybody\b",
+    r"|\beverything\b|\beveryone\b|\beverybody\b|\b(?:for|on|to)\s+(?:them\s+)?all\b(?!\s+(?:but|except)\b)",
     re.I,
 )
 METHODS = ("homography", "identity", "calibrated", "svudis")
@@ -505,13 +539,7 @@ def find_category(text: str) -> str | None:
 
 
 def gps_from(text: str) -> tuple[float, float] | None:
-    match = GPS_AT_RE.search(text)
-    if match is None:
-        for candidate in GPS_DECIMALS_RE.finditer(text):
-            lat_s, lon_s = candidate.group(1), candidate.group(3)
-            if "." in lat_s and "." in lon_s and len(lat_s.split(".")[1]) >= 3:
-                match = candidate
-                break
+    match = _gps_match(text)
     if match is None:
         return None
     lat, lon = _num(match.group(1)), _num(match.group(3))
@@ -520,6 +548,31 @@ def gps_from(text: str) -> tuple[float, float] | None:
     if (match.group(4) or "").upper() == "W":
         lon = -abs(lon)
     return lat, lon
+
+
+def description_after_gps(text: str) -> str:
+    """'partner 12 is at 39.95715N 116.31065E, grey sedan, heading east' -> 'grey sedan': what the
+    text says the partner is after its coordinates ('' when nothing)."""
+    match = _gps_match(text)
+    after = re.match(
+        r"[\s,;:)]*(?:it'?s\s+|is\s+)?(?:an?\s+|the\s+)?([a-z][a-z ]*?)"
+        r"\s*(?:[,;.:]|$|\b(?:heading|hdg|facing)\b|\d)",
+        text[match.end() :] if match else "",
+        re.I,
+    )
+    words = after.group(1).strip() if after else ""
+    return words if find_category(words) or find_colour(words) else ""
+
+
+def _gps_match(text: str) -> re.Match | None:
+    match = GPS_AT_RE.search(text)
+    if match is None:
+        for candidate in GPS_DECIMALS_RE.finditer(text):
+            lat_s, lon_s = candidate.group(1), candidate.group(3)
+            if "." in lat_s and "." in lon_s and len(lat_s.split(".")[1]) >= 3:
+                match = candidate
+                break
+    return match
 
 
 COMPASS = {
@@ -777,10 +830,14 @@ class _Planner:
                 return self.ask_which(hidden)
         if ORDINAL_RE.search(lowered):  # "the first car": first in what order? ask
             return self.ask_which()
+        unfit = UNFIT_RE.search(lowered)  # "the motorbike", "the big one": about no partner here
+        if unfit:
+            listed = ", ".join(self.label(p) for p in self.partners)
+            return _reply(f"No partner fits '{unfit.group(0)}' (partners: {listed}). Nothing was changed.")
         if self.clause_ids:  # "show car 5 through the building and make it blue": the same partner
             return list(self.clause_ids)
         last = [t.get("partner_id") for t in self.ctx.get("last_tasks") or []]
-        named = [i for i in dict.fromkeys(last) if i in known]
+        named = list(known) if "all" in last else [i for i in dict.fromkeys(last) if i in known]
         # the partners a question just before was about ("where are the trucks?"), else the last change's
         asked = [i for i in self.ctx.get("asked_about") or [] if i in known]
         if len(asked) == 1:  # "is car 1 green?", then "make it red"
@@ -885,42 +942,42 @@ class _Planner:
         return f"No partner counts as hidden here. Hidden means: {definition}."
 
     def described(self, text: str) -> list[dict] | None:
-        """Partners matching 'the red one', 'the truck', 'both trucks' (None: the text describes none)."""
+        """Partners matching 'the red one', 'the truck', 'both trucks' (None: the text describes none);
+        the first phrase that describes a partner counts ('use the milk truck model for the van')."""
         lowered = text.lower()
-        match = re.search(
-            r"\b(?:the|both|either|an?|every|each|all(?:\s+the)?)\s+(?:other\s+)?(?!of\b)([a-z]+)(?:\s+([a-z]+))?",
-            lowered,
-        )
-        if not match:
-            return None
 
         def kind(word: str) -> str | None:  # "trucks" -> "truck"; "ones", "cars": any partner
             if word.endswith("s") and find_category(word[:-1]):
                 word = word[:-1]
-            return find_category(word)
+            close = difflib.get_close_matches(word, CATEGORY_WORDS, n=1, cutoff=0.8) if len(word) >= 5 else []
+            return find_category(word) or (find_category(close[0]) if close else None)  # "hatchbak"
 
-        word, noun = match.group(1), match.group(2)
-        if NEAREST_RE.fullmatch(word) and noun:  # "the farthest truck": where is by_place's, the kind is this
-            word, noun = noun, None
-        colour = find_colour(word)
-        if (
-            colour is not None
-            and noun is None
-            and colour == last_colour(lowered)
-            and PAINT_VERB.search(lowered)
-        ):
-            return None  # "make them both yellow": the colour asked for, not a description
-        category = kind(word)
-        if colour is not None and noun:  # "the silver hatchback": a colour, then what it paints
-            category = kind(noun)
-        if colour is None and category in (None, "car"):
-            return None
-        return [
-            p
-            for p in self.partners
-            if (colour is None or p.get("color") == colour)
-            and (category in (None, "car") or p.get("category") == category)
-        ]
+        for match in DESCRIPTION_RE.finditer(lowered):
+            word, noun = match.group(1), match.group(2)
+            if (
+                NEAREST_RE.fullmatch(word) and noun
+            ):  # "the farthest truck": where is by_place's, the kind this
+                word, noun = noun, None
+            colour = find_colour(word)
+            if (
+                colour is not None
+                and noun is None
+                and colour == last_colour(lowered)
+                and PAINT_VERB.search(lowered)
+            ):
+                continue  # "make them both yellow": the colour asked for, not a description
+            category = kind(word)
+            if colour is not None and noun:  # "the silver hatchback": a colour, then what it paints
+                category = kind(noun)
+            if colour is None and category in (None, "car"):
+                continue
+            return [
+                p
+                for p in self.partners
+                if (colour is None or p.get("color") == colour)
+                and (category in (None, "car") or p.get("category") == category)
+            ]
+        return None
 
     def inventory(self, hidden_only: bool) -> str:
         """A question about the partners, answered from the scene (nothing is changed)."""
@@ -943,9 +1000,10 @@ class _Planner:
 
     def about(self, ids: list[str], asked: str, colour: str | None = None) -> str:
         """'is car 5 hidden?', 'where is car 5?', 'what colour is car 2?', 'how far is the van?',
-        'is car 5 see-through?', 'is the van in view?', 'is car 3 red?' (``asked``: state, where,
-        distance, see_through, view or colour; ``colour``: the one a yes/no question names):
-        answered from the scene, nothing changed."""
+        'is car 5 see-through?', 'is the van in view?', 'is car 3 red?', 'is car 2 a truck?', 'is
+        car 4 boxed?', 'what model does car 5 use?' (``asked``: state, where, distance, see_through,
+        view, colour, kind, boxed or model; ``colour``: the colour, or for kind the category, a
+        yes/no question names): answered from the scene, nothing changed."""
         known = {p["id"]: p for p in self.partners}
         hidden_ids = self.hidden_ids()
         lines = []
@@ -962,6 +1020,26 @@ class _Planner:
             if asked == "see_through":
                 shown = "is" if partner.get("see_through") else "is not"
                 lines.append(f"{self.label(partner)} {shown} shown through the buildings")
+                continue
+            if asked == "kind":  # "is car 2 a truck?"
+                verdict = "yes: " if partner.get("category") == colour else "no: "
+                lines.append(f"{verdict}{self.label(partner)} is a {partner.get('category') or 'vehicle'}")
+                continue
+            if asked == "boxed":
+                size = " x ".join(f"{round(v, 1):g}" for v in partner.get("size_m") or []) + " m"
+                lines.append(
+                    f"{self.label(partner)} is boxed ({size})"
+                    if partner.get("boxed")
+                    else f"{self.label(partner)} is not boxed"
+                )
+                continue
+            if asked == "model":
+                model = partner.get("asset")
+                lines.append(
+                    f"{self.label(partner)} uses the {model} model"
+                    if model
+                    else f"{self.label(partner)} has no 3D model chosen yet"
+                )
                 continue
             if asked == "view":
                 seen = "in view" if partner.get("visible") else "out of every camera's view"
@@ -986,6 +1064,33 @@ class _Planner:
         text = "; ".join(lines)
         return text[0].upper() + text[1:] + "."
 
+    def which(self, what: str) -> AIMessage | None:
+        """'which cars are silver?', 'which car is closest?', 'which ones are in view?': the partners
+        that fit (None when ``what`` says nothing this can filter by)."""
+        picked = self.by_place(what, self.partners)
+        if picked is None:
+            words = re.findall(r"[a-z]+", what)
+            singular = " ".join(w.removesuffix("es" if w.endswith("ses") else "s") for w in words)
+            colour, category = find_colour(what), find_category(what) or find_category(singular)
+            tests = [
+                (colour, lambda p: p.get("color") == colour),
+                (category not in (None, "car"), lambda p: p.get("category") == category),
+                (re.search(r"\bin view\b|\bvisible\b|\bseen\b", what), lambda p: bool(p.get("visible"))),
+                (
+                    re.search(r"\bsee[- ]?through\b|\bthrough\b|\bx-?ray", what),
+                    lambda p: bool(p.get("see_through")),
+                ),
+                (re.search(r"\bboxed\b", what), lambda p: bool(p.get("boxed"))),
+            ]
+            chosen = [test for asked, test in tests if asked]
+            if not chosen:
+                return None
+            picked = [p for p in self.partners if all(test(p) for test in chosen)]
+        if not picked:
+            return _reply(f"None of the {len(self.partners)} partners fits '{what.strip(' ?.!')}'.")
+        listed = "; ".join(self.label(p) for p in picked)
+        return _reply(listed[0].upper() + listed[1:] + ".", about=[p["id"] for p in picked])
+
     def question(self, text: str) -> AIMessage | None:
         """The answer to a question about named partners ('where is the black truck?'), a question
         back when it could mean several, or None when ``text`` is no such question."""
@@ -1007,15 +1112,23 @@ class _Planner:
         if not ids:
             return None
         word = asked.group("word")
-        kinds = {"how": "distance", "what": "colour", "where": "where"}
-        kind = next((k for start, k in kinds.items() if word.startswith(start)), "state")
+        kinds = {
+            "how": "distance",
+            "where": "where",
+            "what model": "model",
+            "which model": "model",
+            "what": "colour",
+        }
+        kind = next((k for start, k in kinds.items() if word.replace(" 3d", "").startswith(start)), "state")
         colour = None
         if kind == "state":  # a yes/no question: about what?
             kind = next((k for k, topic in YES_NO_TOPICS if topic.search(lowered)), "state")
             either = re.search(r"\bor\b", rest)  # "is the suv red or silver?": no yes or no
             colour = last_colour(rest) if kind == "state" and not either else None
-            kind = "colour" if either and last_colour(rest) else kind
-            kind = "colour" if colour else kind
+            kind = "colour" if colour or (either and last_colour(rest)) else kind
+            kind_asked = KIND_ASKED_RE.search(rest)  # "is car 2 a truck?"
+            if kind == "state" and kind_asked and find_category(kind_asked.group(1)):
+                kind, colour = "kind", find_category(kind_asked.group(1))
         return _reply(self.about(ids, kind, colour), about=[i for i in ids if i in self.ids])
 
     # -- the intents
@@ -1037,7 +1150,7 @@ class _Planner:
         return text[: match.start()] + colour + text[match.end() :]
 
     def plan(self, text: str) -> AIMessage:
-        stripped = self.borrowed_colour(metric_distances(text.strip()))
+        stripped = self.borrowed_colour(metric_distances(THE_TYPO_RE.sub("the", text.strip())))
         if isinstance(stripped, AIMessage):
             return stripped
         lowered = stripped.lower()
@@ -1062,7 +1175,7 @@ class _Planner:
                 "I can undo or redo whole changes, newest first ('undo', 'undo 2', 'redo'), and nothing "
                 "else in the same command. Nothing was changed."
             )
-        if re.match(r"^\s*(help|\?|what can you do)", lowered):
+        if re.match(r"^\s*(?:(?:hi|hello|hey)[,!.]*\s+)?(help|\?|what can you do)", lowered):
             return _reply(HELP)
         if re.match(r"^\s*(hi|hello|hey|thanks|thank you)\b", lowered) and len(lowered.split()) <= 3:
             return _reply("Hello! " + HELP)
@@ -1070,6 +1183,9 @@ class _Planner:
             return _reply(self.inventory(True))
         answer = self.question(stripped)
         if answer is not None:
+            return answer
+        which = WHICH_RE.match(lowered)
+        if which and (answer := self.which(which.group("what"))) is not None:
             return answer
         if re.match(
             r"^\s*(?:what|which|list|how many|show me the list of)\b.*\b(?:partners?|cars?|vehicles?)\b",
@@ -1122,6 +1238,15 @@ class _Planner:
             keeps_drawn = KEEP_DRAWN_RE.match(clause) and not any(
                 self.user_hidden(i) for i in explicit_ids(clause)
             )
+            if (
+                NO_BOX_CLAUSE_RE.match(clause.lower()) and self.new_ids
+            ):  # "mark car 14 at ... but don't box it"
+                self.tasks = [
+                    t
+                    for t in self.tasks
+                    if not (t["agent"] == "perspective" and t.get("partner_id") in self.new_ids)
+                ]
+                continue
             if (
                 NEGATED_RE.match(clause) or keeps_drawn
             ):  # "don't remove car 3, make it red": nothing for car 3
@@ -1306,7 +1431,7 @@ class _Planner:
                 re.I,
             )
             description = defined.group(2) if defined else (added.group(1) if added else "")
-            description = description.strip()
+            description = description.strip() or description_after_gps(text)
             self.define(ident, description, text, lowered)
             self.task(
                 "relative_pose",
@@ -1361,7 +1486,7 @@ class _Planner:
                 else:
                     parts = ", ".join(f"{k.split('_')[0]} {_fmt(v)} m" for k, v in sizes.items())
                     self.task("perspective", f"Box partner {ident} with {parts}.", ident)
-            else:  # a new partner is always boxed (with its category's typical size)
+            elif not NO_BOX_RE.search(lowered):  # else boxed, with its category's typical size
                 self.task("perspective", f"Box partner {ident}.", ident)
             description = self.descriptions.get(ident, "")
             if description:
@@ -1530,12 +1655,16 @@ class _Planner:
         elif worded is not None:
             opacity = worded
         elif re.search(
-            r"\b(more|less)\s+(transparent|see[- ]through|opaque|solid|faded)\b|\bfade\b|" + OPACITY_CHANGE,
+            r"\b(more|less)\s+(transparent|see[- ]through|opaque|solid|faded)\b|\bfade\b|"
+            + SLIGHTLY_TRANSPARENT
+            + "|"
+            + OPACITY_CHANGE,
             lowered,
         ):
             more = re.search(
-                r"\bmore\s+(transparent|see[- ]through|faded)\b|\bless\s+(opaque|solid)\b|\bfade\b"
-                r"|\b(?:increase|raise|boost)\s+(?:\S+\s+){0,2}?transparency\b"
+                r"\bmore\s+(transparent|see[- ]through|faded)\b|\bless\s+(opaque|solid)\b|\bfade\b|"
+                + SLIGHTLY_TRANSPARENT
+                + r"|\b(?:increase|raise|boost)\s+(?:\S+\s+){0,2}?transparency\b"
                 r"|\b(?:decrease|reduce|lower|drop)\s+(?:\S+\s+){0,2}?opacity\b",
                 lowered,
             )
@@ -1620,7 +1749,15 @@ class _Planner:
 
     def move(self, lowered: str, radial: re.Match | None) -> AIMessage | None:
         """The tasks of 'move car 3 5 m forward' (an offset from where it is), 'move it to 20 m
-        ahead' (a place; an axis it does not name stays as it is) or 'move the truck 4 m closer'."""
+        ahead' (a place; an axis it does not name stays as it is) or 'move the truck 4 m closer';
+        'move car 2 back 3 m and car 4 forward 3 m': each part with its own partner and distance."""
+        parts = [p for p in re.split(r"\s*(?:,\s*and|,|\band\b)\s*", lowered) if p.strip()]
+        names = [bool(explicit_ids(p) or self.described(p)) for p in parts]
+        if len(parts) > 1 and all(names) and all(DISTANCE_RE.search(p) for p in parts):
+            for part in parts:
+                if (answer := self.move(part, RADIAL_RE.search(part))) is not None:
+                    return answer
+            return None
         targets = self.resolve(lowered)
         if isinstance(targets, AIMessage):
             return targets
@@ -1637,8 +1774,13 @@ class _Planner:
         elif radial:
             way = "closer" if radial.group(2) in ("closer", "nearer") else "further away"
             verb, how = "Move", f"{_fmt(float(radial.group(1)))} m {way}."
+        elif (offset := offset_from(lowered)) is not None:
+            verb, how = "Move", f"by {ego_place(*offset)}."
         else:
-            verb, how = "Move", f"by {ego_place(*offset_from(lowered))}."
+            return _reply(
+                "How far, and which way? For example 'move car 3 5 m forward', 'move it 2 m to the left' "
+                "or 'move it 4 m closer'. Nothing was changed."
+            )
         for ident in targets:
             if ident not in known:
                 return _reply(f"There is no car {ident} in the scene (partners: {', '.join(known)}).")
@@ -1689,6 +1831,9 @@ def resolve_answer(answer: str, ctx: dict, question: str = "") -> list[str]:
         return ids
     if offered and EVERY_OFFERED_RE.fullmatch(text):
         return offered
+    hidden = [i for i in planner.hidden_ids() if i in offered]
+    if len(hidden) == 1 and HIDDEN_RE.search(text):  # "the one behind the building"
+        return hidden
     position = ANSWER_ORDINAL_RE.fullmatch(text)
     if offered and position:
         word = position.group(1)

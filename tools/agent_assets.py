@@ -49,11 +49,9 @@ def make_tools(env: Env) -> list:
         if chosen is None:
             raise InputError(selection.reason)
         entry = bank.get(chosen)
-        fields: dict[str, Any] = {
-            "asset": chosen,
-            "asset_reason": selection.reason if not asset_id else None,
-            "category": entry.category,
-        }
+        fields: dict[str, Any] = {"asset": chosen, "asset_reason": selection.reason if not asset_id else None}
+        if partner.category in ("", "car"):  # the model says what a partner of no known kind is
+            fields["category"] = entry.category  # (a reported kind stays: the model only draws it)
         notes = []
         if selection.colour is not None:
             fields.update(color=selection.colour.name, rgb=tuple(selection.colour.rgb))

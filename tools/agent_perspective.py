@@ -63,7 +63,10 @@ def make_tools(env: Env) -> list:
                 lines.append(
                     f"partner {boxed.id}: box {dims} spans ({x0:.0f}, {y0:.0f})-({x1:.0f}, {y1:.0f})"
                 )
-            changes.append(f"boxed {boxed.label()} ({dims})")
+            seen = ""  # the box can reach into a view its centre is out of (and the other way round)
+            if boxed.visible != partner.visible:
+                seen = ", its box partly in view" if boxed.visible else ", its box in no camera's view"
+            changes.append(f"boxed {boxed.label()} ({dims}){seen}")
         if len(changes) > 3:
             changes = [f"boxed {len(changes)} partners"]
         return "; ".join(lines), patch(*ops, changes=changes)

@@ -29,7 +29,7 @@ turns:
       - {tool: choose_asset, args: {partner_id: "7", description: milk truck}}
     expect:
       executed: [choose_asset, render_partners]
-      partners: {"7": {asset: cesium_milk_truck, category: truck, see_through: true}}
+      partners: {"7": {asset: cesium_milk_truck, category: suv, see_through: true}}  # the reported kind stays
   - user: make it blue
     calls:
       - tool: plan_tasks

@@ -279,7 +279,7 @@ def test_asking_for_what_is_already_so_changes_nothing(graph):
     again = _say(graph, "use the bus model for car 1", thread="again")
     answer = again["messages"][-1].content
     # and no note on how a changed look shows: nothing changed
-    assert answer == "Car 1 (green bus) already uses the Bus (procedural) model.", answer
+    assert answer == "Car 1 (green van) already uses the Bus (procedural) model.", answer  # still a van
     assert again["history"].lineage == first["history"].lineage and again["turn"].changes == []
     painted = _say(graph, "make car 2 red", thread="again")
     both = _say(graph, "make cars 2 and 3 red", thread="again")

@@ -8,7 +8,7 @@ import pytest
 from dialogue_runner import matches
 from langchain_core.messages import AIMessage, HumanMessage, SystemMessage, ToolMessage
 
-from chatstitch.graph.rules_model import RulesChatModel, metric_distances, specialist_call
+from chatstitch.graph.rules_model import RulesChatModel, explicit_ids, metric_distances, specialist_call
 from chatstitch.tools.agent_tasks import planner_tools
 
 FILES = [
@@ -1743,3 +1743,133 @@ def test_them_after_a_question_about_several_partners_means_those():
     assert name == "ask_user" and args["options"] == ["car 3 (silver truck)", "car 5 (black truck)"]
     name, args = plan("make it red", **{**context, "asked_about": ["2"]}, focus="2")
     assert [t["partner_id"] for t in args["tasks"]] == ["2"]
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("move car 12 back 3 m and car 7 forward 3 m", ["by 3 m behind", "by 3 m ahead"]),
+        ("move the van forward 5m and the suv backward 5m", ["by 5 m ahead", "by 5 m behind"]),
+    ],
+)
+def test_two_moves_in_one_command_keep_their_own_directions(text, expected):
+    name, args = plan(text, partners=TWO)
+    assert name == "plan_tasks"
+    assert [t["partner_id"] for t in args["tasks"]] == ["12", "7"]
+    assert all(e in t["instruction"] for e, t in zip(expected, args["tasks"], strict=True)), args
+
+
+def test_a_move_with_no_way_or_distance_asks_how():
+    name, args = plan("move the van backwards", partners=TWO)
+    assert name == "reply" and args["text"].startswith("How far, and which way?")
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("make the motorbike red", "No partner fits 'the motorbike'"),
+        ("make the big one blue", "No partner fits 'the big one'"),
+    ],
+)
+def test_a_description_no_partner_fits_is_not_it(text, expected):
+    """With a focus on car 7, 'the motorbike' must not paint car 7."""
+    name, args = plan(text, partners=TWO, focus="7")
+    assert name == "reply" and args["text"].startswith(expected), args
+
+
+@pytest.mark.parametrize(
+    ("text", "ids"),
+    [
+        ("make teh van blue", ["2"]),
+        ("make the hatchbak yellow", ["4"]),
+        ("use the milk truck model for the van", ["2"]),
+        ("put the jeep model on the suv", ["7"]),
+        ("turn off x-ray for all", ["all"]),
+    ],
+)
+def test_descriptions_with_typos_or_after_other_words(text, ids):
+    name, args = plan(text, partners=THREE, focus="3")
+    assert name == "plan_tasks" and [t["partner_id"] for t in args["tasks"]][-1:] == ids[-1:], args
+
+
+def test_them_after_a_change_to_every_partner_is_every_partner():
+    last = [
+        {
+            "agent": "foreground_rendering",
+            "instruction": "Show partner all through occluders.",
+            "partner_id": "all",
+        }
+    ]
+    name, args = plan("stop showing them through buildings", partners=TWO, last_tasks=last)
+    assert name == "plan_tasks" and {t["partner_id"] for t in args["tasks"]} == {"7", "12"}
+
+
+@pytest.mark.parametrize(
+    ("text", "answer"),
+    [
+        ("is car 7 a truck?", "No: car 7 (red suv) is a suv."),
+        ("is car 12 a van", "Yes: car 12 (black van) is a van."),
+        ("is car 12 boxed?", "Car 12 (black van) is not boxed."),
+        ("what model does car 7 use?", "Car 7 (red suv) uses the suv model."),
+        ("whats the colour of car 12?", "Car 12 (black van) is black."),
+    ],
+)
+def test_more_yes_no_and_model_questions(text, answer):
+    partners = [{**TWO[0], "asset": "suv", "boxed": True}, TWO[1]]
+    assert plan(text, partners=partners) == ("reply", {"text": answer, "about": [explicit_ids(text)[0]]})
+
+
+@pytest.mark.parametrize(
+    ("text", "answer"),
+    [
+        ("which cars are silver?", "Car 3 (silver hatchback); car 5 (silver suv); car 6 (silver truck)."),
+        ("which car is closest?", "Car 4 (black truck)."),
+        ("which ones are trucks", "Car 4 (black truck); car 6 (silver truck)."),
+        ("which cars are red?", "None of the 5 partners fits 'red'."),
+    ],
+)
+def test_which_partners_fit(text, answer):
+    name, args = plan(text, partners=PLACED)
+    assert (name, args["text"]) == ("reply", answer)
+
+
+@pytest.mark.parametrize(
+    ("text", "tasks"),
+    [
+        ("partner 12 is at 39.95715N 116.31065E, grey sedan, heading east", 3),
+        ("mark car 14 at 39.9572, 116.3107 but don't box it", 1),
+        ("car 13: blue hatchback, lat=39.95700, lon=116.31080, hdg 45, 4.2x1.8x1.5", 3),
+    ],
+)
+def test_gps_definitions_in_other_orders(text, tasks):
+    name, args = plan(text, partners=TWO)
+    assert name == "plan_tasks" and len(args["tasks"]) == tasks, args
+    first = args["tasks"][0]["instruction"]
+    if "grey" in text:
+        assert first.startswith(
+            "Place partner 12 (sedan, grey) at GPS 39.95715, 116.31065 with heading 90"
+        ), first
+    if "hdg" in text:
+        assert first.endswith("with heading 45 degrees."), first
+
+
+def test_a_little_transparent_is_a_step():
+    name, args = plan("make car 7 red and a little transparent", partners=TWO)
+    assert [t["instruction"] for t in args["tasks"]] == [
+        "Paint partner 7 red.",
+        "Make partner 7 more transparent by 0.1.",
+    ]
+
+
+def test_the_one_behind_the_building_as_an_answer():
+    question = "Which partner do you mean: car 3 (silver truck), car 5 (black truck)?"
+    model = RulesChatModel().bind_tools(planner_tools())
+    message = model.invoke(
+        [
+            SystemMessage("prompt\n" + _context(partners=THREE, hidden={"ids": ["5"], "definition": "x"})),
+            HumanMessage("make the truck red"),
+            AIMessage(question),
+            HumanMessage("the one behind the building"),
+        ]
+    )
+    assert [t["partner_id"] for t in message.tool_calls[0]["args"]["tasks"]] == ["5"]
