@@ -89,6 +89,10 @@ AHEAD_FIRST_RE = re.compile(
 SIDE_FIRST_RE = re.compile(rf"\b(?:to\s+the\s+)?(left|right)\s+(?:by\s+)?({NUM})\s*{LENGTH_UNIT}\b", re.I)
 # along the line to the ego: "move the truck 4 m closer", "push car 4 10 m further away"
 DISTANCE_RE = re.compile(rf"\b{NUM}\s*{LENGTH_UNIT}(?![a-z])", re.I)
+DIRECTION_RE = re.compile(
+    r"\b(?:forwards?|ahead|in front|back(?:wards?)?|behind|to the rear|left|right"
+    r"|closer|nearer|further|farther)\b"
+)
 RADIAL_RE = re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(closer|nearer|further|farther)\b", re.I)
 SIDE_RE = re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(?:to\s+(?:the|our|my)\s+|on\s+the\s+)?(left|right)", re.I)
 PATH_RE = re.compile(r"(?<![\w@])((?:~|\.{1,2})?(?:[\w.\-]+)?(?:[/\\][\w.\-]+)+|[\w.\-]+\.json)\b")
@@ -131,8 +135,8 @@ COMMAND_VERB = (
 # "remove car 3 and make car 2 blue": a new clause starts where a command verb follows
 CLAUSE_RE = re.compile(
     r"\s*(?:,\s*and then|,\s*then|,\s*and|;|\band then\b|\bthen\b|\band also\b|\band\b|,|[.!?]"
-    r"|,?\s*but(?=\s+(?:don't|do not|never|keep|leave)\b))\s+"
-    rf"(?=(?:please\s+)?{COMMAND_VERB}\b"
+    r"|,?\s*\bbut\b)\s+"
+    rf"(?=(?:(?:please|just|only)\s+)?{COMMAND_VERB}\b"
     rf"|{VEHICLE}\s*#?\s*\d+\s+(?:more|less|fully|half|a bit|\d)"  # "... and car 4 more transparent"
     rf"|{ANOTHER_ONE})",  # "add a bus 20 m ahead and a van 10 m behind"
     re.I,
@@ -188,7 +192,7 @@ SIDE_WORD_RE = re.compile(r"\bon\s+(?:the|our|my)\s+(left|right)\b")
 MARGIN_M = 1.0  # a partner this close to the ego's axis is neither left nor right of it
 NEAREST_RE = re.compile(r"\b(nearest|closest|farthest|furthest)\b")
 # "one of the trucks", "either van": one partner among those described, not all of them
-ONE_OF_RE = re.compile(rf"\b(?:one|either)\s+of\b|\beither\b|\ban?\s+(?:[a-z]+\s+)?{VEHICLE}\b")
+ONE_OF_RE = re.compile(rf"\b(?:one|either)\s+of\b|\beither\b|\b(?:an?|one)\s+(?:[a-z]+\s+)?{VEHICLE}\b")
 # hiding a partner from the picture (it stays in the scene) and drawing it again; "hidden" is
 # something else: behind a building
 _PICTURE = r"(?:the\s+)?(?:picture|image|panorama|view|render(?:ing)?|composite)\b"
@@ -207,6 +211,10 @@ HIDDEN_WORD = r"\b(?:hidden|occluded)\b"
 HIDDEN_RE = re.compile(HIDDEN_WORD + r"|\bbehind\s+(?:the\s+|a\s+)?(?:buildings?|walls?|houses?)\b")
 # what a yes/no question about a partner asks, first match wins ("is car 3 red?": its colour)
 YES_NO_TOPICS = (
+    (
+        "where",
+        re.compile(r"\bon (?:the|our|my) (?:left|right)\b|\bahead\b|\bin front\b|\bbehind (?:us|me)\b"),
+    ),
     ("state", re.compile(HIDDEN_WORD + r"|\bbehind\b")),
     ("see_through", re.compile(r"\bsee[- ]?through\b|\bthrough\b|\bx-?ray")),
     ("boxed", re.compile(r"\bboxed\b|\bin a box\b")),
@@ -219,14 +227,23 @@ THROUGH_OCCLUDERS = (
 )
 # "which cars are silver?", "which one is closest?", "what partners are in view?"
 WHICH_RE = re.compile(
-    r"^\s*(?:which|what)\s+(?:of\s+the\s+)?(?:cars?|partners?|vehicles?|ones?)\s+(?:is|are)\s+(?P<what>.+)$"
+    r"^\s*(?:which|what)\s+(?:of\s+the\s+)?(?:(?:cars?|partners?|vehicles?|ones?)\s+)?(?:is|are)\s+"
+    r"(?:the\s+)?(?P<what>.+)$"
 )
 DESCRIPTION_RE = re.compile(
-    r"\b(?:the|both|either|an?|every|each|all(?:\s+the)?)\s+(?:other\s+)?(?!of\b)([a-z]+)(?:\s+([a-z]+))?"
+    r"\b(?:the|both|either|an?|one|every|each|all(?:\s+the)?)\s+(?:other\s+)?(?!of\b)([a-z]+)(?:\s+([a-z]+))?"
 )
 _NO_BOX = rf"(?:{_NEGATION}\s+box\b|without\s+(?:a\s+|the\s+)?box\b|no\s+box\b)"
 NO_BOX_RE = re.compile(rf"\b{_NO_BOX}")  # "add car 14 at ... without a box"
 NO_BOX_CLAUSE_RE = re.compile(rf"{_LEAD_IN}{_NO_BOX}")  # "..., but don't box it"
+ONLY_SHOW_RE = re.compile(
+    r"\b(?:only|just)\s+(?:show|draw|display)\b|\b(?:show|draw|display)\s+(?:me\s+)?(?:only|just)\b"
+)
+POSSIBLE_RE = re.compile(
+    r"^\s*(?:is it possible to|is there a way to|would it be possible to|could it be possible to)\s+", re.I
+)
+# "what colour is car 2? make it red": a question, then a command about what it asked
+QUESTION_THEN_COMMAND_RE = re.compile(r"(?P<question>[^?]+\?)\s+(?P<command>\S.*)$", re.S)
 KIND_ASKED_RE = re.compile(r"\ban?\s+([a-z]+)\W*$")
 THE_TYPO_RE = re.compile(r"\b(?:teh|hte|th)\b", re.I)
 OTHER_VEHICLES = (
@@ -661,6 +678,22 @@ def ego_place(ahead_m: float | None, left_m: float | None) -> str:
     return " and ".join(parts)
 
 
+def joined_moves(clauses: list[str]) -> list[str]:
+    """The clauses, with those that only go on a move ('move car 1 5 m forward and | car 2 3 m to the
+    left') joined back to it: one move, with a partner and a way for each part."""
+    out: list[str] = []
+    for clause in clauses:
+        if (
+            out
+            and re.search(MOVE_VERB, out[-1], re.I)
+            and not re.match(rf"\s*{COMMAND_VERB}\b", clause, re.I)
+        ):
+            out[-1] = f"{out[-1]} and {clause}"
+        else:
+            out.append(clause)
+    return out
+
+
 def before_exception(text: str) -> str:
     """The text up to an exclusion ('... except car 3', '..., not blue'): what the command asks for."""
     found = EXCEPT_RE.search(text)
@@ -845,7 +878,7 @@ class _Planner:
         group = asked or named
         if re.search(r"\b(?:them|both|those|these|the two)\b", lowered) and len(group) > 1:
             return group
-        if len(group) > 1 and self.focus not in group:  # "make it red" after a change to two partners
+        if len(group) > 1 and (asked or self.focus not in group):  # "make it red" after a change to two
             return self.ask_which([known[i] for i in group])
         if self.focus in known:
             return [self.focus]
@@ -1064,6 +1097,14 @@ class _Planner:
         text = "; ".join(lines)
         return text[0].upper() + text[1:] + "."
 
+    def asked(self, text: str) -> AIMessage | None:
+        """The answer to a question about the partners ('where is car 3?', 'which cars are silver?'),
+        or None when ``text`` is no question this can answer."""
+        answer = self.question(text)
+        if answer is None and (which := WHICH_RE.match(text.lower())):
+            answer = self.which(which.group("what"))
+        return answer
+
     def which(self, what: str) -> AIMessage | None:
         """'which cars are silver?', 'which car is closest?', 'which ones are in view?': the partners
         that fit (None when ``what`` says nothing this can filter by)."""
@@ -1081,10 +1122,13 @@ class _Planner:
                     lambda p: bool(p.get("see_through")),
                 ),
                 (re.search(r"\bboxed\b", what), lambda p: bool(p.get("boxed"))),
+                (HIDDEN_RE.search(what), lambda p: p["id"] in self.hidden_ids()),
             ]
             chosen = [test for asked, test in tests if asked]
             if not chosen:
                 return None
+            if len(chosen) == 1 and HIDDEN_RE.search(what):  # "which partners are hidden?": as listed
+                return _reply(self.inventory(True), about=self.hidden_ids())
             picked = [p for p in self.partners if all(test(p) for test in chosen)]
         if not picked:
             return _reply(f"None of the {len(self.partners)} partners fits '{what.strip(' ?.!')}'.")
@@ -1150,7 +1194,10 @@ class _Planner:
         return text[: match.start()] + colour + text[match.end() :]
 
     def plan(self, text: str) -> AIMessage:
-        stripped = self.borrowed_colour(metric_distances(THE_TYPO_RE.sub("the", text.strip())))
+        stripped = POSSIBLE_RE.sub(
+            "", THE_TYPO_RE.sub("the", text.strip())
+        )  # "is it possible to hide car 4?"
+        stripped = self.borrowed_colour(metric_distances(stripped))
         if isinstance(stripped, AIMessage):
             return stripped
         lowered = stripped.lower()
@@ -1181,17 +1228,22 @@ class _Planner:
             return _reply("Hello! " + HELP)
         if re.match(r"^\s*(?:are|is)\s+(?:there\s+)?any\b", lowered) and re.search(HIDDEN_WORD, lowered):
             return _reply(self.inventory(True))
-        answer = self.question(stripped)
+        both = QUESTION_THEN_COMMAND_RE.match(stripped)
+        if both:  # the command, with "it" meaning what the question was about
+            asked = self.asked(both.group("question"))
+            about = asked.tool_calls[0]["args"].get("about", []) if asked is not None else []
+            self.clause_ids = [i for i in about if i in self.ids] or self.clause_ids
+            return self.plan(both.group("command"))
+        answer = self.asked(stripped)
         if answer is not None:
-            return answer
-        which = WHICH_RE.match(lowered)
-        if which and (answer := self.which(which.group("what"))) is not None:
             return answer
         if re.match(
             r"^\s*(?:what|which|list|how many|show me the list of)\b.*\b(?:partners?|cars?|vehicles?)\b",
             lowered,
         ):
             return _reply(self.inventory(bool(re.search(HIDDEN_WORD, lowered))))
+        if re.match(r"^\s*(?:what|which|who|why)\b", lowered):  # a question changes nothing
+            return _reply(self.inventory(bool(HIDDEN_RE.search(lowered))))
         if re.search(r"\b(video|movie|clip|animation)\b", lowered):
             if self.caps.get("video"):
                 fps = re.search(rf"({NUM})\s*(?:fps|frames per second)", lowered)
@@ -1225,7 +1277,7 @@ class _Planner:
             return _reply("OK, nothing was changed.")
         if CANCELLED_RE.search(lowered):
             return _reply("OK, nothing was changed.")
-        clauses = [c for c in CLAUSE_RE.split(stripped) if c and c.strip()]
+        clauses = joined_moves([c for c in CLAUSE_RE.split(stripped) if c and c.strip()])
         if len(clauses) == 1 and NEGATED_RE.match(lowered):
             return self.nothing_for(stripped) or _reply("OK, nothing was changed.")
         if len(clauses) == 1:
@@ -1601,7 +1653,8 @@ class _Planner:
             description = model.group(1).strip()
             # the partner is described outside the model's own words ("use the milk truck model for it")
             outside = lowered[: model.start(1)] + " " + lowered[model.end(1) :]
-            targets = self.resolve(outside, allow_all=False)
+            everyone = ALL_RE.search(outside) and not explicit_ids(outside)  # one task per partner
+            targets = list(self.ids) if everyone else self.resolve(outside, allow_all=False)
             if isinstance(targets, AIMessage):
                 return targets
             if not targets:
@@ -1721,6 +1774,20 @@ class _Planner:
             for ident in targets:
                 self.task("view_change", f"Compute the render view of partner {ident}.", ident)
             handled.add("view")
+        # Only these in the picture: "only show car 1", "show only the trucks" ---------------------
+        if not handled and ONLY_SHOW_RE.search(lowered):
+            targets = self.resolve(lowered)
+            if isinstance(targets, AIMessage):
+                return targets
+            kept = self.ids if targets == ["all"] else targets
+            for ident in self.ids:
+                if ident in kept and self.user_hidden(ident):
+                    self.show_again(ident)
+                elif ident not in kept and not self.user_hidden(ident):
+                    self.task("foreground_rendering", f"Hide partner {ident} from the picture.", ident)
+            if not self.tasks:
+                return _reply("Nothing to change: only those partners are in the picture.")
+            handled.add("hide")
         # Mark / show alone ----------------------------------------------------------------------
         if not handled and re.search(r"\b(mark|show|locate|find|where is|highlight)\b", lowered):
             targets = self.resolve(lowered)
@@ -1729,6 +1796,8 @@ class _Planner:
             if not targets:
                 return _reply("There are no partners yet; tell me where one is (GPS or metres ahead/left).")
             shown_word = re.search(r"\b(?:show|see|display)\b", lowered)
+            if targets == ["all"] and shown_word and any(self.user_hidden(i) for i in self.ids):
+                targets = [i for i in self.ids if self.user_hidden(i)]  # "show all partners": those hidden
             for ident in targets:
                 if self.user_hidden(ident) or (
                     shown_word and ident in self.hidden_ids() and not self.shown_through(ident)
@@ -1751,13 +1820,17 @@ class _Planner:
         """The tasks of 'move car 3 5 m forward' (an offset from where it is), 'move it to 20 m
         ahead' (a place; an axis it does not name stays as it is) or 'move the truck 4 m closer';
         'move car 2 back 3 m and car 4 forward 3 m': each part with its own partner and distance."""
-        parts = [p for p in re.split(r"\s*(?:,\s*and|,|\band\b)\s*", lowered) if p.strip()]
+        parts = [p for p in re.split(r"\s*(?:,\s*and|,|\band\b|\bthen\b)\s*", lowered) if p.strip()]
         names = [bool(explicit_ids(p) or self.described(p)) for p in parts]
-        if len(parts) > 1 and all(names) and all(DISTANCE_RE.search(p) for p in parts):
-            for part in parts:
-                if (answer := self.move(part, RADIAL_RE.search(part))) is not None:
-                    return answer
-            return None
+        if len(parts) > 1 and all(names) and all(DIRECTION_RE.search(p) for p in parts):
+            distances = [found.group(0) for p in parts if (found := DISTANCE_RE.search(p))]
+            if distances:  # (with none, how far is asked below)
+                # "move car 1 forward and car 2 back by 2 m": the distance said once is each one's
+                parts = [p if DISTANCE_RE.search(p) else f"{p} by {distances[-1]}" for p in parts]
+                for part in parts:
+                    if (answer := self.move(part, RADIAL_RE.search(part))) is not None:
+                        return answer
+                return None
         targets = self.resolve(lowered)
         if isinstance(targets, AIMessage):
             return targets

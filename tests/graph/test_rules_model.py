@@ -1873,3 +1873,94 @@ def test_the_one_behind_the_building_as_an_answer():
         ]
     )
     assert [t["partner_id"] for t in message.tool_calls[0]["args"]["tasks"]] == ["5"]
+
+
+@pytest.mark.parametrize(
+    ("text", "moves"),
+    [
+        ("move car 12 forward and car 7 back by 2 m", ["12: 2 m ahead and 0 m", "7: 2 m behind and 0 m"]),
+        (
+            "move car 12 left and car 7 right by 2 m",
+            ["12: 0 m ahead and 2 m to the left", "7: 0 m ahead and 2 m to the right"],
+        ),
+        (
+            "move car 12 5 m forward and car 7 3 m to the left",
+            ["12: 5 m ahead and 0 m", "7: 0 m ahead and 3 m to the left"],
+        ),
+        ("move car 12 and car 7 2 m back", ["12: 2 m behind and 0 m", "7: 2 m behind and 0 m"]),
+        (
+            "move car 12 3 metres left, then car 7 2 metres forward",
+            ["12: 0 m ahead and 3 m", "7: 2 m ahead and 0 m"],
+        ),
+    ],
+)
+def test_moves_of_two_partners_in_one_command(text, moves):
+    name, args = plan(text, partners=TWO)
+    assert name == "plan_tasks", args
+    said = [f"{t['partner_id']}: {t['instruction'].split(' by ', 1)[1]}" for t in args["tasks"]]
+    assert all(s.startswith(m) for s, m in zip(said, moves, strict=True)), said
+
+
+@pytest.mark.parametrize(
+    ("text", "instructions"),
+    [
+        ("don't remove car 7, just hide it", ["Hide partner 7 from the picture."]),
+        ("keep car 7 but remove car 12", ["Remove partner 12."]),
+        ("is it possible to hide car 12?", ["Hide partner 12 from the picture."]),
+        ("what colour is car 12? make it red", ["Paint partner 12 red."]),
+        (
+            "use the sedan model for all cars",
+            ["Use the 'sedan' model for partner 7.", "Use the 'sedan' model for partner 12."],
+        ),
+    ],
+)
+def test_commands_inside_other_words(text, instructions):
+    name, args = plan(text, partners=TWO, focus="7")
+    assert name == "plan_tasks" and [t["instruction"] for t in args["tasks"]] == instructions, args
+
+
+def test_which_question_then_a_command_about_its_answer():
+    name, args = plan(
+        "which one is behind the building? make it see-through",
+        partners=TWO,
+        focus="7",
+        hidden={"ids": ["12"], "definition": "x"},
+    )
+    assert name == "plan_tasks" and {t["partner_id"] for t in args["tasks"]} == {"12"}, args
+
+
+@pytest.mark.parametrize(
+    "text", ["which one is behind the building?", "what's behind the building?", "what if car 12 was red"]
+)
+def test_a_question_changes_nothing(text):
+    assert plan(text, partners=TWO, hidden={"ids": ["12"], "definition": "x"})[0] == "reply"
+
+
+def test_one_truck_asks_which_truck():
+    name, args = plan("hide one truck", partners=THREE, focus="7")
+    assert name == "ask_user" and args["options"] == ["car 3 (silver truck)", "car 5 (black truck)"]
+
+
+def test_it_after_a_question_about_two_partners_asks_which():
+    name, args = plan("make it blue", partners=THREE, focus="5", asked_about=["3", "5"])
+    assert name == "ask_user" and args["options"] == ["car 3 (silver truck)", "car 5 (black truck)"]
+
+
+@pytest.mark.parametrize(
+    ("text", "instructions"),
+    [
+        ("show all partners", ["Show partner 12 in the picture again."]),
+        ("only show car 12", ["Hide partner 7 from the picture.", "Show partner 12 in the picture again."]),
+    ],
+)
+def test_showing_partners_the_user_hid(text, instructions):
+    partners = [TWO[0], {**TWO[1], "shown": False}]
+    name, args = plan(text, partners=partners)
+    assert name == "plan_tasks" and [t["instruction"] for t in args["tasks"]] == instructions, args
+
+
+def test_a_yes_no_question_about_a_place():
+    name, args = plan("is the hatchback on the left?", partners=PLACED)
+    assert name == "reply" and args["text"].startswith(
+        "Car 3 (silver hatchback) is 19 m ahead and 4 m to the left"
+    )
