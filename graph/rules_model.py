@@ -130,7 +130,7 @@ COMMAND_VERB = (
     r"(?:don't|do not|never|keep|leave|make|paint|colou?r|show|use|remove|delete|erase"
     r"|add|set|turn|change|give|put|place"
     r"|spawn|render|load|stitch|swap|replace|hide|unhide|move|shift|push|nudge|drive|bring|take|drop|undo"
-    r"|redo|restore|reposition|relocate|let\s+me|get\s+rid)"
+    r"|redo|restore|reposition|relocate|let\s+me|get\s+rid|box|mark|measure)"
 )
 # "remove car 3 and make car 2 blue": a new clause starts where a command verb follows
 CLAUSE_RE = re.compile(
@@ -239,6 +239,20 @@ NO_BOX_CLAUSE_RE = re.compile(rf"{_LEAD_IN}{_NO_BOX}")  # "..., but don't box it
 ONLY_SHOW_RE = re.compile(
     r"\b(?:only|just)\s+(?:show|draw|display)\b|\b(?:show|draw|display)\s+(?:me\s+)?(?:only|just)\b"
 )
+# one model for one partner, of several in a command ("use the milk truck model for the van and the
+# sedan model for the hatchback")
+MODEL_PAIR_RE = re.compile(
+    r"(?:^|\band\b|,)\s*(?:(?:please\s+)?(?:use|put|give|choose|pick|apply)\s+)?(?:the\s+|a\s+|an\s+)?"
+    r"(?P<model>[a-z][a-z ]*?)\s+(?:model|asset|mesh)\s+(?:for|on)\s+"
+    r"(?P<target>(?:the\s+)?[a-z]+(?:\s+#?\d+)?(?:\s+(?!and\b)[a-z]+)?)(?=\s*(?:,|\band\b|[.!]|$))"
+)
+POSITION_RE = re.compile(
+    r"^\s*what(?:'?s| is)\s+(?:the\s+)?(?:(?P<who>.+?)'s\s+(?:position|location|place)"
+    r"|(?:position|location|place)\s+of\s+(?P<of>.+?))\W*$",
+    re.I,
+)
+UNBOX_RE = re.compile(r"\bunbox\b|\b(?:remove|delete|drop|take off|clear)\s+(?:the\s+|its\s+)?box(?:es)?\b")
+VIDEO_LIMIT_RE = re.compile(r"\b(?:only|except|without|leave out|leaving out|but not|excluding)\b")
 POSSIBLE_RE = re.compile(
     r"^\s*(?:is it possible to|is there a way to|would it be possible to|could it be possible to)\s+", re.I
 )
@@ -749,6 +763,12 @@ class _Planner:
 
     # -- helpers
     def task(self, agent: str, instruction: str, partner_id: str | None = None) -> None:
+        bare = instruction in (
+            f"Box partner {partner_id}.",
+            f"Re-measure partner {partner_id} on the panorama.",
+        )
+        if bare and any(t["agent"] == agent and t.get("partner_id") == partner_id for t in self.tasks):
+            return  # "... at 39.95712, 116.31071, ...: mark it and box it": placed and boxed already
         item = {"agent": agent, "instruction": instruction}
         if partner_id is not None:
             item["partner_id"] = partner_id
@@ -794,8 +814,19 @@ class _Planner:
 
     def resolve(self, text: str, *, allow_all: bool = True, describe: bool = True) -> list[str] | AIMessage:
         """Partner ids the command is about, or an ask_user message when it is ambiguous."""
-        if self.forced:  # the answer to 'which partner?'; the rest of a list stays ("the van and the truck")
-            mixed = self.listed(text)
+        if self.forced:  # the answer to 'which partner?' is for the part that asked, not every part
+            forced, self.forced = self.forced, []
+            try:
+                found = self.resolve(text, allow_all=allow_all, describe=describe)
+            finally:
+                self.forced = forced
+            if not (
+                isinstance(found, AIMessage)
+                and found.tool_calls
+                and found.tool_calls[0]["name"] == "ask_user"
+            ):
+                return found  # "remove the truck and box the suv": the suv is no question
+            mixed = self.listed(text)  # the rest of a list stays ("the van and the truck")
             return mixed if isinstance(mixed, list) and mixed else list(self.forced)
         excluded = EXCEPT_RE.search(text)
         if excluded:  # "every car except car 3", "make car 2 red, not car 3", "every truck but the black one"
@@ -806,6 +837,8 @@ class _Planner:
             kinds = self.described("the " + every_kind.group(1)) if every_kind else None
             if kinds is not None:
                 kept = [p["id"] for p in kinds]
+            elif HIDDEN_RE.search(head):  # "every partner hidden behind buildings, except car 5"
+                kept = self.hidden_ids()
             elif ALL_RE.search(head) or re.search(r"\b(?:every|all)\b", head, re.I):
                 kept = [p["id"] for p in self.partners]
             else:
@@ -820,7 +853,12 @@ class _Planner:
             )
             if kept == ["all"]:
                 kept = [p["id"] for p in self.partners]
-            return [i for i in kept if i not in dropped]
+            left = [i for i in kept if i not in dropped]
+            return (
+                left
+                if left or not kept
+                else _reply("No partner is left after the exception. Nothing was changed.")
+            )
         ids = explicit_ids(text)
         mixed = self.listed(text)  # "the van and car 3", "the green van and the black truck"
         if mixed:
@@ -1018,7 +1056,7 @@ class _Planner:
             return "There are no partners yet; tell me where one is, or load a partners file."
         hidden_ids = self.hidden_ids()
         chosen = [p for p in self.partners if not hidden_only or p["id"] in hidden_ids]
-        if hidden_only and not chosen:
+        if hidden_only and not chosen and not any(p.get("shown") is False for p in self.partners):
             return self.none_hidden()
         listed = "; ".join(
             f"car {p['id']} ({' '.join(w for w in (p.get('color'), p.get('category')) if w) or 'vehicle'}"
@@ -1029,7 +1067,11 @@ class _Planner:
             for p in chosen
         )
         what = "hidden partner" if hidden_only else "partner"
-        return f"{len(chosen)} {what}{'s' if len(chosen) != 1 else ''}: {listed}."
+        text = f"{len(chosen)} {what}{'s' if len(chosen) != 1 else ''}: {listed}."
+        taken_out = [p for p in self.partners if hidden_only and p.get("shown") is False]
+        if taken_out:  # the other meaning of hidden: "hide car 1" took it out of the picture
+            text += " Taken out of the picture: " + "; ".join(self.label(p) for p in taken_out) + "."
+        return text
 
     def about(self, ids: list[str], asked: str, colour: str | None = None) -> str:
         """'is car 5 hidden?', 'where is car 5?', 'what colour is car 2?', 'how far is the van?',
@@ -1128,7 +1170,8 @@ class _Planner:
             if not chosen:
                 return None
             if len(chosen) == 1 and HIDDEN_RE.search(what):  # "which partners are hidden?": as listed
-                return _reply(self.inventory(True), about=self.hidden_ids())
+                taken_out = [p["id"] for p in self.partners if p.get("shown") is False]
+                return _reply(self.inventory(True), about=[*self.hidden_ids(), *taken_out])
             picked = [p for p in self.partners if all(test(p) for test in chosen)]
         if not picked:
             return _reply(f"None of the {len(self.partners)} partners fits '{what.strip(' ?.!')}'.")
@@ -1194,9 +1237,9 @@ class _Planner:
         return text[: match.start()] + colour + text[match.end() :]
 
     def plan(self, text: str) -> AIMessage:
-        stripped = POSSIBLE_RE.sub(
-            "", THE_TYPO_RE.sub("the", text.strip())
-        )  # "is it possible to hide car 4?"
+        stripped = POSSIBLE_RE.sub("", THE_TYPO_RE.sub("the", text.strip()))  # "is it possible to ..."
+        if position := POSITION_RE.match(stripped):  # "what is car 9's position?"
+            stripped = f"where is {position.group('who') or position.group('of')}?"
         stripped = self.borrowed_colour(metric_distances(stripped))
         if isinstance(stripped, AIMessage):
             return stripped
@@ -1237,6 +1280,11 @@ class _Planner:
         answer = self.asked(stripped)
         if answer is not None:
             return answer
+        if UNBOX_RE.search(lowered):
+            return _reply(
+                "A partner's box cannot be taken off on its own; 'hide car 3' takes the partner, box and "
+                "all, out of the picture. Nothing was changed."
+            )
         if re.match(
             r"^\s*(?:what|which|list|how many|show me the list of)\b.*\b(?:partners?|cars?|vehicles?)\b",
             lowered,
@@ -1245,6 +1293,11 @@ class _Planner:
         if re.match(r"^\s*(?:what|which|who|why)\b", lowered):  # a question changes nothing
             return _reply(self.inventory(bool(HIDDEN_RE.search(lowered))))
         if re.search(r"\b(video|movie|clip|animation)\b", lowered):
+            if VIDEO_LIMIT_RE.search(lowered):  # "a video with only car 1", "... but leave out car 2"
+                return _reply(
+                    "The video draws every partner that is in the picture: take the others out first "
+                    "('only show car 1', 'hide car 2'), then ask for the video. Nothing was changed."
+                )
             if self.caps.get("video"):
                 fps = re.search(rf"({NUM})\s*(?:fps|frames per second)", lowered)
                 instruction = "Make a video of the sequence" + (f" at {fps.group(1)} fps." if fps else ".")
@@ -1315,7 +1368,7 @@ class _Planner:
             pending = ""
             if answer.tool_calls[0]["name"] != "plan_tasks":
                 return answer  # a question back, or a reply saying why not
-            if not added:
+            if not added and not self.understood:  # (understood, nothing new: "...: mark it and box it")
                 return _reply(
                     f"I did not understand {clause[:80]!r} in that command; nothing was changed. {HELP}"
                 )
@@ -1648,7 +1701,20 @@ class _Planner:
                 self.task("foreground_rendering", f"Show partner {ident} through occluders.", ident)
             handled.add("see_through")
         # Asset model -------------------------------------------------------------------------
-        model = model_phrase(lowered)
+        pairs = list(MODEL_PAIR_RE.finditer(lowered))
+        if len(pairs) > 1 and "define" not in handled:  # "the milk truck model for the van and the sedan ..."
+            for pair in pairs:
+                targets = self.resolve(pair.group("target"), allow_all=False)
+                if isinstance(targets, AIMessage):
+                    return targets
+                for ident in targets:
+                    self.task(
+                        "asset_management",
+                        f"Use the '{pair.group('model')}' model for partner {ident}.",
+                        ident,
+                    )
+            handled.add("asset")
+        model = None if "asset" in handled else model_phrase(lowered)
         if model and "define" not in handled:
             description = model.group(1).strip()
             # the partner is described outside the model's own words ("use the milk truck model for it")
@@ -1665,7 +1731,12 @@ class _Planner:
         # Colour --------------------------------------------------------------------------
         # a colour inside the model's description ("use the red truck model") is the model's, and
         # one that picks the partner ("make the black truck 50 % transparent") is no paint job
-        about = lowered if "asset" not in handled else lowered[: model.start()] + " " + lowered[model.end() :]
+        if "asset" not in handled:
+            about = lowered
+        elif model is not None:
+            about = lowered[: model.start()] + " " + lowered[model.end() :]
+        else:  # models for several partners
+            about = MODEL_PAIR_RE.sub(" ", lowered)
         painted = re.sub(rf"\bthe\s+[a-z]+\s+(?=(?:one|{VEHICLE})\b)", "the ", about)
         bare = re.fullmatch(  # "car 3 red please": a partner and a colour, no verb
             rf"\s*(?:please\s+)?(?:{VEHICLE}\s*#?\s*\d+|it|the\s+[a-z]+(?:\s+one)?)"
@@ -1831,6 +1902,12 @@ class _Planner:
                     if (answer := self.move(part, RADIAL_RE.search(part))) is not None:
                         return answer
                 return None
+        said_again = re.search(r"[,;]\s*(?:no|sorry|i mean|i meant)[,!]?\s+(?=.*\d)", lowered)
+        if said_again:  # "move car 1 3 m to the left, no, 3 m to the right": the way said last
+            head = lowered[: said_again.start()]
+            where = lowered[said_again.end() :]
+            first = DISTANCE_RE.search(head)
+            return self.move(f"{head[: first.start()] if first else head} {where}", RADIAL_RE.search(where))
         targets = self.resolve(lowered)
         if isinstance(targets, AIMessage):
             return targets
@@ -1907,6 +1984,9 @@ def resolve_answer(answer: str, ctx: dict, question: str = "") -> list[str]:
     hidden = [i for i in planner.hidden_ids() if i in offered]
     if len(hidden) == 1 and HIDDEN_RE.search(text):  # "the one behind the building"
         return hidden
+    placed = planner.by_place(text, [p for p in planner.partners if p["id"] in offered])
+    if placed is not None and len(placed) == 1:  # "the one behind us", "the nearest one"
+        return [placed[0]["id"]]
     position = ANSWER_ORDINAL_RE.fullmatch(text)
     if offered and position:
         word = position.group(1)

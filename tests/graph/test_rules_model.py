@@ -1964,3 +1964,70 @@ def test_a_yes_no_question_about_a_place():
     assert name == "reply" and args["text"].startswith(
         "Car 3 (silver hatchback) is 19 m ahead and 4 m to the left"
     )
+
+
+def test_an_answer_is_for_the_part_that_asked():
+    """'remove the truck and box the suv' -> which truck? -> 'car 3': the suv is boxed, not removed."""
+    question = "Which partner do you mean: car 3 (silver truck), car 5 (black truck)?"
+    name, args = _answered("remove the truck and box the suv", "car 3", question=question, partners=THREE)
+    assert name == "plan_tasks"
+    assert [t["instruction"] for t in args["tasks"]] == ["Remove partner 3.", "Box partner 7."], args
+    name, args = _answered("hide the truck and make the van blue", "car 5", question=question, partners=THREE)
+    assert sorted(t["instruction"] for t in args["tasks"]) == [
+        "Hide partner 5 from the picture.",
+        "Paint partner 2 blue.",
+    ]
+
+
+@pytest.mark.parametrize(
+    ("text", "answer"),
+    [
+        ("show everything hidden behind buildings, except car 12", "No partner is left after the exception"),
+        ("remove the box from car 7", "A partner's box cannot be taken off on its own"),
+        (
+            "make a video of the sequence with only car 7",
+            "The video draws every partner that is in the picture",
+        ),
+        ("what is car 7's position?", "Car 7 (red suv) is 12 m ahead"),
+    ],
+)
+def test_what_cannot_be_done_as_asked_is_said(text, answer):
+    partners = [{**TWO[0], "ego_xy": [12, 0.2]}, TWO[1]]
+    name, args = plan(text, partners=partners, hidden={"ids": ["12"], "definition": "x"}, video=True)
+    assert name == "reply" and args["text"].startswith(answer), args
+
+
+def test_hidden_lists_both_meanings():
+    partners = [{**TWO[0], "shown": False}, TWO[1]]
+    name, args = plan("which cars are hidden?", partners=partners, hidden={"ids": ["12"], "definition": "x"})
+    assert args["text"] == "1 hidden partner: car 12 (black van). Taken out of the picture: car 7 (red suv)."
+    assert args["about"] == ["12", "7"]
+
+
+def test_a_move_said_again_in_the_same_command():
+    name, args = plan("move car 7 3 m to the left, no, 3 m to the right", partners=TWO)
+    assert [t["instruction"] for t in args["tasks"]] == ["Move partner 7 by 0 m ahead and 3 m to the right."]
+
+
+def test_two_models_for_two_partners():
+    name, args = plan("use the milk truck model for the van and the sedan model for the suv", partners=TWO)
+    assert [t["instruction"] for t in args["tasks"]] == [
+        "Use the 'milk truck' model for partner 12.",
+        "Use the 'sedan' model for partner 7.",
+    ]
+
+
+def test_the_one_behind_us_as_an_answer():
+    question = "Which partner do you mean: car 4 (black truck), car 6 (silver truck)?"
+    name, args = _answered("make the truck red", "the one behind us", question=question, partners=PLACED)
+    assert [t["partner_id"] for t in args["tasks"]] == ["6"]
+
+
+def test_the_brief_s_definition_plans_each_step_once():
+    """'...: mark it and box it' asks again for what the definition does: placed, boxed, one model."""
+    text = (
+        "Partner car 7 is a red SUV at 39.95712, 116.31071, heading 92 degrees, 4.7 by 1.9 by 1.7 metres: "
+        "mark it and box it"
+    )
+    name, args = plan(text, partners=[])
+    assert [t["agent"] for t in args["tasks"]] == ["relative_pose", "perspective", "asset_management"], args
