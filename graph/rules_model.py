@@ -938,6 +938,8 @@ class _Planner:
                 colour = None  # "make the green van and ... blue": green describes the van
             kept = re.sub(rf"\b{re.escape(colour)}\W*$", "", part) if colour else part
             described = self.described(kept)
+            if described == []:  # "make the van and the black truck yellow", with no black truck
+                return self.no_fit(kept)
             if not described:
                 return []
             if len(described) > 1 and not PLURAL_RE.search(part):
@@ -976,6 +978,8 @@ class _Planner:
                 described += 1
             elif found and (named or any(explicit_ids(rest) for rest in parts)):
                 return self.ask_which(found)
+            elif found == [] and (named or len(parts) > 1):  # "the van and the black truck", none black
+                return self.no_fit(part)
             elif named:  # the rest of the command after the list ("... through the building")
                 break
             else:
@@ -1124,8 +1128,9 @@ class _Planner:
             state = "hidden behind a building" if ident in hidden_ids else "not counted as hidden"
             if partner.get("see_through"):
                 state += ", shown through the buildings"
-            if partner.get("shown") is False:
-                state += ", taken out of the picture (not drawn)"
+            if partner.get("shown") is False:  # hidden the other way: the user took it out of the picture
+                behind = "also behind a building" if ident in hidden_ids else "not behind a building"
+                state = f"taken out of the picture (not drawn; {behind})"
             xy = partner.get("ego_xy")  # ego frame: x ahead, y to the left
             if asked in ("where", "distance") and xy is None:
                 lines.append(f"{self.label(partner)} has no known place yet")
@@ -1147,9 +1152,48 @@ class _Planner:
             answer = self.which(which.group("what"))
         return answer
 
+    def ids_in(self, text: str) -> list[str]:
+        """The partners ``text`` names by id, else by a description ([] when neither)."""
+        return [i for i in explicit_ids(text) if i in self.ids] or [
+            p["id"] for p in self.described(text) or []
+        ]
+
+    def one(self, text: str) -> dict | None:
+        """The one partner ``text`` names by id or by a description only it fits, else None."""
+        named = self.ids_in(text)
+        found = [p for p in self.partners if p["id"] in named]
+        return found[0] if len(found) == 1 and found[0].get("ego_xy") is not None else None
+
+    def compared(self, word: str, rest: str) -> AIMessage | None:
+        """'how far is car 2 from car 1?', 'is the van closer than the black truck?': two partners'
+        places compared (None when ``rest`` compares no two partners)."""
+        between = re.split(r"\b(?:from|than)\b", rest, maxsplit=1)
+        if len(between) != 2:
+            return None
+        first, second = self.one(between[0]), self.one(between[1])
+        if first is None or second is None or first is second:
+            return None
+        a, b = (math.hypot(*p["ego_xy"]) for p in (first, second))
+        if word.startswith("how"):
+            apart = math.dist(first["ego_xy"], second["ego_xy"])
+            text = f"{self.label(first)} and {self.label(second)} are {apart:.0f} m apart."
+        elif closer := re.search(r"\b(?:closer|nearer|further|farther)\b", between[0]):
+            yes = (a < b) == (closer.group(0) in ("closer", "nearer"))
+            distances = f"{self.label(first)} is {a:.0f} m away, {self.label(second)} {b:.0f} m"
+            text = f"{'Yes' if yes else 'No'}: {distances}."
+        else:
+            return None
+        return _reply(text[0].upper() + text[1:], about=[first["id"], second["id"]])
+
+    def no_fit(self, part: str) -> AIMessage:
+        words = re.sub(rf"^\s*(?:{COMMAND_VERB}\s+)?", "", part.strip(), flags=re.I)
+        listed = ", ".join(self.label(p) for p in self.partners)
+        return _reply(f"No partner fits '{words}' (partners: {listed}). Nothing was changed.")
+
     def which(self, what: str) -> AIMessage | None:
         """'which cars are silver?', 'which car is closest?', 'which ones are in view?': the partners
         that fit (None when ``what`` says nothing this can filter by)."""
+        what = re.sub(r"^\s*ahead\b", "in front", what)  # "which cars are ahead (of us)?"
         picked = self.by_place(what, self.partners)
         if picked is None:
             words = re.findall(r"[a-z]+", what)
@@ -1185,8 +1229,11 @@ class _Planner:
         asked = QUESTION_RE.match(lowered)
         if asked is None:
             return None
-        ids = explicit_ids(text)
         rest = lowered[asked.end() :]  # "what's the colour of | the van": the partner is after the asking
+        compared = self.compared(asked.group("word"), rest)
+        if compared is not None:
+            return compared
+        ids = explicit_ids(text)
         if not ids:
             described = self.described(rest)
             if described is None and self.by_place(rest, self.partners) is None:
@@ -1429,12 +1476,12 @@ class _Planner:
             what = "repeat for another partner" if keep_last else "correct"
             return _reply(f"There is no previous change about a partner to {what}.")
         if len(previous) > 1 and not keep_last and ONLY_RE.search(lowered):  # "no, just the van"
-            kept = [i for i in explicit_ids(lowered) if i in previous] or [
-                p["id"] for p in self.described(lowered) or [] if p["id"] in previous
-            ]
+            kept = [i for i in self.ids_in(lowered) if i in previous]
             if kept and len(kept) < len(previous):
                 tasks = [t for t in last if t.get("partner_id") in (None, *kept)]
                 return _answer("plan_tasks", {"tasks": tasks, "revert_last": True})
+        if not keep_last and ONLY_RE.search(lowered) and set(self.ids_in(lowered)) == set(previous):
+            return _reply(f"The last change was only about {' and '.join(f'car {i}' for i in previous)}.")
         negated = re.findall(r"\bnot\s+(?:car|partner|vehicle)?\s*#?(\d+)\b", lowered)  # "not car 5, car 2"
         replaced = [i for i in negated if i in previous]
         if len(previous) > 1 and not replaced and not keep_last:

@@ -21,6 +21,7 @@ from chatstitch.tools.agent_common import (
     AgentArgs,
     Env,
     as_partner,
+    cars_phrase,
     find_partner,
     focus_op,
     make_tool,
@@ -172,13 +173,17 @@ def locate(env: Env, runtime: Any, scene: Scene, partner: PartnerState) -> Partn
     )
 
 
+EDITABLE = {"position", "color", "asset", "opacity", "shown", "see_through", "category"}
+"""What a user may have changed on a partner since it was loaded."""
+
+
 def _ego_point(scene: Scene, partner: PartnerState) -> tuple[float, float, float]:
     return partner.ego_xyz or partner_to_ego(scene.ego, partner.position)
 
 
 def _where(partner: PartnerState) -> str:
     if partner.pixel is None:
-        return "not in any camera's view"
+        return "its centre in no camera's view"
     return f"at pixel ({partner.pixel[0]:.0f}, {partner.pixel[1]:.0f}) in camera {partner.camera}"
 
 
@@ -292,10 +297,23 @@ def make_tools(env: Env) -> list:
             seen.append(located)
         visible = sum(p.visible for p in seen)
         ids = ", ".join(p.id for p in seen)
+        replaced = [  # loading again puts back what the file says: say so, not silently
+            p.id
+            for p in seen
+            if (old := scene.partner(p.id)) is not None
+            and old.model_dump(include=EDITABLE) != p.model_dump(include=EDITABLE)
+        ]
+        notes = []
+        if replaced:
+            verb = "is" if len(replaced) == 1 else "are"
+            notes.append(
+                f"{cars_phrase(replaced)} {verb} as the file says again ('undo' brings back your changes)"
+            )
         return f"loaded {len(seen)} partners ({ids}) from {entry.id}; {visible} in view", patch(
             *ops,
             focus_op(None),
             changes=[f"loaded {len(seen)} partners from {entry.id} ({visible} in view)"],
+            notes=notes,
         )
 
     def remove_partner(partner_id: str, runtime: Any = None) -> tuple[str, dict]:

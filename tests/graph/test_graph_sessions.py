@@ -475,3 +475,11 @@ def test_a_plan_that_removes_a_partner_skips_its_other_steps_and_says_so(graph):
     assert out["turn"].tool_names() == ["remove_partner"]
     assert "not done, as car 3 was removed: paint partner 3 yellow" in out["messages"][-1].content.lower()
     assert len(out["scene"].partners) == 4
+
+
+def test_loading_partners_again_says_whose_changes_it_replaced(graph):
+    _loaded(graph, "reload")
+    _say(graph, "make car 3 red", thread="reload")
+    out = _say(graph, "load the sample partners", thread="reload")
+    assert out["scene"].partner("3").color == "silver"
+    assert "Car 3 is as the file says again ('undo' brings back your changes)." in out["messages"][-1].content

@@ -1689,7 +1689,7 @@ def test_just_one_of_the_partners_of_the_last_change(text, kept):
         ),
         (
             "is car 2 hidden?",
-            "Car 2 (green van) is not counted as hidden, taken out of the picture (not drawn).",
+            "Car 2 (green van) is taken out of the picture (not drawn; not behind a building).",
         ),
     ],
 )
@@ -2031,3 +2031,35 @@ def test_the_brief_s_definition_plans_each_step_once():
     )
     name, args = plan(text, partners=[])
     assert [t["agent"] for t in args["tasks"]] == ["relative_pose", "perspective", "asset_management"], args
+
+
+def test_a_list_item_no_partner_fits_is_said():
+    """'make the van and the black truck yellow' with no black truck: said, not half done."""
+    partners = [
+        {"id": "1", "category": "van", "color": "green"},
+        {"id": "4", "category": "truck", "color": "white"},
+    ]
+    for text in ("make the van and the black truck yellow", "hide the van and the black truck"):
+        name, args = plan(text, partners=partners)
+        assert name == "reply" and args["text"].startswith("No partner fits 'the black truck'"), (text, args)
+
+
+@pytest.mark.parametrize(
+    ("text", "answer"),
+    [
+        (
+            "is the van closer than the black truck?",
+            "No: car 2 (green van) is 18 m away, car 4 (black truck) 7 m.",
+        ),
+        ("how far is car 6 from car 2?", "Car 6 (silver truck) and car 2 (green van) are 36 m apart."),
+        ("which cars are ahead of me?", "Car 2 (green van); car 3 (silver hatchback); car 4 (black truck)."),
+    ],
+)
+def test_places_compared(text, answer):
+    name, args = plan(text, partners=PLACED)
+    assert (name, args["text"]) == ("reply", answer)
+
+
+def test_just_the_partner_the_last_change_was_about():
+    name, args = plan("no, just car 3", **AFTER_PAINTING_3, last_change_correctable=True)
+    assert (name, args["text"]) == ("reply", "The last change was only about car 3.")
