@@ -1029,9 +1029,8 @@ class _Planner:
 
         for match in DESCRIPTION_RE.finditer(lowered):
             word, noun = match.group(1), match.group(2)
-            if (
-                NEAREST_RE.fullmatch(word) and noun
-            ):  # "the farthest truck": where is by_place's, the kind this
+            # "the farthest truck": where it is is by_place's to read, what kind it is is this
+            if NEAREST_RE.fullmatch(word) and noun:
                 word, noun = noun, None
             colour = find_colour(word)
             if (
@@ -1273,8 +1272,8 @@ class _Planner:
         if match is None or QUESTION_RE.match(text.lower()):  # "what's the colour of the van?" asks
             return text
         reference = match.group("ref")
-        ids = explicit_ids(reference)
-        found = [p for p in self.partners if p["id"] in ids] if ids else self.described(reference) or []
+        named = self.ids_in(reference)
+        found = [p for p in self.partners if p["id"] in named]
         if len(found) != 1:
             which = "could be " + " or ".join(self.label(p) for p in found) if found else "fits no partner"
             return _reply(f"'{reference.strip()}' {which}; say whose colour to use. Nothing was changed.")
