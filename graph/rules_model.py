@@ -74,10 +74,19 @@ HEADING_RE = re.compile(
 )
 LENGTH_UNIT = r"(?:m|metres|meters|metre|meter)"
 SIZE3_RE = re.compile(rf"({NUM})\s*(?:m\s*)?(?:by|x|×|\*)\s*({NUM})\s*(?:m\s*)?(?:by|x|×|\*)\s*({NUM})", re.I)
+# "5 m long" / "a 5 m length", and "length 5 m" (read first: in "length 5 m width 2 m" the 5 is no width)
 SIZE_WORD_RE = {
-    "length_m": re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+long", re.I),
-    "width_m": re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+wide", re.I),
-    "height_m": re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(?:high|tall)", re.I),
+    key: (
+        re.compile(rf"\b{noun}\s*(?:of\s*|=\s*|:\s*|is\s*)?({NUM})\s*{LENGTH_UNIT}?(?![a-z\d])", re.I),
+        re.compile(
+            rf"({NUM})\s*{LENGTH_UNIT}\s+(?:{adjective})\b|\ban?\s+({NUM})\s*{LENGTH_UNIT}\s+{noun}\b", re.I
+        ),
+    )
+    for key, noun, adjective in (
+        ("length_m", "length", "long"),
+        ("width_m", "width", "wide"),
+        ("height_m", "height", "high|tall"),
+    )
 }
 AHEAD_RE = re.compile(
     rf"({NUM})\s*{LENGTH_UNIT}\s+(ahead|in front|forwards?|behind|back(?:wards?)?|to the rear)", re.I
@@ -106,18 +115,18 @@ SAME_COLOUR_RE = re.compile(
 )
 QUESTION_RE = re.compile(
     r"^\s*(?P<word>is|are|where(?:'s| is| are)|what colou?r (?:is|are)|what(?:'?s| is) the colou?r of"
-    r"|(?:what|which) (?:3d )?model (?:does|do|is|are)"
+    r"|(?:what|which) (?:3d )?model (?:does|do|is|are)|(?:in )?(?:which|what) camera (?:sees|is|has|shows)"
     r"|how far(?: away)?(?: from (?:us|me|the ego))? (?:is|are))\b"
 )
 # the whole command is an undo or redo: a count in it can only be the number of steps
 HISTORY_RE = re.compile(
     r"\s*(?:(?:oops|actually|ok|okay|please|can you|could you|would you)[,!]?\s+)*"
     r"(?P<verb>undo|redo|go back|revert|take (?:that|it) back)"
-    r"(?:\s+(?:that|it|this|please|again|the|last|changes?|steps?|times|everything|all"
-    r"|twice|thrice|both|two|three|four|five|\d+))*\s*[.!?]*\s*"
+    r"(?:\s+(?:that|it|this|please|pls|plz|thanks|again|the|last|changes?|steps?|times|everything|all"
+    r"|twice|thrice|both|two|three|four|five|x?\d+))*\s*[.!?]*\s*"
 )
 EXCEPT_RE = re.compile(
-    r"\b(?:except|but not|and not|other than|apart from|excluding)\b|,\s*not\b"
+    r"\b(?:except|but not|and not|other than|apart from|excluding|rather than|instead of)\b|,\s*not\b"
     r"|\bbut\s+(?:leave|keep)\b"  # "make car 3 red but leave car 1 alone", "hide car 3 but keep car 4"
     rf"|\bbut\s+(?=(?:{VEHICLE}|#|the)\b)"  # "hide all trucks but car 4"
     r"|(?<=\ball)\s+but\b|(?<=\beverything)\s+but\b|(?<=\beveryone)\s+but\b",  # "hide all but car 4"
@@ -136,7 +145,7 @@ COMMAND_VERB = (
 CLAUSE_RE = re.compile(
     r"\s*(?:,\s*and then|,\s*then|,\s*and|;|\band then\b|\bthen\b|\band also\b|\band\b|,|[.!?]"
     r"|,?\s*\bbut\b)\s+"
-    rf"(?=(?:(?:please|just|only)\s+)?{COMMAND_VERB}\b"
+    rf"(?=(?:(?:please|just|only|actually|also|maybe|then|now|could you|can you)\s+)*{COMMAND_VERB}\b"
     rf"|{VEHICLE}\s*#?\s*\d+\s+(?:more|less|fully|half|a bit|\d)"  # "... and car 4 more transparent"
     rf"|{ANOTHER_ONE})",  # "add a bus 20 m ahead and a van 10 m behind"
     re.I,
@@ -218,6 +227,7 @@ YES_NO_TOPICS = (
     ("state", re.compile(HIDDEN_WORD + r"|\bbehind\b")),
     ("see_through", re.compile(r"\bsee[- ]?through\b|\bthrough\b|\bx-?ray")),
     ("boxed", re.compile(r"\bboxed\b|\bin a box\b")),
+    ("camera", re.compile(r"\bcamera\b")),
     ("view", re.compile(r"\bin view\b|\bvisible\b|\bseen\b|\bin (?:the )?picture\b|\bon (?:the )?screen\b")),
 )
 # what asks to see a partner through what hides it
@@ -258,7 +268,18 @@ POSSIBLE_RE = re.compile(
 )
 # "what colour is car 2? make it red": a question, then a command about what it asked
 QUESTION_THEN_COMMAND_RE = re.compile(r"(?P<question>[^?]+\?)\s+(?P<command>\S.*)$", re.S)
+EXTREME_RE = re.compile(
+    r"^\s*(?:what|which)(?:'?s| is)\s+the\s+(?P<what>(?:nearest|closest|farthest|furthest)\b.*)$"
+)
 KIND_ASKED_RE = re.compile(r"\ban?\s+([a-z]+)\W*$")
+# "hide 4", "box 3": a partner's number after a verb that takes a partner (not "move 5 m")
+BARE_NUMBER_RE = re.compile(rf"\b(hide|unhide|show|mark|box|remove|delete)\s+#?(\d+)\b{_NOT_A_UNIT}", re.I)
+# "hide car 1, actually no, hide car 3": what comes after is what is meant
+SECOND_THOUGHT_RE = re.compile(
+    r"[,;.]?\s*\b(?:actually\s+no|no\s+wait|wait\s+no|no\s+sorry|sorry\s+no|on second thought|actually|no)"
+    rf"[,!.]\s+(?=(?:please\s+)?(?!don't|do not|never){COMMAND_VERB}\b)",
+    re.I,
+)
 THE_TYPO_RE = re.compile(r"\b(?:teh|hte|th)\b", re.I)
 OTHER_VEHICLES = (
     "motorbike",
@@ -350,7 +371,9 @@ MODEL_PHRASES = tuple(
 )
 ALL_RE = re.compile(
     r"\b(all|every|each)\b\s*(?:the\s+)?(?:partners?|cars?|vehicles?|of them)|\bthem all\b"
-    r"|\beverything\b|\beveryone\b|\beverybody\b|\b(?:for|on|to)\s+(?:them\s+)?all\b(?!\s+(?:but|except)\b)",
+    r"|\beverything\b|\beveryone\b|\beverybody\b|\b(?:for|on|to)\s+(?:them\s+)?all\b(?!\s+(?:but|except)\b)"
+    # "hide all", "colour all red" (not "make all trucks red": that is a description)
+    r"|\b(?:hide|unhide|show|box|mark|remove|delete|colou?r|paint|make)\s+all\b(?=\s*(?:[a-z]+\s*)?[.!?]*\s*$)",
     re.I,
 )
 METHODS = ("homography", "identity", "calibrated", "svudis")
@@ -524,7 +547,7 @@ def opacity_in_words(lowered: str) -> float | None:
         return (
             round(1 - value, 3) if share.group(2) in ("transparent", "see-through", "see through") else value
         )
-    if re.search(r"\bhalf[- ](?:transparent|see[- ]?through|opaque)\b", lowered):
+    if re.search(r"\bhalf[- ](?:transparent|see[- ]?through|opaque|opacity)\b", lowered):
         return 0.5
     if re.search(r"\b(?:fully|completely|totally)\s+(?:transparent|see[- ]?through)\b", lowered):
         return 0.05
@@ -646,10 +669,10 @@ def size_from(text: str) -> dict[str, float]:
             "height_m": _num(match.group(3)),
         }
     out = {}
-    for key, pattern in SIZE_WORD_RE.items():
-        found = pattern.search(text)
+    for key, (named_first, named_after) in SIZE_WORD_RE.items():
+        found = named_first.search(text) or named_after.search(text)
         if found:
-            out[key] = _num(found.group(1))
+            out[key] = _num(next(g for g in found.groups() if g is not None))
     return out
 
 
@@ -690,6 +713,14 @@ def ego_place(ahead_m: float | None, left_m: float | None) -> str:
         left = round(left_m, 1)
         parts.append(f"{_fmt(abs(left))} m to the {'left' if left >= 0 else 'right'}")
     return " and ".join(parts)
+
+
+def shorthand(text: str) -> str:
+    """'hide 4', 'show 5 thru bldg', 'teh van' -> 'hide car 4', 'show car 5 through building', 'the van'."""
+    text = THE_TYPO_RE.sub("the", text)
+    text = re.sub(r"\bthru\b", "through", text, flags=re.I)
+    text = re.sub(r"\bbldgs?\b", "building", text, flags=re.I)
+    return BARE_NUMBER_RE.sub(lambda m: f"{m.group(1)} car {m.group(2)}", text)
 
 
 def joined_moves(clauses: list[str]) -> list[str]:
@@ -1119,8 +1150,18 @@ class _Planner:
                     else f"{self.label(partner)} has no 3D model chosen yet"
                 )
                 continue
+            if asked == "camera":
+                camera = partner.get("camera")
+                lines.append(
+                    f"{self.label(partner)} is seen by camera {camera}"
+                    if camera
+                    else f"{self.label(partner)} is in no camera's view"
+                )
+                continue
             if asked == "view":
                 seen = "in view" if partner.get("visible") else "out of every camera's view"
+                if partner.get("visible") and ident in hidden_ids and not partner.get("see_through"):
+                    seen += ", but behind a building (drawn only when shown through it)"
                 drawn = ", but taken out of the picture (not drawn)" if partner.get("shown") is False else ""
                 lines.append(f"{self.label(partner)} is {seen}{drawn}")
                 continue
@@ -1147,7 +1188,8 @@ class _Planner:
         """The answer to a question about the partners ('where is car 3?', 'which cars are silver?'),
         or None when ``text`` is no question this can answer."""
         answer = self.question(text)
-        if answer is None and (which := WHICH_RE.match(text.lower())):
+        which = WHICH_RE.match(text.lower()) or EXTREME_RE.match(text.lower())
+        if answer is None and which:
             answer = self.which(which.group("what"))
         return answer
 
@@ -1250,6 +1292,10 @@ class _Planner:
             "where": "where",
             "what model": "model",
             "which model": "model",
+            "which camera": "camera",
+            "what camera": "camera",
+            "in which camera": "camera",
+            "in what camera": "camera",
             "what": "colour",
         }
         kind = next((k for start, k in kinds.items() if word.replace(" 3d", "").startswith(start)), "state")
@@ -1283,7 +1329,10 @@ class _Planner:
         return text[: match.start()] + colour + text[match.end() :]
 
     def plan(self, text: str) -> AIMessage:
-        stripped = POSSIBLE_RE.sub("", THE_TYPO_RE.sub("the", text.strip()))  # "is it possible to ..."
+        stripped = POSSIBLE_RE.sub("", shorthand(text.strip()))  # "is it possible to ..."
+        second = SECOND_THOUGHT_RE.search(stripped)
+        if second and second.start() > 0:  # "hide car 1, actually no, hide car 3": the second thought
+            stripped = stripped[second.end() :]
         if position := POSITION_RE.match(stripped):  # "what is car 9's position?"
             stripped = f"where is {position.group('who') or position.group('of')}?"
         stripped = self.borrowed_colour(metric_distances(stripped))

@@ -126,6 +126,7 @@ class Scene(BaseModel):
                     "color": p.color,
                     "asset": p.asset,
                     "visible": p.visible,
+                    "camera": p.camera,
                     "marked": p.marked,
                     "boxed": p.boxed,
                     "hidden": p.hidden,

@@ -2063,3 +2063,53 @@ def test_places_compared(text, answer):
 def test_just_the_partner_the_last_change_was_about():
     name, args = plan("no, just car 3", **AFTER_PAINTING_3, last_change_correctable=True)
     assert (name, args["text"]) == ("reply", "The last change was only about car 3.")
+
+
+@pytest.mark.parametrize(
+    ("text", "instructions"),
+    [
+        ("hide 12", ["Hide partner 12 from the picture."]),
+        (
+            "show 12 thru bldg",
+            ["Compute the render view of partner 12.", "Show partner 12 through occluders."],
+        ),
+        ("hide all", ["Hide partner all from the picture."]),
+        ("colour all red", ["Paint partner all red."]),
+        ("hide car 7, actually no, hide car 12", ["Hide partner 12 from the picture."]),
+        ("make the van red rather than blue", ["Paint partner 12 red."]),
+        (
+            "make the van blue, and actually also hide the suv",
+            ["Paint partner 12 blue.", "Hide partner 7 from the picture."],
+        ),
+        ("box car 7 with length 5 m width 2 m height 1.6 m", ["Box partner 7 with size 5 by 2 by 1.6 m."]),
+        ("make car 7 a bit transparent, like half opacity", ["Set the opacity of partner 7 to 0.5."]),
+        ("undo pls", None),
+    ],
+)
+def test_terse_and_second_thought_commands(text, instructions):
+    name, args = plan(text, partners=TWO, focus="7", hidden={"ids": ["12"], "definition": "x"})
+    if instructions is None:
+        assert (name, args) == ("undo", {"steps": 1})
+        return
+    assert name == "plan_tasks" and [t["instruction"] for t in args["tasks"]] == instructions, args
+
+
+@pytest.mark.parametrize(
+    ("text", "answer"),
+    [
+        ("which camera sees car 7", "Car 7 (red suv) is seen by camera front_left."),
+        ("is car 7 in the front right camera", "Car 7 (red suv) is seen by camera front_left."),
+        (
+            "is car 12 visible",
+            "Car 12 (black van) is in view, but behind a building (drawn only when shown through it).",
+        ),
+        ("whats the closest car", "Car 7 (red suv)."),
+    ],
+)
+def test_camera_and_view_questions(text, answer):
+    partners = [
+        {**TWO[0], "camera": "front_left", "visible": True, "ego_xy": [5, 1]},
+        {**TWO[1], "camera": "rear", "visible": True, "ego_xy": [-20, 0]},
+    ]
+    name, args = plan(text, partners=partners, hidden={"ids": ["12"], "definition": "x"})
+    assert (name, args["text"]) == ("reply", answer)
