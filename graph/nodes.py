@@ -982,10 +982,11 @@ def answer_text(turn: TurnReport) -> str:
     if turn.error:
         return f"That did not work: {turn.error.rstrip('.')}. Nothing was changed."
     if turn.changes:
-        shown = turn.changes[:3] + (
-            [f"and {len(turn.changes) - 3} more change{'s' if len(turn.changes) > 4 else ''}"]
-            if len(turn.changes) > 3
-            else []
+        # four are said in full: "and 1 more change" would hide one that fits in the same words
+        shown = (
+            turn.changes
+            if len(turn.changes) <= 4
+            else [*turn.changes[:3], f"and {len(turn.changes) - 3} more changes"]
         )
         first = _sentence(shown)
         return first if not turn.notes else f"{first} {_sentence(turn.notes[:1])}"

@@ -273,13 +273,18 @@ EXTREME_RE = re.compile(
 )
 KIND_ASKED_RE = re.compile(r"\ban?\s+([a-z]+)\W*$")
 # "hide 4", "box 3": a partner's number after a verb that takes a partner (not "move 5 m")
-BARE_NUMBER_RE = re.compile(rf"\b(hide|unhide|show|mark|box|remove|delete)\s+#?(\d+)\b{_NOT_A_UNIT}", re.I)
+BARE_NUMBER_RE = re.compile(
+    rf"\b(hide|unhide|show|mark|box|remove|delete|make|paint|colou?r|recolou?r|move|shift)\s+(?:number\s+)?#?(\d+)\b{_NOT_A_UNIT}",
+    re.I,
+)
 # "hide car 1, actually no, hide car 3": what comes after is what is meant
 SECOND_THOUGHT_RE = re.compile(
     r"[,;.]?\s*\b(?:actually\s+no|no\s+wait|wait\s+no|no\s+sorry|sorry\s+no|on second thought|actually|no)"
     rf"[,!.]\s+(?=(?:please\s+)?(?!don't|do not|never){COMMAND_VERB}\b)",
     re.I,
 )
+NEW_COMMAND_RE = re.compile(rf"\s*(?:please\s+)?(?!make\s+(?:it|that|this)\b){COMMAND_VERB}\s+\S", re.I)
+GENERIC_WORDS = ("partner", "car", "vehicle", "one", "partner car", "new partner", "new car")
 THE_TYPO_RE = re.compile(r"\b(?:teh|hte|th)\b", re.I)
 OTHER_VEHICLES = (
     "motorbike",
@@ -761,6 +766,11 @@ def _reply(text: str, about: Sequence[str] = ()) -> AIMessage:
     return _answer("reply", {"text": text, "about": list(about)} if about else {"text": text})
 
 
+def cars_words(ids: Sequence[str]) -> str:
+    """'car 4', 'car 4 and car 7'."""
+    return " and ".join(f"car {i}" for i in ids)
+
+
 def _place_words(xy: Sequence[float]) -> str:
     """'20 m ahead and 11 m to the left' for a place in the ego frame (x ahead, y to the left)."""
     ahead, left = xy
@@ -949,6 +959,13 @@ class _Planner:
             return group
         if len(group) > 1 and (asked or self.focus not in group):  # "make it red" after a change to two
             return self.ask_which([known[i] for i in group])
+        about = [i for i in dict.fromkeys(last) if i not in (None, "all")]
+        if about and not named and not asked and PRONOUN_RE.search(lowered):  # "remove car 4", "make it blue"
+            verb = "was" if len(about) == 1 else "were"
+            return _reply(
+                f"{cars_words(about).capitalize()} {verb} removed in the last change ('undo' brings it "
+                "back); say which partner you mean. Nothing was changed."
+            )
         if self.focus in known:
             return [self.focus]
         if len(self.partners) == 1:
@@ -1631,7 +1648,10 @@ class _Planner:
                 re.I,
             )
             description = defined.group(2) if defined else (added.group(1) if added else "")
-            description = description.strip() or description_after_gps(text)
+            description = description.strip(" :,;")
+            if description.lower() in GENERIC_WORDS:  # "add a partner at ...": no kind said there
+                description = ""
+            description = description or description_after_gps(text)
             self.define(ident, description, text, lowered)
             self.task(
                 "relative_pose",
@@ -2280,6 +2300,10 @@ class RulesChatModel(BaseChatModel):
             command = str(humans[0].content)
             if len(humans) > 1:  # [command, question, answer]: the answer names the partner
                 answer = str(humans[-1].content)
+                if NEW_COMMAND_RE.match(answer):  # "make it red" -> which? -> "remove car 1": a new command
+                    fresh = _Planner(ctx).plan(answer)
+                    if fresh.tool_calls and fresh.tool_calls[0]["name"] == "plan_tasks":
+                        return fresh  # (else the answer names the partner: "paint car 2")
                 asked = [m for m in conversation if isinstance(m, AIMessage)]
                 forced = resolve_answer(answer, ctx, str(asked[-1].content) if asked else "")
                 if not forced and re.match(

@@ -254,7 +254,7 @@ def test_answer_counts_the_changes_it_does_not_list():
     from chatstitch.graph.state import TurnReport
 
     four = TurnReport(changes=[f"car {i} is now red" for i in range(4)])
-    assert answer_text(four) == "Car 0 is now red; car 1 is now red; car 2 is now red; and 1 more change."
+    assert answer_text(four) == "Car 0 is now red; car 1 is now red; car 2 is now red; car 3 is now red."
     five = TurnReport(changes=[f"car {i} is now red" for i in range(5)])
     assert answer_text(five).endswith("and 2 more changes.")
     assert answer_text(TurnReport(notes=["car 2 already looks that way"])) == "Car 2 already looks that way."

@@ -2113,3 +2113,37 @@ def test_camera_and_view_questions(text, answer):
     ]
     name, args = plan(text, partners=partners, hidden={"ids": ["12"], "definition": "x"})
     assert (name, args["text"]) == ("reply", answer)
+
+
+@pytest.mark.parametrize(
+    ("text", "instructions"),
+    [
+        ("paint 12 yellow", ["Paint partner 12 yellow."]),
+        ("make 7 and 12 red", ["Paint partner 7 red.", "Paint partner 12 red."]),
+        ("make number 12 green", ["Paint partner 12 green."]),
+        ("move 12 2 m forward", ["Move partner 12 by 2 m ahead and 0 m to the left."]),
+    ],
+)
+def test_bare_numbers_name_partners(text, instructions):
+    name, args = plan(text, partners=TWO, focus="7")
+    assert name == "plan_tasks" and [t["instruction"] for t in args["tasks"]] == instructions, args
+
+
+def test_it_after_its_partner_was_removed_is_asked_not_guessed():
+    last = [{"agent": "relative_pose", "instruction": "Remove partner 4.", "partner_id": "4"}]
+    name, args = plan("remove it", partners=TWO, focus="7", last_tasks=last)
+    assert name == "reply" and args["text"].startswith("Car 4 was removed in the last change")
+
+
+def test_a_partner_at_gps_with_no_kind_gets_no_model_task():
+    name, args = plan("add a partner at 39.9572, 116.3105", partners=TWO)
+    assert [t["agent"] for t in args["tasks"]] == ["relative_pose", "perspective"], args
+    name, args = plan("there is a partner at GPS 39.9570,116.3108, it's a red sedan", partners=TWO)
+    assert args["tasks"][-1]["instruction"] == "Choose the 3D asset for partner 13 matching 'red sedan'.", (
+        args
+    )
+
+
+def test_a_new_command_given_as_the_answer_is_that_command():
+    name, args = _answered("make it red", "remove car 12", partners=TWO)
+    assert (name, [t["instruction"] for t in args["tasks"]]) == ("plan_tasks", ["Remove partner 12."])
