@@ -273,10 +273,18 @@ EXTREME_RE = re.compile(
 )
 KIND_ASKED_RE = re.compile(r"\ban?\s+([a-z]+)\W*$")
 # "hide 4", "box 3": a partner's number after a verb that takes a partner (not "move 5 m")
+_NOT_A_COUNT = (
+    r"(?!\s+(?:of|copies|times|more|others?)\b|\s+(?!pls\b|thanks\b|is\b|was\b|this\b)[a-z]{2,}s\b)"
+)
 BARE_NUMBER_RE = re.compile(
-    rf"\b(hide|unhide|show|mark|box|remove|delete|make|paint|colou?r|recolou?r|move|shift)\s+(?:number\s+)?#?(\d+)\b{_NOT_A_UNIT}",
+    rf"\b(hide|unhide|show|mark|box|remove|delete|make|paint|colou?r|recolou?r|move|shift)\s+(?:number\s+)?#?(\d+)\b"
+    rf"{_NOT_A_UNIT}{_NOT_A_COUNT}",
     re.I,
 )
+NEXT_BARE_NUMBER_RE = re.compile(
+    rf"(\band|,)\s+#?(\d+)\b{_NOT_A_UNIT}{_NOT_A_COUNT}", re.I
+)  # "make 2 red and 3 blue"
+COUNT_RE = re.compile(r"\bthe\s+(?:\d+|two|three|four|five|six)\s+(?=[a-z])", re.I)  # "hide the 2 trucks"
 # "hide car 1, actually no, hide car 3": what comes after is what is meant
 SECOND_THOUGHT_RE = re.compile(
     r"[,;.]?\s*\b(?:actually\s+no|no\s+wait|wait\s+no|no\s+sorry|sorry\s+no|on second thought|actually|no)"
@@ -285,6 +293,13 @@ SECOND_THOUGHT_RE = re.compile(
 )
 NEW_COMMAND_RE = re.compile(rf"\s*(?:please\s+)?(?!make\s+(?:it|that|this)\b){COMMAND_VERB}\s+\S", re.I)
 GENERIC_WORDS = ("partner", "car", "vehicle", "one", "partner car", "new partner", "new car")
+# "make car 1 red, I mean car 3", "hide car 2 and car 3, no, just car 3", "paint car 1 red, no, car 2 blue"
+OTHER_PARTNER_RE = re.compile(
+    r"^(?P<head>.+?\d.*?)[,;]\s*(?:sorry|no|i mean|i meant|actually|make that|rather)[,!]?\s+"
+    rf"(?:just\s+|only\s+)?(?P<target>{VEHICLE}\s*#?\s*\d+)(?P<rest>\s+[a-z]+)?\s*[.!]*$",
+    re.I,
+)
+CANCELLED_AT_END_RE = re.compile(r"[,;]\s*(?:wait[,!.]?\s*)?no(?:\s+wait)?[.!]*\s*$", re.I)
 THE_TYPO_RE = re.compile(r"\b(?:teh|hte|th)\b", re.I)
 OTHER_VEHICLES = (
     "motorbike",
@@ -725,7 +740,9 @@ def shorthand(text: str) -> str:
     text = THE_TYPO_RE.sub("the", text)
     text = re.sub(r"\bthru\b", "through", text, flags=re.I)
     text = re.sub(r"\bbldgs?\b", "building", text, flags=re.I)
-    return BARE_NUMBER_RE.sub(lambda m: f"{m.group(1)} car {m.group(2)}", text)
+    text = COUNT_RE.sub("the ", text)  # "the 2 trucks": the trucks (a count, no partner's number)
+    named, count = BARE_NUMBER_RE.subn(lambda m: f"{m.group(1)} car {m.group(2)}", text)
+    return NEXT_BARE_NUMBER_RE.sub(lambda m: f"{m.group(1)} car {m.group(2)}", named) if count else named
 
 
 def joined_moves(clauses: list[str]) -> list[str]:
@@ -1350,6 +1367,16 @@ class _Planner:
         second = SECOND_THOUGHT_RE.search(stripped)
         if second and second.start() > 0:  # "hide car 1, actually no, hide car 3": the second thought
             stripped = stripped[second.end() :]
+        if CANCELLED_AT_END_RE.search(stripped):  # "hide car 5, wait, no": nothing
+            return _reply("OK, nothing was changed.")
+        if other := OTHER_PARTNER_RE.match(stripped):  # "make car 2 green, sorry, car 4"
+            head = re.sub(
+                rf"\b{VEHICLE}\s*#?\s*\d+(?:\s*(?:,|and)\s*#?\d+\b)*",
+                other.group("target"),
+                other.group("head"),
+                flags=re.I,
+            )
+            stripped = f"{head} {other.group('rest') or ''}".strip()
         if position := POSITION_RE.match(stripped):  # "what is car 9's position?"
             stripped = f"where is {position.group('who') or position.group('of')}?"
         stripped = self.borrowed_colour(metric_distances(stripped))
@@ -2017,11 +2044,13 @@ class _Planner:
                     if (answer := self.move(part, RADIAL_RE.search(part))) is not None:
                         return answer
                 return None
-        said_again = re.search(r"[,;]\s*(?:no|sorry|i mean|i meant)[,!]?\s+(?=.*\d)", lowered)
+        said_again = re.search(r"[,;]\s*(?:no|sorry|i mean|i meant)(?:\s+wait)?[,!]?\s+(?=.*\d)", lowered)
         if said_again:  # "move car 1 3 m to the left, no, 3 m to the right": the way said last
             head = lowered[: said_again.start()]
             where = lowered[said_again.end() :]
             first = DISTANCE_RE.search(head)
+            way = DIRECTION_RE.search(head) if not DIRECTION_RE.search(where) else None
+            where = f"{where} {way.group(0)}" if way else where  # "..., no wait, 3 m": still forward
             return self.move(f"{head[: first.start()] if first else head} {where}", RADIAL_RE.search(where))
         targets = self.resolve(lowered)
         if isinstance(targets, AIMessage):

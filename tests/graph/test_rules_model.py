@@ -2147,3 +2147,25 @@ def test_a_partner_at_gps_with_no_kind_gets_no_model_task():
 def test_a_new_command_given_as_the_answer_is_that_command():
     name, args = _answered("make it red", "remove car 12", partners=TWO)
     assert (name, [t["instruction"] for t in args["tasks"]]) == ("plan_tasks", ["Remove partner 12."])
+
+
+@pytest.mark.parametrize(
+    ("text", "instructions"),
+    [
+        ("hide the 2 trucks", ["Hide partner 3 from the picture.", "Hide partner 5 from the picture."]),
+        ("make 3 red and 5 blue", ["Paint partner 3 red.", "Paint partner 5 blue."]),
+        ("make car 3 green, sorry, car 5", ["Paint partner 5 green."]),
+        ("hide car 3 and car 5, no, just car 5", ["Hide partner 5 from the picture."]),
+        ("paint car 3 red, no, car 5 blue", ["Paint partner 5 blue."]),
+        ("move car 3 5 m forward, no wait, 3 m", ["Move partner 3 by 3 m ahead and 0 m to the left."]),
+    ],
+)
+def test_counts_and_second_thoughts_about_partners(text, instructions):
+    name, args = plan(text, partners=THREE, focus="7")
+    assert name == "plan_tasks" and [t["instruction"] for t in args["tasks"]] == instructions, args
+
+
+@pytest.mark.parametrize("text", ["hide car 5, wait, no", "make 2 copies"])
+def test_nothing_for_a_retracted_or_counted_command(text):
+    name, args = plan(text, partners=THREE, focus="7")
+    assert name == "reply" and "car 2" not in args["text"], args
