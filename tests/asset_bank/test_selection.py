@@ -29,6 +29,8 @@ def bank() -> AssetBank:
         ("a truck", "truck", None),
         ("a yellow school bus", "bus", "yellow"),
         ("a lorry", "truck", None),
+        ("a yellow taxi", "sedan", "yellow"),
+        ("a police car", "sedan", None),
         ("a grey minivan", "van", "grey"),
         ("a gray hatchback", "hatchback", "grey"),
         ("an off-road vehicle", "jeep1", None),

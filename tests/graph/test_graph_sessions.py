@@ -483,3 +483,13 @@ def test_loading_partners_again_says_whose_changes_it_replaced(graph):
     out = _say(graph, "load the sample partners", thread="reload")
     assert out["scene"].partner("3").color == "silver"
     assert "Car 3 is as the file says again ('undo' brings back your changes)." in out["messages"][-1].content
+
+
+def test_a_box_in_view_for_a_partner_whose_centre_is_not_is_said(graph):
+    """12 m straight ahead of the sample rig: the centre is in the front cameras' blind wedge, the box
+    reaches into view; the answer says both, and 'where' agrees ('in view')."""
+    _loaded(graph, "wedge")
+    answer = _say(graph, "add a blue suv 12 m ahead", thread="wedge")["messages"][-1].content
+    assert "its centre in no camera's view" in answer and "its box partly in view" in answer, answer
+    where = _say(graph, "where is car 6?", thread="wedge")["messages"][-1].content
+    assert where.startswith("Car 6 (blue suv) is 12 m ahead, in view"), where
