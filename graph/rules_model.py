@@ -775,6 +775,12 @@ def _tool_call(name: str, args: dict, index: int = 0) -> dict:
     return {"name": name, "args": args, "id": f"rules-{name}-{index}", "type": "tool_call"}
 
 
+def _called(message: object) -> str | None:
+    """The tool a planner answer calls ('plan_tasks', 'ask_user', 'reply', ...), None for no call."""
+    calls = getattr(message, "tool_calls", None)
+    return calls[0]["name"] if calls else None
+
+
 def _answer(name: str, args: dict) -> AIMessage:
     return AIMessage(content="", tool_calls=[_tool_call(name, args)])
 
@@ -878,11 +884,7 @@ class _Planner:
                 found = self.resolve(text, allow_all=allow_all, describe=describe)
             finally:
                 self.forced = forced
-            if not (
-                isinstance(found, AIMessage)
-                and found.tool_calls
-                and found.tool_calls[0]["name"] == "ask_user"
-            ):
+            if _called(found) != "ask_user":
                 return found  # "remove the truck and box the suv": the suv is no question
             mixed = self.listed(text)  # the rest of a list stays ("the van and the truck")
             return mixed if isinstance(mixed, list) and mixed else list(self.forced)
@@ -1144,79 +1146,68 @@ class _Planner:
     def about(self, ids: list[str], asked: str, colour: str | None = None) -> str:
         """'is car 5 hidden?', 'where is car 5?', 'what colour is car 2?', 'how far is the van?',
         'is car 5 see-through?', 'is the van in view?', 'is car 3 red?', 'is car 2 a truck?', 'is
-        car 4 boxed?', 'what model does car 5 use?' (``asked``: state, where, distance, see_through,
-        view, colour, kind, boxed or model; ``colour``: the colour, or for kind the category, a
-        yes/no question names): answered from the scene, nothing changed."""
+        car 4 boxed?', 'what model does car 5 use?', 'which camera sees car 3?' (``asked``: state,
+        where, distance, see_through, view, colour, kind, boxed, model or camera; ``colour``: the
+        colour, or for kind the category, a yes/no question names): answered from the scene,
+        nothing changed."""
         known = {p["id"]: p for p in self.partners}
-        hidden_ids = self.hidden_ids()
+        hidden = set(self.hidden_ids())
         lines = []
         for ident in ids:
             partner = known.get(ident)
             if partner is None:
                 lines.append(f"there is no car {ident}")
                 continue
-            own = partner.get("color")
-            if asked == "colour":
-                verdict = "" if colour is None else "yes: " if colour == own else "no: "
-                lines.append(f"{verdict}{self.label(partner)} is {own or 'of no set colour'}")
-                continue
-            if asked == "see_through":
-                shown = "is" if partner.get("see_through") else "is not"
-                lines.append(f"{self.label(partner)} {shown} shown through the buildings")
-                continue
-            if asked == "kind":  # "is car 2 a truck?"
-                verdict = "yes: " if partner.get("category") == colour else "no: "
-                lines.append(f"{verdict}{self.label(partner)} is a {partner.get('category') or 'vehicle'}")
-                continue
-            if asked == "boxed":
-                size = " x ".join(f"{round(v, 1):g}" for v in partner.get("size_m") or []) + " m"
-                lines.append(
-                    f"{self.label(partner)} is boxed ({size})"
-                    if partner.get("boxed")
-                    else f"{self.label(partner)} is not boxed"
-                )
-                continue
-            if asked == "model":
-                model = partner.get("asset")
-                lines.append(
-                    f"{self.label(partner)} uses the {model} model"
-                    if model
-                    else f"{self.label(partner)} has no 3D model chosen yet"
-                )
-                continue
-            if asked == "camera":
-                camera = partner.get("camera")
-                lines.append(
-                    f"{self.label(partner)} is seen by camera {camera}"
-                    if camera
-                    else f"{self.label(partner)} is in no camera's view"
-                )
-                continue
-            if asked == "view":
-                seen = "in view" if partner.get("visible") else "out of every camera's view"
-                if partner.get("visible") and ident in hidden_ids and not partner.get("see_through"):
-                    seen += ", but behind a building (drawn only when shown through it)"
-                drawn = ", but taken out of the picture (not drawn)" if partner.get("shown") is False else ""
-                lines.append(f"{self.label(partner)} is {seen}{drawn}")
-                continue
-            state = "hidden behind a building" if ident in hidden_ids else "not counted as hidden"
-            if partner.get("see_through"):
-                state += ", shown through the buildings"
-            if partner.get("shown") is False:  # hidden the other way: the user took it out of the picture
-                behind = "also behind a building" if ident in hidden_ids else "not behind a building"
-                state = f"taken out of the picture (not drawn; {behind})"
-            xy = partner.get("ego_xy")  # ego frame: x ahead, y to the left
-            if asked in ("where", "distance") and xy is None:
-                lines.append(f"{self.label(partner)} has no known place yet")
-            elif asked == "distance":
-                lines.append(f"{self.label(partner)} is {math.hypot(*xy):.0f} m away ({_place_words(xy)})")
-            elif asked == "where":
-                seen = "in view" if partner.get("visible") else "out of view"
-                lines.append(f"{self.label(partner)} is {_place_words(xy)}, {seen}, {state}")
-            else:
-                lines.append(f"{self.label(partner)} is {state}")
+            verdict, said = self.said(partner, asked, colour, ident in hidden)
+            lines.append(f"{verdict}{self.label(partner)} {said}")
         text = "; ".join(lines)
         return text[0].upper() + text[1:] + "."
+
+    @staticmethod
+    def said(partner: dict, asked: str, named: str | None, behind: bool) -> tuple[str, str]:
+        """(a 'yes: '/'no: ' or '', what follows the partner's label) for :meth:`about`; ``behind``:
+        the scene counts it as hidden behind a building."""
+        own = partner.get("color")
+        if asked == "colour":
+            verdict = "" if named is None else "yes: " if named == own else "no: "
+            return verdict, f"is {own or 'of no set colour'}"
+        if asked == "kind":  # "is car 2 a truck?"
+            return ("yes: " if partner.get("category") == named else "no: "), (
+                f"is a {partner.get('category') or 'vehicle'}"
+            )
+        if asked == "see_through":
+            return "", f"{'is' if partner.get('see_through') else 'is not'} shown through the buildings"
+        if asked == "boxed":
+            size = " x ".join(f"{round(v, 1):g}" for v in partner.get("size_m") or []) + " m"
+            return "", f"is boxed ({size})" if partner.get("boxed") else "is not boxed"
+        if asked == "model":
+            model = partner.get("asset")
+            return "", f"uses the {model} model" if model else "has no 3D model chosen yet"
+        if asked == "camera":
+            camera = partner.get("camera")
+            return "", f"is seen by camera {camera}" if camera else "is in no camera's view"
+        if asked == "view":
+            seen = "in view" if partner.get("visible") else "out of every camera's view"
+            if partner.get("visible") and behind and not partner.get("see_through"):
+                seen += ", but behind a building (drawn only when shown through it)"
+            drawn = ", but taken out of the picture (not drawn)" if partner.get("shown") is False else ""
+            return "", f"is {seen}{drawn}"
+        state = "hidden behind a building" if behind else "not counted as hidden"
+        if partner.get("see_through"):
+            state += ", shown through the buildings"
+        if partner.get("shown") is False:  # hidden the other way: the user took it out of the picture
+            state = f"taken out of the picture (not drawn; {'also' if behind else 'not'} behind a building)"
+        xy = partner.get("ego_xy")  # ego frame: x ahead, y to the left
+        if asked in ("where", "distance") and xy is None:
+            return "", "has no known place yet"
+        if asked == "distance":
+            return "", f"is {math.hypot(*xy):.0f} m away ({_place_words(xy)})"
+        if asked == "where":
+            return (
+                "",
+                f"is {_place_words(xy)}, {'in view' if partner.get('visible') else 'out of view'}, {state}",
+            )
+        return "", f"is {state}"
 
     def asked(self, text: str) -> AIMessage | None:
         """The answer to a question about the partners ('where is car 3?', 'which cars are silver?'),
@@ -1274,6 +1265,7 @@ class _Planner:
             words = re.findall(r"[a-z]+", what)
             singular = " ".join(w.removesuffix("es" if w.endswith("ses") else "s") for w in words)
             colour, category = find_colour(what), find_category(what) or find_category(singular)
+            hidden = set(self.hidden_ids())
             tests = [
                 (colour, lambda p: p.get("color") == colour),
                 (category not in (None, "car"), lambda p: p.get("category") == category),
@@ -1283,7 +1275,7 @@ class _Planner:
                     lambda p: bool(p.get("see_through")),
                 ),
                 (re.search(r"\bboxed\b", what), lambda p: bool(p.get("boxed"))),
-                (HIDDEN_RE.search(what), lambda p: p["id"] in self.hidden_ids()),
+                (HIDDEN_RE.search(what), lambda p: p["id"] in hidden),
             ]
             chosen = [test for asked, test in tests if asked]
             if not chosen:
@@ -1505,7 +1497,7 @@ class _Planner:
                 pending = clause + " and "  # "make car 2 and car 3 more transparent": one predicate
                 continue
             pending = ""
-            if answer.tool_calls[0]["name"] != "plan_tasks":
+            if _called(answer) != "plan_tasks":
                 return answer  # a question back, or a reply saying why not
             if not added and not self.understood:  # (understood, nothing new: "...: mark it and box it")
                 return _reply(
@@ -1573,19 +1565,19 @@ class _Planner:
                 tasks = [t for t in last if t.get("partner_id") in (None, *kept)]
                 return _answer("plan_tasks", {"tasks": tasks, "revert_last": True})
         if not keep_last and ONLY_RE.search(lowered) and set(self.ids_in(lowered)) == set(previous):
-            return _reply(f"The last change was only about {' and '.join(f'car {i}' for i in previous)}.")
+            return _reply(f"The last change was only about {cars_words(previous)}.")
         negated = re.findall(r"\bnot\s+(?:car|partner|vehicle)?\s*#?(\d+)\b", lowered)  # "not car 5, car 2"
         replaced = [i for i in negated if i in previous]
         if len(previous) > 1 and not replaced and not keep_last:
             return _reply(
-                f"The last change was about {' and '.join(f'car {i}' for i in previous)}; say which one "
+                f"The last change was about {cars_words(previous)}; say which one "
                 f"to change, e.g. 'not car {previous[0]}, car N'. Nothing was changed."
             )
         if negated and not replaced and not keep_last:
             return _reply(f"The last change was not about car {negated[0]}. Nothing was changed.")
         named = [i for i in explicit_ids(lowered) if i not in negated]
         if named and set(named) <= set(previous) and not self.forced:
-            return _reply(f"The last change was already about {' and '.join(f'car {i}' for i in named)}.")
+            return _reply(f"The last change was already about {cars_words(named)}.")
         wanted = [i for i in named if i not in previous]
         if self.forced:
             wanted = list(self.forced)
@@ -1766,10 +1758,7 @@ class _Planner:
                 elif not keep_drawn or self.user_hidden(ident):  # "don't hide car 3" when it is: drawn again
                     self.show_again(ident)
             if keep_drawn and not self.tasks:
-                return _reply(
-                    f"OK, {' and '.join(f'car {i}' for i in targets)} stays in the picture; "
-                    "nothing was changed."
-                )
+                return _reply(f"OK, {cars_words(targets)} stays in the picture; nothing was changed.")
             handled.add("hide")
         # Remove --------------------------------------------------------------------------
         if re.match(r"^\s*(?:never ?mind|forget (?:it|that)|cancel|nothing)\b", lowered):
@@ -2331,7 +2320,7 @@ class RulesChatModel(BaseChatModel):
                 answer = str(humans[-1].content)
                 if NEW_COMMAND_RE.match(answer):  # "make it red" -> which? -> "remove car 1": a new command
                     fresh = _Planner(ctx).plan(answer)
-                    if fresh.tool_calls and fresh.tool_calls[0]["name"] == "plan_tasks":
+                    if _called(fresh) == "plan_tasks":
                         return fresh  # (else the answer names the partner: "paint car 2")
                 asked = [m for m in conversation if isinstance(m, AIMessage)]
                 forced = resolve_answer(answer, ctx, str(asked[-1].content) if asked else "")
