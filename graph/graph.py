@@ -2,17 +2,17 @@
 
 ::
 
-    START -> task_manager --(plan)--> <specialist> --(tool calls)--> <specialist>_tools
-                 |  ^   |                 ^    |                              |
-                 |  |   |                 |    +--(no call: applied)--+       | (applied)
-                 |  |   |                 +------(next sub-task)------+-------+
-                 |  +--- clarify <-(ask)                              |
+    START -> task_manager --(plan)--> <specialist> --(next sub-task)--> <specialist> ...
+                 |  ^   |                 |  ^  (its model's tool calls run through its ToolNode
+                 |  |   |                 |  |   and are applied, all in the agent's one step)
+                 |  |   |                 +--+ (a tool error: back to its model once)
+                 |  +--- clarify <-(ask)  |
                  |      +--(empty plan)--> compose (and answer) --> END  <--(plan done)
                  +--(undo/redo, errors)--> history / respond --> END
 
-Applying a tool's result (``Agents.apply``) ends the ToolNode's own step, or the specialist's when
-it called no tool, and composing ends with the answer: every graph step costs LangGraph's
-bookkeeping, and a turn with three sub-tasks takes 8 steps instead of 12.
+A specialist's step is its model's answer, its tool calls (through the agent's ``ToolNode``) and
+their application (``Agents.apply``), and composing ends with the answer: every graph step costs
+LangGraph's bookkeeping, and a turn with three sub-tasks takes 5 steps instead of 12.
 
 ``build_graph("rules")`` runs offline with :class:`chatstitch.graph.rules_model.RulesChatModel`;
 any ``init_chat_model`` string (``"openai:gpt-4.1-mini"``, ``"anthropic:claude-sonnet-4-5"``, ...)
@@ -23,27 +23,20 @@ selects a real LLM, for every agent or per agent (``model={"task_management": ".
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from langchain_core.language_models import BaseChatModel
-from langchain_core.runnables import RunnableConfig
-from langchain_core.runnables.config import get_config_list
 from langgraph.graph import END, START, StateGraph
-from langgraph.prebuilt import ToolNode, ToolRuntime
-from langgraph.runtime import Runtime
 
 from chatstitch.errors import InputError
 from chatstitch.graph.context import Context
 from chatstitch.graph.nodes import Agents, tool_error_text
-from chatstitch.graph.routing import (
-    route_after_apply,
-    route_after_planning,
-    route_after_specialist,
-)
+from chatstitch.graph.routing import route_after_apply, route_after_planning
 from chatstitch.graph.state import AGENTS, ALL_AGENTS, InputState, OutputState, State
+from chatstitch.graph.tool_node import SerialToolNode
 from chatstitch.tools import (
     agent_assets,
     agent_perspective,
@@ -62,41 +55,6 @@ TOOL_MODULES = {
     "view_change": agent_view,
     "foreground_rendering": agent_render,
 }
-
-
-class SerialToolNode(ToolNode):
-    """A ``ToolNode`` that runs a step's tool calls one after another in the node's own thread.
-
-    ``ToolNode`` starts a fresh thread pool for every step. These tools are CPU-bound (NumPy and
-    OpenCV under the GIL; rendering is behind one lock), so the threads add no parallelism, only a
-    thread start and a hand-off per step (milliseconds on a busy 2-core machine) and, with several
-    calls in a step, GIL contention. Each call still goes through ToolNode's own ``_run_one``
-    (argument validation, injected runtime, error handling), and the results keep the call order.
-    """
-
-    def __init__(self, tools: list, *, then: Callable[[dict, list, Runtime], dict], **kwargs: Any) -> None:
-        super().__init__(tools, **kwargs)
-        self.then = then  # applies the results, in this same step (see the module docstring)
-
-    def _func(self, input: Any, config: RunnableConfig, runtime: Runtime) -> Any:
-        tool_calls, input_type = self._parse_input(input)
-        outputs = []
-        for call, cfg in zip(tool_calls, get_config_list(config, len(tool_calls)), strict=True):
-            tool_runtime = ToolRuntime(
-                state=self._extract_state(input, cfg),
-                tool_call_id=call["id"],
-                config=cfg,
-                context=runtime.context,
-                store=runtime.store,
-                stream_writer=runtime.stream_writer,
-                tools=list(self.tools_by_name.values()),
-                execution_info=runtime.execution_info,
-                server_info=runtime.server_info,
-            )
-            outputs.append(self._run_one(call, input_type, tool_runtime))
-        messages = self._combine_tool_outputs(outputs, input_type)[self._messages_key]
-        state = {**input, self._messages_key: [*(input.get(self._messages_key) or []), *messages]}
-        return self.then(state, messages, runtime)
 
 
 RETRYING_PROVIDERS = frozenset({"openai", "azure_openai", "anthropic"})
@@ -256,6 +214,12 @@ def build_graph(
     for agent in ALL_AGENTS:  # fail now, not mid-conversation, on a model that cannot be made
         agents.model(agent, context)
     agents.tools = {name: module.make_tools(env) for name, module in TOOL_MODULES.items()}
+    agents.tool_nodes = {
+        name: SerialToolNode(
+            tools, name=f"{name}_tools", messages_key="work", handle_tool_errors=tool_error_text
+        )
+        for name, tools in agents.tools.items()
+    }
 
     builder = StateGraph(State, input_schema=InputState, output_schema=OutputState, context_schema=Context)
     builder.add_node("task_manager", agents.task_manager)
@@ -263,16 +227,6 @@ def build_graph(
     builder.add_node("history", agents.history)
     for agent in AGENTS:
         builder.add_node(agent, agents.specialist(agent))
-        builder.add_node(
-            f"{agent}_tools",
-            SerialToolNode(
-                agents.tools[agent],
-                name=f"{agent}_tools",
-                messages_key="work",
-                handle_tool_errors=tool_error_text,
-                then=agents.after_tools,
-            ),
-        )
     builder.add_node("compose", agents.compose)
     builder.add_node("respond", agents.respond)
 
@@ -284,10 +238,7 @@ def build_graph(
     builder.add_edge("history", "respond")
     after_apply = {name: name for name in [*AGENTS, "compose", "respond"]}
     for agent in AGENTS:
-        builder.add_conditional_edges(
-            agent, route_after_specialist, {"tools": f"{agent}_tools", **after_apply}
-        )
-        builder.add_conditional_edges(f"{agent}_tools", route_after_apply, after_apply)
+        builder.add_conditional_edges(agent, route_after_apply, after_apply)
     builder.add_edge("compose", END)
     builder.add_edge("respond", END)
     graph = builder.compile(checkpointer=with_session_serde(checkpointer), name="chatstitch")

@@ -7,9 +7,9 @@
   asset, view, render), starts the turn on a draft copy of the scene and hands the first
   sub-task to its specialist (:func:`next_task`).
 - one node per specialist (``background_stitching`` ... ``foreground_rendering``): its LLM turns
-  the one instruction into typed tool arguments; the call runs in that agent's ``ToolNode``.
-- ``apply`` (run at the end of the ToolNode's step, or of the specialist's when it called no
-  tool: one graph step less per sub-task) merges the tool's scene patch into the draft, schedules
+  the one instruction into typed tool arguments, and the calls run through that agent's
+  ``ToolNode`` in the same step (every graph step costs LangGraph's bookkeeping).
+- ``apply`` (run at the end of the specialist's step) merges the tool's scene patch into the draft, schedules
   the steps its change makes stale (a partner that moved is re-boxed, a re-stitch re-measures
   everyone) and hands on the next sub-task, or sends the error back to the LLM once, or fails the
   turn.
@@ -61,6 +61,7 @@ from chatstitch.graph.state import (
     TurnReport,
 )
 from chatstitch.graph.titles import AGENT_TITLES
+from chatstitch.graph.tool_node import SerialToolNode
 from chatstitch.tools.agent_common import Env, apply_patch, cars_phrase
 from chatstitch.tools.agent_render import renderer_available, video_available
 from chatstitch.tools.agent_tasks import PLANNER_SCHEMAS, PlanArgs, planner_tools
@@ -259,6 +260,7 @@ class Agents:
     env: Env
     instances: dict[str, BaseChatModel] = field(default_factory=dict)
     tools: dict[str, list] = field(default_factory=dict)
+    tool_nodes: dict[str, SerialToolNode] = field(default_factory=dict)  # one per specialist, over its tools
     graph: Any = None  # the compiled graph, for the checkpoint history (set by build_graph)
     _by_name: dict[tuple[str, float], BaseChatModel] = field(default_factory=dict)
     _bound: dict[tuple[str, int], Any] = field(default_factory=dict)
@@ -608,7 +610,7 @@ class Agents:
                     }
                     for c in task.call["calls"]
                 ]
-                return {"work": [AIMessage(content="", tool_calls=calls)], "route": "tools"}
+                return self.run_tools(agent, state, AIMessage(content="", tool_calls=calls), config, runtime)
             draft: Scene = state.get("draft") or Scene()
             messages = [
                 SystemMessage(
@@ -623,12 +625,18 @@ class Agents:
                 turn: TurnReport = state["turn"]
                 return {"turn": turn.model_copy(update={"error": str(error)}), "route": "respond"}
             if response.tool_calls:
-                return {"work": [response], "route": "tools"}
+                return self.run_tools(agent, state, response, config, runtime)
             work = [*(state.get("work") or []), response]
             return self.after_tools({**state, "work": work}, [response], runtime)
 
         run.__name__ = agent
         return run
+
+    def run_tools(self, agent: str, state: dict, ai: AIMessage, config, runtime) -> dict:
+        """Run ``ai``'s tool calls through the agent's ToolNode and apply the results, in this step."""
+        work = [*(state.get("work") or []), ai]
+        results = self.tool_nodes[agent].results({**state, "work": work}, config, runtime)
+        return self.after_tools({**state, "work": [*work, *results]}, [ai, *results], runtime)
 
     def after_tools(self, state: dict, new_work: list[BaseMessage], runtime) -> dict:
         """The update of a step that added ``new_work`` (already in ``state``) and then applied it."""

@@ -9,7 +9,6 @@ from chatstitch.graph.state import AgentName
 NextStep = AgentName | Literal["compose"]
 AfterPlanning = NextStep | Literal["clarify", "history", "respond"]
 AfterApply = NextStep | Literal["respond"]
-AfterSpecialist = AfterApply | Literal["tools"]
 
 
 def next_step(state: dict) -> NextStep:
@@ -25,13 +24,6 @@ def route_after_planning(state: dict) -> AfterPlanning:
     if route == "dispatch":
         return next_step(state)
     return "respond"
-
-
-def route_after_specialist(state: dict) -> AfterSpecialist:
-    """Its ToolNode when the agent called tools; else the agent already applied its answer."""
-    if state.get("route") == "tools":
-        return "tools"
-    return route_after_apply(state)
 
 
 def route_after_apply(state: dict) -> AfterApply:

@@ -102,6 +102,27 @@ def test_progress_events_on_the_custom_stream(graph):
     assert all(isinstance(e.get("message"), str) for e in events)
 
 
+def test_each_specialist_is_one_step_with_its_tool_calls_and_their_result(graph):
+    config = {"configurable": {"thread_id": "steps"}}
+    _say(graph, "Stitch the surround view from the sample street", thread="steps")
+    define = (
+        "Partner car 7 is a red SUV at 39.95712, 116.31071, heading 92 degrees, 4.7 by 1.9 by 1.7 "
+        "metres: mark it and box it"
+    )
+    steps = list(graph.stream({"messages": [("user", define)]}, config, stream_mode="updates"))
+    assert [next(iter(step)) for step in steps] == [
+        "task_manager",
+        "relative_pose",
+        "perspective",
+        "asset_management",
+        "compose",
+    ]
+    pose = steps[1]["relative_pose"]
+    assert [c.name for c in pose["turn"].calls if c.agent == "relative_pose"] == ["place_partner_gps"]
+    assert pose["draft"].partner("7") is not None  # the call ran and its result was applied
+    assert graph.get_state(config).values["scene"].partner("7").boxed
+
+
 def test_colour_change_runs_no_stitch_and_no_measurement(graph, monkeypatch):
     from chatstitch.tools import agent_perspective, agent_pose, agent_stitching
 

@@ -1,4 +1,4 @@
-"""``SerialToolNode``: results, errors and order, every call in the node's own thread, then applied."""
+"""``SerialToolNode``: results, errors and order, every call in the caller's own thread."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from langgraph.graph import START, StateGraph
 from langgraph.graph.message import add_messages
 from typing_extensions import TypedDict
 
-from chatstitch.graph.graph import SerialToolNode
 from chatstitch.graph.nodes import tool_error_text
+from chatstitch.graph.tool_node import SerialToolNode
 
 
 class Work(TypedDict):
@@ -30,17 +30,8 @@ def test_a_step_runs_its_calls_in_order_in_the_calling_thread():
             raise ValueError("no boom")
         return text.upper()
 
-    seen: list[tuple[int, int]] = []
-
-    def then(state: dict, new: list, runtime) -> dict:
-        """Stands in for ``Agents.after_tools``: sees the state with the results already added."""
-        seen.append((len(state["work"]), len(new)))
-        return {"work": new}
-
     builder = StateGraph(Work)
-    builder.add_node(
-        "tools", SerialToolNode([echo], messages_key="work", handle_tool_errors=tool_error_text, then=then)
-    )
+    builder.add_node("tools", SerialToolNode([echo], messages_key="work", handle_tool_errors=tool_error_text))
     builder.add_edge(START, "tools")
     graph = builder.compile()
     calls = [
@@ -54,4 +45,4 @@ def test_a_step_runs_its_calls_in_order_in_the_calling_thread():
     assert [m.content for m in results if m.status != "error"] == ["A", "C", "D"]
     assert results[1].status == "error" and "no boom" in results[1].content
     assert threads == [threading.get_ident()] * 4  # no thread pool: the graph's own (only) thread
-    assert seen == [(5, 4)]  # the AI message and its four results, in the same step
+    assert len(out["work"]) == 5  # the AI message and its four results
