@@ -109,7 +109,7 @@ PRONOUN_RE = re.compile(
     r"\b(it|its|it's|that one|this one|that car|this car|the car|the partner|him|her)\b", re.I
 )
 SAME_COLOUR_RE = re.compile(
-    rf"\b(?:(?:in|to)\s+)?(?:the\s+)?(?:same\s+colou?r\s+as|colou?r\s+of)\s+"
+    rf"\b(?:(?:in|to)\s+)?(?:the\s+)?(?:same\s+colou?r\s+as|colou?r\s+of|match(?:es)?(?:\s+the\s+colou?r\s+of)?)\s+"
     rf"(?P<ref>(?:the\s+)?{VEHICLE}\s*#?\s*\d+|#?\d+\b|the\s+[a-z]+(?:\s+(?!one\b)[a-z]+)?)",
     re.I,
 )
@@ -360,6 +360,25 @@ ALSO_RE = re.compile(
 )
 ONLY_RE = re.compile(r"\b(?:just|only)\b")
 ALSO_WORD = re.compile(r"\b(?:also|too|as well|same)\b")
+# a colour with no verb and no partner corrects or repeats a colour change: "no, blue", "blue
+# instead", "I meant yellow", "not red, blue", "black please"
+BARE_COLOUR_RE = re.compile(
+    r"\s*(?P<lead>(?:(?:no|nope|actually|sorry|oops|hmm+|wait|ok|okay|rather|i meant|i mean"
+    r"|make (?:that|it)|not\s+[a-z]+(?:\s+[a-z]+)?)[,!.]*\s+)*)(?:in\s+)?"
+    r"(?P<colour>#[0-9a-f]{6}|[a-z]+(?:\s+(?!instead|rather|actually|please|then)[a-z]+)?)"
+    r"(?P<tail>(?:[,\s]+(?:instead|rather|actually|please|then))*)\s*[.!]*\s*",
+    re.I,
+)
+# partners and their colours with no verb: "car 1 yellow, car 3 black"
+PARTNER_COLOUR = (
+    rf"(?:{VEHICLE}\s*#?\s*\d+|#\d+)\s+(?:in\s+|to\s+)?"
+    r"(#[0-9a-f]{6}|[a-z]+(?:\s+(?!and\b|please\b)[a-z]+)?)"
+)
+PARTNER_COLOUR_RE = re.compile(PARTNER_COLOUR, re.I)
+COLOUR_LIST_RE = re.compile(
+    rf"\s*{PARTNER_COLOUR}(?:\s*(?:,\s*and|,|;|and|&)\s*{PARTNER_COLOUR})*(?:[,\s]+please)?\s*[.!]*\s*",
+    re.I,
+)
 _SUBJECT = r"(?:it|him|her|them|car\s*#?\d+|#\d+)"
 _TO_END = r"\s*[.!]*$"
 _NOT_A_DEGREE = r"(?!(?:tiny\s+)?(?:bit|little|touch|tad|lot)\b)"  # "make it a bit more ...": no model
@@ -513,6 +532,16 @@ def find_colour(text: str) -> str | None:
 
     named, _ = parse_colour(text)
     return None if named is None else named.name
+
+
+def colour_phrase(phrase: str) -> str | None:
+    """The colour ``phrase`` is, all of it ("dark blue", "#1e46c8"); None if any word is not colour."""
+    from chatstitch.asset_bank.selection import parse_colour
+
+    named, used = parse_colour(phrase)
+    if named is None:
+        return None
+    return named.name if named.name.startswith("#") or len(used) == len(phrase.split()) else None
 
 
 def last_colour(text: str) -> str | None:
@@ -1442,6 +1471,11 @@ class _Planner:
         redone = self.instead(stripped)  # "no, make car 3 blue instead": the whole command, in its place
         if redone is not None:
             return redone
+        recoloured = self.bare_colour(lowered)
+        if recoloured is not None:
+            return recoloured
+        if COLOUR_LIST_RE.fullmatch(lowered) and self.listed_colours(lowered):  # "car 1 yellow, car 3 black"
+            return self.command("make " + stripped, "make " + lowered)
         correction = re.match(
             r"^\s*(no|nope|not that|wrong|not this|i meant|not (?:car|partner)\s*#?\d+)\b", lowered
         )
@@ -1506,6 +1540,31 @@ class _Planner:
             ids = [t["partner_id"] for t in added if t.get("partner_id") not in (None, "all")]
             self.clause_ids = list(dict.fromkeys(ids)) or self.clause_ids
         return _answer("plan_tasks", {"tasks": self.tasks})
+
+    def bare_colour(self, lowered: str) -> AIMessage | None:
+        """'no, blue', 'I meant yellow': a colour alone repaints what 'it' is; after a colour change,
+        with a correcting word, in place of that change (undo then goes back past both)."""
+        match = BARE_COLOUR_RE.fullmatch(lowered)
+        colour = colour_phrase(match.group("colour")) if match else None
+        if colour is None:
+            return None
+        lead, tail = match.group("lead"), match.group("tail")
+        not_colour = re.search(r"\bnot\s+([a-z]+(?:\s+[a-z]+)?)", lead)
+        if not_colour and colour_phrase(not_colour.group(1).strip()) is None:
+            return None  # "not car 2, blue" is not about a colour: left to the other readings
+        last = self.ctx.get("last_tasks") or []
+        correcting = re.search(
+            r"\b(?:no|nope|actually|rather|instead|meant|mean|not|make that)\b", lead + tail
+        )
+        if correcting and any(t.get("agent") == "asset_management" for t in last):
+            return self.instead(f"no, make it {colour} instead")
+        return self.command(f"make it {colour}", f"make it {colour}")
+
+    @staticmethod
+    def listed_colours(lowered: str) -> bool:
+        """Whether every item of a verbless 'car N colour' list names a colour."""
+        phrases = [m.group(1) for m in PARTNER_COLOUR_RE.finditer(lowered)]
+        return bool(phrases) and all(colour_phrase(p) for p in phrases)
 
     def instead(self, text: str) -> AIMessage | None:
         """'no, make car 3 blue instead', 'no, just hide it': a whole command after a correcting word

@@ -3,8 +3,9 @@
 A tool never edits the state. It reads the turn's draft scene (``runtime.state['draft']``),
 computes, and returns ``(summary, patch)``: ``summary`` is the text its agent's LLM reads back,
 ``patch`` a list of operations on the scene that the graph (``Agents.apply``, in the agent's step)
-merges into the draft (see :func:`apply_patch`). A tool that cannot do its job raises ``InputError`` with one line
-saying why; the ToolNode turns that into an error ToolMessage the LLM may react to.
+merges into the draft (see :func:`apply_patch`). A tool that cannot do its job raises
+``InputError`` with one line saying why; the ToolNode turns that into an error ToolMessage the LLM
+may react to.
 """
 
 from __future__ import annotations

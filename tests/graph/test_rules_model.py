@@ -1636,6 +1636,55 @@ def test_a_colour_wished_for(text):
 
 
 @pytest.mark.parametrize(
+    "text", ["no, blue", "blue instead", "actually blue", "I meant blue", "not green, blue", "make that blue"]
+)
+def test_a_colour_alone_after_a_colour_change_corrects_it(text):
+    name, args = plan(text, focus="3", last_change_correctable=True, **AFTER_PAINTING_3)
+    assert name == "plan_tasks" and args.get("revert_last") is True, args
+    assert [t["instruction"] for t in args["tasks"]] == ["Paint partner 3 blue."]
+
+
+@pytest.mark.parametrize("text", ["blue", "blue please", "in dark blue"])
+def test_a_colour_alone_paints_what_it_means(text):
+    name, args = plan(text, partners=THREE, focus="7", last_tasks=AFTER_PAINTING_3["last_tasks"])
+    assert name == "plan_tasks" and not args.get("revert_last"), args
+    assert [t["partner_id"] for t in args["tasks"]] == ["7"]
+    assert "blue" in args["tasks"][0]["instruction"]
+
+
+def test_a_word_alone_that_is_no_colour_is_not_painted():
+    for text in ("no, blue car", "actually not car 2, blue", "please"):
+        name, args = plan(text, partners=THREE, focus="7")
+        assert name != "plan_tasks" or not any("Paint" in t["instruction"] for t in args["tasks"]), (text, args)
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("car 3 yellow, car 5 white", {"3": "yellow", "5": "white"}),
+        ("car 7 dark blue and car 2 red please", {"7": "dark blue", "2": "red"}),
+        ("car 4 in pink", {"4": "pink"}),
+    ],
+)
+def test_partners_listed_with_their_colours_and_no_verb(text, expected):
+    name, args = plan(text, partners=THREE)
+    assert name == "plan_tasks"
+    assert {t["partner_id"]: t["instruction"] for t in args["tasks"]} == {
+        i: f"Paint partner {i} {c}." for i, c in expected.items()
+    }
+
+
+def test_a_partner_named_with_a_word_that_is_no_colour_is_not_painted():
+    name, args = plan("car 3 truck, car 5 white", partners=THREE)
+    assert name != "plan_tasks" or not any("Paint partner 3" in t["instruction"] for t in args["tasks"])
+
+
+def test_make_it_match_another_partner_copies_its_colour():
+    name, args = plan("make car 3 match car 2", partners=THREE)
+    assert name == "plan_tasks" and [t["instruction"] for t in args["tasks"]] == ["Paint partner 3 green."]
+
+
+@pytest.mark.parametrize(
     ("answer", "ids"),
     [
         ("both", ["3", "5"]),
