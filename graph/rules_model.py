@@ -180,6 +180,21 @@ TAKE_BACK_RE = re.compile(
 )
 PAINT_VERB = re.compile(r"\b(?:make|paint|colou?r|turn|change|set|recolou?r)\b")
 MOVE_VERB = r"\b(?:move|shift|push|nudge|slide|bring|pull|drive|reposition|relocate)\b"  # one that exists
+# a partner turned in place: "turn car 2 around", "rotate it 90 degrees to the left", "spin the van 45"
+TURN_RE = re.compile(
+    rf"\b(?:turn|rotate|spin|flip)\s+(?P<who>it|them|all(?:\s+(?:of\s+them|partners|cars))?"
+    rf"|{VEHICLE}s?\s*#?\s*\d+(?:\s*(?:,|and|&)\s*(?:{VEHICLE}\s*)?#?\d+)*|#\d+|the\s+[a-z]+(?:\s+[a-z]+)?)"
+    r"\s+(?:(?P<around>(?:a)?round|the other way)\b"
+    rf"|(?:by\s+)?(?P<deg>{NUM})\s*(?:°|deg(?:rees?)?\b)?(?:\s*(?:to\s+(?:the|its)\s+)?"
+    r"(?P<way>left|right|clockwise|anti-?clockwise|counter-?clockwise)\b)?"
+    r"|(?:to\s+(?:the|its)\s+)?(?P<side>left|right)\b)",
+    re.I,
+)
+# "car 2 faces the wrong way": turned round
+FACING_RE = re.compile(
+    r"^\s*(?P<who>.+?)\s+(?:is\s+)?(?:fac(?:es|ing)|pointing|points)\s+the\s+(?:other|wrong|opposite)\s+way\b",
+    re.I,
+)
 # "make it a little transparent": a step, as "a bit more transparent"
 SLIGHTLY_TRANSPARENT = r"\b(?:a (?:little )?bit|a little|slightly|somewhat|a touch)\s+(?:transparent|faded)\b"
 # "increase the transparency of car 2", "lower car 3's opacity" (a change; "... to 30 %" is a level)
@@ -446,7 +461,8 @@ HELP = (
     "I can stitch a rig ('stitch the surround view from the sample street'), place partners by GPS "
     "or by offset ('add a white sedan 30 m ahead and 5 m to the left'), load a partners file, box "
     "them, choose their 3D model and colour, show them through buildings, move them ('move car 3 5 m "
-    "forward'), hide them from the picture and show them again, remove them, and undo/redo."
+    "forward') or turn them ('turn it around'), hide them from the picture and show them again, "
+    "remove them, and undo/redo."
 )
 
 
@@ -1767,6 +1783,13 @@ class _Planner:
                 ident,
             )
             handled.add("define")
+        # A partner turned in place ------------------------------------------------------------
+        turn = TURN_RE.search(lowered) or FACING_RE.search(lowered)
+        if turn and "define" not in handled:
+            answer = self.turn(lowered, turn)
+            if answer is not None:
+                return answer
+            handled.add("turn")
         # A partner moved: by an offset from where it is, or to a place ("move it to 20 m ahead") ---
         radial = RADIAL_RE.search(lowered)
         if (offset is not None or radial) and "define" not in handled and re.search(MOVE_VERB, lowered):
@@ -2077,6 +2100,32 @@ class _Planner:
             return _reply(f"I did not understand {text[:80]!r}. {HELP}")
         return _answer("plan_tasks", {"tasks": self.tasks})
 
+    def turn(self, lowered: str, turn: re.Match) -> AIMessage | None:
+        """The tasks of 'turn car 2 around' (180), 'rotate it 90 degrees to the left', 'turn the van
+        right' (90): clockwise seen from above unless it says left or anticlockwise."""
+        groups = turn.groupdict()
+        degrees = 180.0 if groups.get("around") or "deg" not in groups else _num(groups["deg"] or "90")
+        way = groups.get("way") or groups.get("side") or "clockwise"
+        anticlockwise = way == "left" or way.startswith(("anti", "counter"))
+        if not 0 < degrees <= 360:
+            return _reply(
+                "Say how far to turn it, in degrees up to 360 ('turn car 2 90 degrees'). Nothing was changed."
+            )
+        targets = self.resolve(turn.group("who"))
+        if isinstance(targets, AIMessage):
+            return targets
+        if not targets:
+            return _reply("There are no partners to turn yet.")
+        known = [p["id"] for p in self.partners]
+        if targets == ["all"]:
+            targets = known
+        for ident in targets:
+            if ident not in known:
+                return _reply(f"There is no car {ident} in the scene (partners: {', '.join(known)}).")
+            how = f"{_fmt(degrees)} degrees {'anticlockwise' if anticlockwise else 'clockwise'}"
+            self.task("relative_pose", f"Turn partner {ident} by {how}.", ident)
+        return None
+
     def move(self, lowered: str, radial: re.Match | None) -> AIMessage | None:
         """The tasks of 'move car 3 5 m forward' (an offset from where it is), 'move it to 20 m
         ahead' (a place; an axis it does not name stays as it is) or 'move the truck 4 m closer';
@@ -2260,6 +2309,13 @@ def specialist_call(agent: str, instruction: str, ctx: dict) -> tuple[str, dict]
             if heading is not None:
                 args["heading_deg"] = heading
             return "place_partner_gps", {**args, **_tags(text)}
+        turned = re.match(rf"\s*turn\b.*?\bby\s+({NUM})\s*degrees\s+(anticlockwise|clockwise)", lowered)
+        if turned:
+            step = _num(turned.group(1))
+            return "turn_partner", {
+                "partner_id": pid,
+                "by_deg": -step if turned.group(2) == "anticlockwise" else step,
+            }
         radial = RADIAL_RE.search(text)
         if radial and re.match(r"\s*move\b", lowered):
             step = _num(radial.group(1))

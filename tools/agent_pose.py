@@ -97,6 +97,20 @@ class MoveArgs(PartnerRef):
         return self
 
 
+class TurnArgs(PartnerRef):
+    by_deg: float = Field(
+        ge=-360,
+        le=360,
+        description="degrees to turn it in place, clockwise seen from above (negative: anticlockwise)",
+    )
+
+    @model_validator(mode="after")
+    def _a_turn(self) -> TurnArgs:
+        if self.by_deg == 0:
+            raise ValueError("give by_deg, not 0")
+        return self
+
+
 class LoadPartnersArgs(AgentArgs):
     file: str = Field(min_length=1, max_length=200, description="file registry id of a partners file")
 
@@ -273,6 +287,22 @@ def make_tools(env: Env) -> list:
         scale = (distance - closer_m) / distance if distance > 0 else 1.0
         return _place(runtime, partner.id, {"ego": [x * scale, y * scale, z]}, None, None, None, "relative")
 
+    def turn_partner(partner_id: str, by_deg: float, runtime: Any = None) -> tuple[str, dict]:
+        """In place, about its own centre: a heading from north turns with it, or its ego-frame yaw."""
+        scene = env.draft(runtime)
+        partner = find_partner(scene, partner_id)
+        if partner.heading_deg is not None:
+            orientation = {"heading_deg": (partner.heading_deg + by_deg) % 360, "yaw_deg": None}
+        else:  # the yaw is counter-clockwise
+            yaw = ((partner.yaw_deg or 0.0) - by_deg + 180) % 360 - 180
+            orientation = {"yaw_deg": yaw, "heading_deg": None}
+        turned = locate(env, runtime, scene, updated(partner, **orientation))
+        way = "clockwise" if by_deg > 0 else "anticlockwise"
+        change = f"turned {turned.label()} {abs(by_deg):g} degrees {way}"
+        return f"turned partner {turned.id} {abs(by_deg):g} degrees {way}", patch(
+            put_partner(turned), focus_op(turned.id), changes=[change]
+        )
+
     def load_partners_file(file: str, runtime: Any = None) -> tuple[str, dict]:
         ctx = env.context(runtime)
         entry = ctx.files.get(file, "partners")
@@ -347,6 +377,12 @@ def make_tools(env: Env) -> list:
             "move_partner",
             MoveArgs,
             "Move a partner by metres ahead and to the left of where it is now (it keeps its heading).",
+        ),
+        make_tool(
+            turn_partner,
+            "turn_partner",
+            TurnArgs,
+            "Turn a partner in place by degrees, clockwise seen from above (negative: anticlockwise).",
         ),
         make_tool(
             load_partners_file,

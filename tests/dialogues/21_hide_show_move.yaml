@@ -1,4 +1,4 @@
-description: Hide a partner from the picture and draw it again (it stays in the scene, nothing about it is lost), and move one to a new place.
+description: Hide a partner from the picture and draw it again (it stays in the scene, nothing about it is lost), move one to a new place and turn it round.
 turns:
   - user: Stitch the surround view from the sample street
     calls:
@@ -40,3 +40,12 @@ turns:
       executed: [place_partner_relative, measure_box]
       partners: {"3": {ego_xyz: [20.0, 3.0, 0.0], boxed: true, category: hatchback}}
       reply: [moved]
+  - user: turn it around
+    calls:
+      - tool: plan_tasks
+        args: {tasks: [{agent: relative_pose, partner_id: "3"}]}
+      - {tool: turn_partner, args: {partner_id: "3", by_deg: 180}}
+    expect:
+      executed: [turn_partner, measure_box]
+      partners: {"3": {heading_deg: 277.250742, ego_xyz: [20.0, 3.0, 0.0], boxed: true}}
+      reply: [turned car 3]

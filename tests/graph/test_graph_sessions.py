@@ -514,3 +514,24 @@ def test_a_box_in_view_for_a_partner_whose_centre_is_not_is_said(graph):
     assert "its centre in no camera's view" in answer and "its box partly in view" in answer, answer
     where = _say(graph, "where is car 6?", thread="wedge")["messages"][-1].content
     assert where.startswith("Car 6 (blue suv) is 12 m ahead, in view"), where
+
+
+def test_turning_a_partner_turns_its_heading_and_box_and_undo_turns_it_back(graph):
+    before = _loaded(graph, "turn")["scene"].partner("4")
+    out = _say(graph, "turn car 4 90 degrees to the left", thread="turn")
+    after = out["scene"].partner("4")
+    assert out["turn"].error is None, out["turn"].error
+    assert after.heading_deg == pytest.approx((before.heading_deg - 90) % 360)
+    assert after.position == before.position and after.bbox != before.bbox
+    assert "turned car 4" in out["messages"][-1].content.lower()
+    undone = _say(graph, "undo", thread="turn")["scene"].partner("4")
+    assert undone.heading_deg == before.heading_deg and undone.bbox == before.bbox
+
+
+def test_turning_a_partner_placed_in_the_ego_frame_turns_its_yaw(graph):
+    _say(graph, "Stitch the surround view from the sample street", thread="yaw")
+    _say(graph, "add a white sedan 30 m ahead and 5 m to the left", thread="yaw")
+    out = _say(graph, "turn it 90 degrees to the right", thread="yaw")
+    (car,) = out["scene"].partners
+    assert out["turn"].error is None, out["turn"].error
+    assert (car.heading_deg, car.yaw_deg) == (None, -90)  # the yaw is counter-clockwise

@@ -1456,6 +1456,18 @@ SPECIALISTS = [
         {"partner_id": "3", "ahead_m": 20},
     ),
     (
+        "relative_pose",
+        "Turn partner 3 by 90 degrees anticlockwise.",
+        "turn_partner",
+        {"partner_id": "3", "by_deg": -90},
+    ),
+    (
+        "relative_pose",
+        "Turn partner 3 by 180 degrees clockwise.",
+        "turn_partner",
+        {"partner_id": "3", "by_deg": 180},
+    ),
+    (
         "foreground_rendering",
         "Hide partner 3 from the picture.",
         "set_render_style",
@@ -1655,7 +1667,10 @@ def test_a_colour_alone_paints_what_it_means(text):
 def test_a_word_alone_that_is_no_colour_is_not_painted():
     for text in ("no, blue car", "actually not car 2, blue", "please"):
         name, args = plan(text, partners=THREE, focus="7")
-        assert name != "plan_tasks" or not any("Paint" in t["instruction"] for t in args["tasks"]), (text, args)
+        assert name != "plan_tasks" or not any("Paint" in t["instruction"] for t in args["tasks"]), (
+            text,
+            args,
+        )
 
 
 @pytest.mark.parametrize(
@@ -2218,3 +2233,30 @@ def test_counts_and_second_thoughts_about_partners(text, instructions):
 def test_nothing_for_a_retracted_or_counted_command(text):
     name, args = plan(text, partners=THREE, focus="7")
     assert name == "reply" and "car 2" not in args["text"], args
+
+
+@pytest.mark.parametrize(
+    ("text", "ids", "how"),
+    [
+        ("turn car 3 around", ["3"], "180 degrees clockwise"),
+        ("rotate car 5 by 90 degrees", ["5"], "90 degrees clockwise"),
+        ("rotate the van 45 degrees to the left", ["2"], "45 degrees anticlockwise"),
+        ("spin car 7 30° counter-clockwise", ["7"], "30 degrees anticlockwise"),
+        ("turn it right", ["7"], "90 degrees clockwise"),
+        ("car 4 is facing the wrong way", ["4"], "180 degrees clockwise"),
+        ("turn cars 3 and 5 round", ["3", "5"], "180 degrees clockwise"),
+    ],
+)
+def test_a_partner_turned_in_place(text, ids, how):
+    name, args = plan(text, partners=THREE, focus="7")
+    assert name == "plan_tasks", args
+    assert [(t["agent"], t["partner_id"], t["instruction"]) for t in args["tasks"]] == [
+        ("relative_pose", i, f"Turn partner {i} by {how}.") for i in ids
+    ]
+
+
+def test_turn_with_a_colour_paints_and_a_turn_too_far_is_refused():
+    name, args = plan("turn car 5 blue", partners=THREE)
+    assert name == "plan_tasks" and [t["instruction"] for t in args["tasks"]] == ["Paint partner 5 blue."]
+    name, args = plan("spin car 5 400 degrees", partners=THREE)
+    assert name == "reply" and "up to 360" in args["text"]
