@@ -95,7 +95,12 @@ AHEAD_RE = re.compile(
 AHEAD_FIRST_RE = re.compile(
     rf"\b(ahead|forwards?|back(?:wards?)?)\s+(?:by\s+)?({NUM})\s*{LENGTH_UNIT}\b", re.I
 )
-SIDE_FIRST_RE = re.compile(rf"\b(?:to\s+the\s+)?(left|right)\s+(?:by\s+)?({NUM})\s*{LENGTH_UNIT}\b", re.I)
+# the side first: "move it left 2 m" ("the car on the left 2 m forward": which car, not which way)
+SIDE_FIRST_RE = re.compile(
+    r"\b(?<!on the )(?<!on our )(?<!on my )(?:to\s+the\s+)?(left|right)"
+    rf"\s+(?:by\s+)?({NUM})\s*{LENGTH_UNIT}\b",
+    re.I,
+)
 # along the line to the ego: "move the truck 4 m closer", "push car 4 10 m further away"
 DISTANCE_RE = re.compile(rf"\b{NUM}\s*{LENGTH_UNIT}(?![a-z])", re.I)
 DIRECTION_RE = re.compile(
@@ -111,6 +116,14 @@ PRONOUN_RE = re.compile(
 SAME_COLOUR_RE = re.compile(
     rf"\b(?:(?:in|to)\s+)?(?:the\s+)?(?:same\s+colou?r\s+as|colou?r\s+of|match(?:es)?(?:\s+the\s+colou?r\s+of)?)\s+"
     rf"(?P<ref>(?:the\s+)?{VEHICLE}\s*#?\s*\d+|#?\d+\b|the\s+[a-z]+(?:\s+(?!one\b)[a-z]+)?)",
+    re.I,
+)
+EVERY_PARTNER_RE = re.compile(
+    r"\b(?:each|every|all(?:\s+the)?)\s+(?:partners?|cars?|vehicles?)\b|\bthe\s+(?:partners|cars|vehicles)\b"
+    r"|\ball of them\b"
+)
+MATCH_TO_RE = re.compile(
+    rf"^\s*match\s+(?P<who>(?:the\s+)?{VEHICLE}\s*#?\s*\d+|#?\d+|it|the\s+[a-z]+(?:\s+[a-z]+)?)\s+(?:to|with)\s+",
     re.I,
 )
 QUESTION_RE = re.compile(
@@ -137,7 +150,7 @@ ANOTHER_ONE = rf"(?:an?|another)\s+(?:[a-z]+\s+){{0,3}}?{VEHICLE}\b(?=[^,;]*?(?:
 # the verbs a command (or one clause of it) starts with
 COMMAND_VERB = (
     r"(?:don't|do not|never|keep|leave|make|paint|colou?r|show|use|remove|delete|erase"
-    r"|add|set|turn|change|give|put|place"
+    r"|add|set|turn|rotate|spin|flip|change|give|put|place"
     r"|spawn|render|load|stitch|swap|replace|hide|unhide|move|shift|push|nudge|drive|bring|take|drop|undo"
     r"|redo|restore|reposition|relocate|let\s+me|get\s+rid|box|mark|measure)"
 )
@@ -149,6 +162,9 @@ CLAUSE_RE = re.compile(
     rf"|{VEHICLE}\s*#?\s*\d+\s+(?:more|less|fully|half|a bit|\d)"  # "... and car 4 more transparent"
     rf"|{ANOTHER_ONE})",  # "add a bus 20 m ahead and a van 10 m behind"
     re.I,
+)
+STARTS_WITH_VERB = re.compile(
+    rf"\s*(?:(?:please|just|only|actually|also|maybe|then|now)\s+)*{COMMAND_VERB}\b", re.I
 )
 ADD_VERB = r"(?:add|put|place|spawn|insert|create|there is|there's|new)"  # a new partner
 # words a clause may start with before what it asks ("please", "and", "wait, ...")
@@ -178,6 +194,9 @@ TAKE_BACK_RE = re.compile(
     r"\s*(?:(?:no|nope|wait|actually|oh|hmm|sorry|oops)[\s,!.-]+)*(?:please\s+)?(?:don't|do not)"
     r"(?:\s+(?:do\s+)?(?:that|it|this))?(?:\s+please)?[\s.!]*"
 )
+PAINT_WORDS = (
+    r"\b(?:make|paint|colou?r|change|set|recolou?r|be|want|like|give|use)\b"  # "turn" too, but in a turn
+)
 PAINT_VERB = re.compile(r"\b(?:make|paint|colou?r|turn|change|set|recolou?r)\b")
 MOVE_VERB = r"\b(?:move|shift|push|nudge|slide|bring|pull|drive|reposition|relocate)\b"  # one that exists
 # a partner turned in place: "turn car 2 around", "rotate it 90 degrees to the left", "spin the van 45"
@@ -186,13 +205,14 @@ TURN_RE = re.compile(
     rf"|{VEHICLE}s?\s*#?\s*\d+(?:\s*(?:,|and|&)\s*(?:{VEHICLE}\s*)?#?\d+)*|#\d+|the\s+[a-z]+(?:\s+[a-z]+)?)"
     r"\s+(?:(?P<around>(?:a)?round|the other way)\b"
     rf"|(?:by\s+)?(?P<deg>{NUM})\s*(?:°|deg(?:rees?)?\b)?(?:\s*(?:to\s+(?:the|its)\s+)?"
-    r"(?P<way>left|right|clockwise|anti-?clockwise|counter-?clockwise)\b)?"
+    r"(?P<way>left|right|clockwise|anti-?clockwise|counter-?clockwise|ccw|cw)\b)?"
     r"|(?:to\s+(?:the|its)\s+)?(?P<side>left|right)\b)",
     re.I,
 )
 # "car 2 faces the wrong way": turned round
 FACING_RE = re.compile(
-    r"^\s*(?P<who>.+?)\s+(?:is\s+)?(?:fac(?:es|ing)|pointing|points)\s+the\s+(?:other|wrong|opposite)\s+way\b",
+    r"^\s*(?P<who>.+?)\s+(?:is\s+)?(?:fac(?:es|ing)|pointing|points)\s+the\s+(?:other|wrong|opposite)\s+way\b"
+    r"(?![^?]*\?)",  # a question ("is car 2 facing the wrong way?") changes nothing
     re.I,
 )
 # "make it a little transparent": a step, as "a bit more transparent"
@@ -208,10 +228,14 @@ PLURAL_RE = re.compile(
 )
 # where a partner is, as seen from the ego: "the nearest truck", "the car in front of us", "the one
 # on the left" ("30 m ahead", "to the left" are offsets, not descriptions)
+_PICKED = rf"\b(?:one|{VEHICLE})s?\s+(?:(?:directly|straight|right|just)\s+)?"  # "the car (straight) ahead"
 FRONT_RE = re.compile(
     r"\bin front\b(?!\s+of\s+(?:the\s+)?(?:car|partner|truck|van|bus|building))|\bahead of us\b"
+    rf"|{_PICKED}ahead\b(?!\s+of\b)"
 )
-BEHIND_US_RE = re.compile(r"\bbehind\s+(?:us|me|the ego|our car)\b")
+BEHIND_US_RE = re.compile(
+    rf"\bbehind\s+(?:us|me|the ego|our car)\b|{_PICKED}behind\b(?!\s+(?:the|a|it|car)\b)"
+)
 SIDE_WORD_RE = re.compile(r"\bon\s+(?:the|our|my)\s+(left|right)\b")
 MARGIN_M = 1.0  # a partner this close to the ego's axis is neither left nor right of it
 NEAREST_RE = re.compile(r"\b(nearest|closest|farthest|furthest)\b")
@@ -292,7 +316,8 @@ _NOT_A_COUNT = (
     r"(?!\s+(?:of|copies|times|more|others?)\b|\s+(?!pls\b|thanks\b|is\b|was\b|this\b)[a-z]{2,}s\b)"
 )
 BARE_NUMBER_RE = re.compile(
-    rf"\b(hide|unhide|show|mark|box|remove|delete|make|paint|colou?r|recolou?r|move|shift)\s+(?:number\s+)?#?(\d+)\b"
+    r"(\b(?:hide|unhide|show|mark|box|remove|delete|make|paint|colou?r|recolou?r|move|shift|turn|rotate|spin"
+    r"|flip)|^\s*)\s*(?:number\s+)?#?(\d+)\b"
     rf"{_NOT_A_UNIT}{_NOT_A_COUNT}",
     re.I,
 )
@@ -385,11 +410,13 @@ BARE_COLOUR_RE = re.compile(
     re.I,
 )
 # partners and their colours with no verb: "car 1 yellow, car 3 black"
-PARTNER_COLOUR = (
-    rf"(?:{VEHICLE}\s*#?\s*\d+|#\d+)\s+(?:in\s+|to\s+)?"
-    r"(#[0-9a-f]{6}|[a-z]+(?:\s+(?!and\b|please\b)[a-z]+)?)"
+PARTNER_COLOUR = (  # a partner, and its colour unless it shares the next one's ("car 2 and car 4 blue")
+    rf"(?:{VEHICLE}\s*#?\s*\d+|#\d+)(?:\s+(?:in\s+|to\s+)?(?!and\b)"
+    r"(#[0-9a-f]{6}|[a-z]+(?:\s+(?!and\b|please\b)[a-z]+)?))?"
 )
 PARTNER_COLOUR_RE = re.compile(PARTNER_COLOUR, re.I)
+PARTNER_LAST_RE = re.compile(rf"(?:{VEHICLE}s?\s*#?\s*\d+|#\d+)\s*$", re.I)
+PAIR_BOUNDARY_RE = re.compile(rf"\s*(?:,\s*and|,|\band\b)\s+(?=(?:{VEHICLE}\s*#?\s*\d+|#\d+)\s)", re.I)
 COLOUR_LIST_RE = re.compile(
     rf"\s*{PARTNER_COLOUR}(?:\s*(?:,\s*and|,|;|and|&)\s*{PARTNER_COLOUR})*(?:[,\s]+please)?\s*[.!]*\s*",
     re.I,
@@ -426,11 +453,19 @@ MODEL_PHRASES = tuple(
 ALL_RE = re.compile(
     r"\b(all|every|each)\b\s*(?:the\s+)?(?:partners?|cars?|vehicles?|of them)|\bthem all\b"
     r"|\beverything\b|\beveryone\b|\beverybody\b|\b(?:for|on|to)\s+(?:them\s+)?all\b(?!\s+(?:but|except)\b)"
+    r"(?!\s+(?!(?:the|of|partners?|cars?|vehicles?|please|pls)\b)[a-z]{3,})"  # "for all trucks": a kind
     # "hide all", "colour all red" (not "make all trucks red": that is a description)
     r"|\b(?:hide|unhide|show|box|mark|remove|delete|colou?r|paint|make)\s+all\b(?=\s*(?:[a-z]+\s*)?[.!?]*\s*$)",
     re.I,
 )
-METHODS = ("homography", "identity", "calibrated", "svudis")
+# how users name a method: "with udis", "using calibration", "the sv-udis method"
+METHOD_WORDS = {
+    "svudis": r"sv-?udis|udis",
+    "calibrated": r"calibrated|calibration",
+    "homography": r"homograph(?:y|ies)",
+    "identity": r"identity",
+    "mesh": r"mesh",
+}
 CATEGORY_WORDS = (
     "sedan",
     "hatchback",
@@ -539,6 +574,11 @@ def id_mentions(text: str) -> list[tuple[str, int]]:
     return out
 
 
+def stitch_method(lowered: str) -> str:
+    """The stitching method a command names ("with the mesh method", "using calibration"), else auto."""
+    return next((m for m, words in METHOD_WORDS.items() if re.search(rf"\b(?:{words})\b", lowered)), "auto")
+
+
 def explicit_ids(text: str) -> list[str]:
     return list(dict.fromkeys(ident for ident, _ in id_mentions(text)))
 
@@ -567,7 +607,7 @@ def last_colour(text: str) -> str | None:
     words = re.findall(r"#[0-9a-f]{6}|[a-z]+", text.lower())
     for j in range(len(words) - 1, -1, -1):
         named, used = parse_colour(words[j])
-        if named is None:
+        if named is None or (j > 0 and words[j - 1] == "not"):  # "make it blue not red": blue
             continue
         if j > 0:
             pair, used_pair = parse_colour(f"{words[j - 1]} {words[j]}")
@@ -784,10 +824,30 @@ def shorthand(text: str) -> str:
     """'hide 4', 'show 5 thru bldg', 'teh van' -> 'hide car 4', 'show car 5 through building', 'the van'."""
     text = THE_TYPO_RE.sub("the", text)
     text = re.sub(r"\bthru\b", "through", text, flags=re.I)
+    text = re.sub(r"\bfwd\b", "forward", text, flags=re.I)
     text = re.sub(r"\bbldgs?\b", "building", text, flags=re.I)
     text = COUNT_RE.sub("the ", text)  # "the 2 trucks": the trucks (a count, no partner's number)
-    named, count = BARE_NUMBER_RE.subn(lambda m: f"{m.group(1)} car {m.group(2)}", text)
+    # "hide 4", "5 see-through": the number of a partner (a command starting with one has no verb)
+    named, count = BARE_NUMBER_RE.subn(lambda m: f"{m.group(1)} car {m.group(2)}".lstrip(), text)
     return NEXT_BARE_NUMBER_RE.sub(lambda m: f"{m.group(1)} car {m.group(2)}", named) if count else named
+
+
+def colour_pairs_apart(clause: str) -> list[str]:
+    """'hide car 5 and car 1 red' -> ['hide car 5', 'car 1 red']: a partner and its colour after
+    'and' or a comma is a paint job of its own (a verbless one, planned as 'make car 1 red')."""
+    cuts = list(PAIR_BOUNDARY_RE.finditer(clause))
+    out, start = [], 0
+    for index, cut in enumerate(cuts):
+        end = cuts[index + 1].start() if index + 1 < len(cuts) else len(clause)
+        piece = clause[cut.end() : end]
+        pair = PARTNER_COLOUR_RE.fullmatch(re.sub(r"[,\s]+please\s*$|[.!]+$", "", piece.strip()))
+        before = clause[start : cut.start()]
+        shared = PAINT_VERB.search(before) and PARTNER_LAST_RE.search(before)  # "make car 7 and car 12 red"
+        if pair and pair.group(1) and colour_phrase(pair.group(1)) and not shared:
+            out += [clause[start : cut.start()], piece]
+            start = end
+    out.append(clause[start:])
+    return [re.sub(r"^\s*(?:,\s*and|,|and)\s+", "", c) for c in out if c.strip(" ,")]
 
 
 def joined_moves(clauses: list[str]) -> list[str]:
@@ -952,7 +1012,7 @@ class _Planner:
                 return kept
             spared = self.by_place(tail.lower(), [p for p in self.partners if p["id"] in kept]) or []
             dropped = (
-                set(explicit_ids(tail))
+                set(explicit_ids(tail) or re.findall(rf"\b(\d+)\b{_NOT_A_UNIT}", tail))  # "all but 2"
                 | {p["id"] for p in self.described(tail) or []}
                 | {p["id"] for p in spared}  # "every car except the nearest one"
             )
@@ -1346,6 +1406,8 @@ class _Planner:
         if compared is not None:
             return compared
         ids = explicit_ids(text)
+        if not ids and EVERY_PARTNER_RE.search(rest):  # "where is each car?", "where are the partners?"
+            ids = list(self.ids)
         if not ids:
             described = self.described(rest)
             if described is None and self.by_place(rest, self.partners) is None:
@@ -1385,19 +1447,24 @@ class _Planner:
     def borrowed_colour(self, text: str) -> str | AIMessage:
         """'make car 3 the same colour as car 4' -> 'make car 3 black' (car 4 is black); the text
         as it is when it borrows no colour; a reply when the partner it names has none."""
-        match = SAME_COLOUR_RE.search(text)
-        if match is None or QUESTION_RE.match(text.lower()):  # "what's the colour of the van?" asks
-            return text
-        reference = match.group("ref")
-        named = self.ids_in(reference)
-        found = [p for p in self.partners if p["id"] in named]
-        if len(found) != 1:
-            which = "could be " + " or ".join(self.label(p) for p in found) if found else "fits no partner"
-            return _reply(f"'{reference.strip()}' {which}; say whose colour to use. Nothing was changed.")
-        colour = found[0].get("color")
-        if not colour:
-            return _reply(f"{self.label(found[0])} has no colour set to copy. Nothing was changed.")
-        return text[: match.start()] + colour + text[match.end() :]
+        # "match car 2 to car 1": car 2 takes car 1's colour
+        text = MATCH_TO_RE.sub(lambda m: f"make {m.group('who')} the same colour as ", text)
+        if QUESTION_RE.match(text.lower()) or re.match(r"\s*(?:does|do|did)\b", text, re.I):
+            return text  # "what's the colour of the van?", "does car 4 match car 1?" ask
+        for match in reversed(list(SAME_COLOUR_RE.finditer(text))):  # each borrowing, from the end
+            reference = match.group("ref")
+            named = self.ids_in(reference)
+            found = [p for p in self.partners if p["id"] in named]
+            if len(found) != 1:
+                which = (
+                    "could be " + " or ".join(self.label(p) for p in found) if found else "fits no partner"
+                )
+                return _reply(f"'{reference.strip()}' {which}; say whose colour to use. Nothing was changed.")
+            colour = found[0].get("color")
+            if not colour:
+                return _reply(f"{self.label(found[0])} has no colour set to copy. Nothing was changed.")
+            text = text[: match.start()] + " " + colour + text[match.end() :]
+        return text
 
     def plan(self, text: str) -> AIMessage:
         stripped = POSSIBLE_RE.sub("", shorthand(text.strip()))  # "is it possible to ..."
@@ -1511,7 +1578,9 @@ class _Planner:
             return _reply("OK, nothing was changed.")
         if CANCELLED_RE.search(lowered):
             return _reply("OK, nothing was changed.")
-        clauses = joined_moves([c for c in CLAUSE_RE.split(stripped) if c and c.strip()])
+        # a semicolon always ends a command: "hide 2; frobnicate 4; remove 5" has three
+        parts = [c for part in re.split(r"\s*;\s*", stripped) for c in CLAUSE_RE.split(part) if c]
+        clauses = joined_moves([p for c in parts for p in colour_pairs_apart(c) if p.strip()])
         if len(clauses) == 1 and NEGATED_RE.match(lowered):
             return self.nothing_for(stripped) or _reply("OK, nothing was changed.")
         if len(clauses) == 1:
@@ -1520,6 +1589,8 @@ class _Planner:
         for index, clause in enumerate(clauses):  # each clause read on its own, the tasks in one plan
             if index and re.match(ANOTHER_ONE, clause, re.I):
                 clause = "add " + clause  # the verb of the command's first new partner
+            if COLOUR_LIST_RE.fullmatch(clause.lower()) and self.listed_colours(clause.lower()):
+                clause = "make " + clause  # "hide car 5 and car 1 red": car 1 is painted
             clause = pending + clause
             keeps_drawn = KEEP_DRAWN_RE.match(clause) and not any(
                 self.user_hidden(i) for i in explicit_ids(clause)
@@ -1543,7 +1614,8 @@ class _Planner:
             before = len(self.tasks)
             answer = self.command(clause, clause.lower())
             added = self.tasks[before:]
-            if not self.understood and index + 1 < len(clauses):
+            following = clauses[index + 1] if index + 1 < len(clauses) else None
+            if not self.understood and following and not self.own_command(following):
                 pending = clause + " and "  # "make car 2 and car 3 more transparent": one predicate
                 continue
             pending = ""
@@ -1558,29 +1630,43 @@ class _Planner:
         return _answer("plan_tasks", {"tasks": self.tasks})
 
     def bare_colour(self, lowered: str) -> AIMessage | None:
-        """'no, blue', 'I meant yellow': a colour alone repaints what 'it' is; after a colour change,
-        with a correcting word, in place of that change (undo then goes back past both)."""
+        """'no, blue', 'I meant yellow': a colour alone repaints what 'it' is; right after a change
+        that only painted, with a correcting word, in place of that change (undo then goes back past
+        both). 'not red, blue' is about what is red: the last paint job if that was red, else the red
+        partner."""
         match = BARE_COLOUR_RE.fullmatch(lowered)
         colour = colour_phrase(match.group("colour")) if match else None
         if colour is None:
             return None
         lead, tail = match.group("lead"), match.group("tail")
-        not_colour = re.search(r"\bnot\s+([a-z]+(?:\s+[a-z]+)?)", lead)
-        if not_colour and colour_phrase(not_colour.group(1).strip()) is None:
+        not_said = re.search(r"\bnot\s+([a-z]+(?:\s+[a-z]+)?)", lead)
+        not_colour = colour_phrase(not_said.group(1).strip()) if not_said else None
+        if not_said and not_colour is None:
             return None  # "not car 2, blue" is not about a colour: left to the other readings
         last = self.ctx.get("last_tasks") or []
+        painted_only = bool(last) and all(t.get("agent") == "asset_management" for t in last)
+        painted = [t for t in last if re.search(r"^Paint partner \S+ (.+)\.$", t.get("instruction", ""))]
+        if not_colour is not None and not any(t["instruction"].endswith(f" {not_colour}.") for t in painted):
+            return self.command(f"make the {not_colour} one {colour}", f"make the {not_colour} one {colour}")
         correcting = re.search(
             r"\b(?:no|nope|actually|rather|instead|meant|mean|not|make that)\b", lead + tail
         )
-        if correcting and any(t.get("agent") == "asset_management" for t in last):
+        if correcting and painted_only and self.ctx.get("last_change_correctable"):
             return self.instead(f"no, make it {colour} instead")
         return self.command(f"make it {colour}", f"make it {colour}")
 
+    def own_command(self, clause: str) -> bool:
+        """Whether a clause is a command of its own (a verb, or partners with their colours), not the
+        rest of the one before ("make car 2 and | car 3 more transparent")."""
+        return bool(STARTS_WITH_VERB.match(clause)) or bool(
+            COLOUR_LIST_RE.fullmatch(clause.lower()) and self.listed_colours(clause.lower())
+        )
+
     @staticmethod
     def listed_colours(lowered: str) -> bool:
-        """Whether every item of a verbless 'car N colour' list names a colour."""
+        """Whether a verbless 'car N colour' list names colours only, the last partner's included."""
         phrases = [m.group(1) for m in PARTNER_COLOUR_RE.finditer(lowered)]
-        return bool(phrases) and all(colour_phrase(p) for p in phrases)
+        return bool(phrases) and phrases[-1] is not None and all(colour_phrase(p) for p in phrases if p)
 
     def instead(self, text: str) -> AIMessage | None:
         """'no, make car 3 blue instead', 'no, just hide it': a whole command after a correcting word
@@ -1698,7 +1784,7 @@ class _Planner:
             if rig is None:
                 choices = ", ".join(f["id"] for f in self.files if f.get("kind") == "rig") or "none"
                 return _reply(f"Which rig should I stitch? Allowed rigs: {choices}.")
-            method = next((m for m in METHODS if re.search(rf"\b{m}\b", lowered)), "auto")
+            method = stitch_method(lowered)
             self.task(
                 "background_stitching", f"Stitch the surround view from rig '{rig}' with method {method}."
             )
@@ -1950,15 +2036,14 @@ class _Planner:
             about = lowered[: model.start()] + " " + lowered[model.end() :]
         else:  # models for several partners
             about = MODEL_PAIR_RE.sub(" ", lowered)
-        painted = re.sub(rf"\bthe\s+[a-z]+\s+(?=(?:one|{VEHICLE})\b)", "the ", about)
+        painted = re.sub(rf"\bthe\s+[a-z]+\s+(?=(?:ones?|{VEHICLE}s?)\b)", "the ", about)
         bare = re.fullmatch(  # "car 3 red please": a partner and a colour, no verb
             rf"\s*(?:please\s+)?(?:{VEHICLE}\s*#?\s*\d+|it|the\s+[a-z]+(?:\s+one)?)"
             r"\s+(?:in\s+)?[a-z ]+?\s*(?:please)?[.!]*\s*",
             painted,
         )
         if "define" not in handled and (
-            re.search(r"\b(make|paint|colou?r|turn|change|set|recolou?r|be|want|like|give|use)\b", painted)
-            or bare
+            re.search(PAINT_WORDS if "turn" in handled else rf"{PAINT_WORDS}|\bturn\b", painted) or bare
         ):
             colour = last_colour(before_exception(painted))  # "make car 1 red, not blue": red
             described = self.colour_by_description(about)
@@ -2106,12 +2191,20 @@ class _Planner:
         groups = turn.groupdict()
         degrees = 180.0 if groups.get("around") or "deg" not in groups else _num(groups["deg"] or "90")
         way = groups.get("way") or groups.get("side") or "clockwise"
-        anticlockwise = way == "left" or way.startswith(("anti", "counter"))
+        anticlockwise = (way == "left" or way.startswith(("anti", "counter", "ccw"))) != (degrees < 0)
+        degrees = abs(degrees)
         if not 0 < degrees <= 360:
             return _reply(
                 "Say how far to turn it, in degrees up to 360 ('turn car 2 90 degrees'). Nothing was changed."
             )
-        targets = self.resolve(turn.group("who"))
+        who = turn.group("who")
+        if degrees == 360:
+            return _reply(f"A full turn leaves {who} as it is. Nothing was changed.")
+        if who.startswith("the ") and self.described(who) is None:  # "turn the view around"
+            return _reply(
+                f"No partner fits '{who}'; I can turn partners ('turn car 2 around'). Nothing was changed."
+            )
+        targets = self.resolve(who)
         if isinstance(targets, AIMessage):
             return targets
         if not targets:
@@ -2290,7 +2383,7 @@ def specialist_call(agent: str, instruction: str, ctx: dict) -> tuple[str, dict]
             rig = next((i for i in ids if re.search(rf"\b{re.escape(i)}\b", lowered)), None)
         if rig is None:
             return None
-        method = next((m for m in (*METHODS, "auto") if re.search(rf"\b{m}\b", lowered)), "auto")
+        method = stitch_method(lowered)
         return "stitch_surround_view", {"rig": rig, "method": method}
     if agent == "relative_pose":
         if re.search(r"\b(load|read|import)\b", lowered):

@@ -226,6 +226,8 @@ def make_tools(env: Env) -> list:
             }
             partner = PartnerState.model_validate({**base, **fields})
         else:
+            if fields.get("category", existing.category) != existing.category:  # a bus now: a bus's size
+                fields.update(typical_size(env, runtime, fields["category"]))
             partner = updated(existing, source=source, **fields)
         partner = locate(env, runtime, scene, partner)
         verb = "placed" if existing is None else "moved"

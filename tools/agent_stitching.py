@@ -96,7 +96,8 @@ def make_tools(env: Env) -> list:
         return summary, patch(
             set_rig_op(ref, key, chosen, ego),
             changes=[
-                f"stitched the {entry.id} surround view ({len(loaded.cameras)} cameras, {width}x{height})"
+                f"stitched the {entry.id} surround view ({len(loaded.cameras)} cameras, {width}x{height}, "
+                f"method {chosen})"
             ],
             panorama=str(store.panorama_dir(key) / "panorama.png"),
         )

@@ -535,3 +535,11 @@ def test_turning_a_partner_placed_in_the_ego_frame_turns_its_yaw(graph):
     (car,) = out["scene"].partners
     assert out["turn"].error is None, out["turn"].error
     assert (car.heading_deg, car.yaw_deg) == (None, -90)  # the yaw is counter-clockwise
+
+
+def test_a_partner_said_again_as_another_kind_takes_that_kind_s_size(graph):
+    before = _loaded(graph, "bus")["scene"].partner("3")
+    out = _say(graph, "Partner car 3 is a blue bus at 39.95712, 116.31071, heading 10 degrees", thread="bus")
+    bus = out["scene"].partner("3")
+    assert (bus.category, bus.color) == ("bus", "blue")
+    assert bus.length_m > 10 > before.length_m, (before.length_m, bus.length_m)

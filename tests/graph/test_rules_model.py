@@ -2260,3 +2260,143 @@ def test_turn_with_a_colour_paints_and_a_turn_too_far_is_refused():
     assert name == "plan_tasks" and [t["instruction"] for t in args["tasks"]] == ["Paint partner 5 blue."]
     name, args = plan("spin car 5 400 degrees", partners=THREE)
     assert name == "reply" and "up to 360" in args["text"]
+
+
+@pytest.mark.parametrize(
+    ("text", "method"),
+    [
+        ("stitch the sample street with the mesh method", "mesh"),
+        ("stitch the street using calibration", "calibrated"),
+        ("stitch the street with udis", "svudis"),
+        ("stitch the street with the SV-UDIS method", "svudis"),
+        ("stitch the street with homographies", "homography"),
+        ("stitch the street", "auto"),
+    ],
+)
+def test_the_stitching_method_a_command_names(text, method):
+    name, args = plan(text, stitched=False)
+    assert name == "plan_tasks"
+    instruction = args["tasks"][0]["instruction"]
+    assert instruction.endswith(f"with method {method}."), instruction
+    assert specialist_call("background_stitching", instruction, {"files": FILES}) == (
+        "stitch_surround_view",
+        {"rig": "street", "method": method},
+    )
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        (
+            "3 and 5 see-through",
+            [("3", "Show partner 3 through occluders."), ("5", "Show partner 5 through occluders.")],
+        ),
+        ("turn 3 90 left", [("3", "Turn partner 3 by 90 degrees anticlockwise.")]),
+        ("turn car 2 45 deg ccw", [("2", "Turn partner 2 by 45 degrees anticlockwise.")]),
+        ("rotate car 2 by -90", [("2", "Turn partner 2 by 90 degrees anticlockwise.")]),
+        (
+            "paint car 5 white and rotate it 90 degrees",
+            [("5", "Turn partner 5 by 90 degrees clockwise."), ("5", "Paint partner 5 white.")],
+        ),
+        ("turn the silver trucks around", [("3", "Turn partner 3 by 180 degrees clockwise.")]),
+        (
+            "hide car 5 and car 7 red",
+            [("7", "Paint partner 7 red."), ("5", "Hide partner 5 from the picture.")],
+        ),
+        (
+            "car 7 yellow, car 3 black, and hide car 5",
+            [
+                ("7", "Paint partner 7 yellow."),
+                ("3", "Paint partner 3 black."),
+                ("5", "Hide partner 5 from the picture."),
+            ],
+        ),
+        (
+            "make car 2 match car 5 and car 3 match car 7",
+            [("2", "Paint partner 2 black."), ("3", "Paint partner 3 red.")],
+        ),
+        ("match car 2 to car 7", [("2", "Paint partner 2 red.")]),
+        ("make it blue not red", [("7", "Paint partner 7 blue.")]),
+        ("hide all but 2", [(i, f"Hide partner {i} from the picture.") for i in ("3", "5", "7", "4")]),
+        (
+            "use the milk truck model for all trucks",
+            [(i, f"Use the 'milk truck' model for partner {i}.") for i in ("3", "5")],
+        ),
+        ("move 7 10m fwd", [("7", "Move partner 7 by 10 m ahead and 0 m to the left.")]),
+    ],
+)
+def test_terse_mixed_and_borrowed_wordings_act_on_the_partners_named(text, expected):
+    name, args = plan(text, partners=THREE, focus="7")
+    assert name == "plan_tasks", args
+    found = [(t["partner_id"], t["instruction"]) for t in args["tasks"] if t["agent"] != "view_change"]
+    assert sorted(found) == sorted(expected), found
+
+
+@pytest.mark.parametrize(
+    ("text", "answer"),
+    [
+        ("turn the view around", "No partner fits 'the view'"),
+        ("turn car 2 360 degrees", "A full turn leaves car 2 as it is"),
+        ("hide 2; frobnicate 4; remove 5", "I did not understand 'frobnicate 4'"),
+        ("paint car 7 red; turn car 4 arund; box car 3", "I did not understand 'turn car 4 arund'"),
+    ],
+)
+def test_a_part_that_names_no_partner_or_is_not_understood_changes_nothing(text, answer):
+    name, args = plan(text, partners=THREE, focus="7")
+    assert name == "reply" and answer in args["text"], args
+
+
+def test_a_question_about_a_turn_or_a_match_changes_nothing():
+    for text in ("car 2 is facing the wrong way?", "does car 4 match car 3?"):
+        assert plan(text, partners=THREE, focus="7")[0] == "reply", text
+
+
+@pytest.mark.parametrize(
+    ("text", "ids"),
+    [
+        ("hide the car ahead", ["2", "4"]),
+        ("box the car behind", ["5", "6"]),
+        ("hide the car straight ahead", ["2", "4"]),
+    ],
+)
+def test_the_car_ahead_or_behind_is_picked_by_place(text, ids):
+    placed = [{**p, "ego_xy": [18, 0.1] if p["id"] == "2" else p["ego_xy"]} for p in PLACED if p["id"] != "3"]
+    name, args = plan(text, partners=placed, focus="4")
+    assert name == "ask_user", args
+    assert [o.split()[1] for o in args["options"]] == ids
+
+
+def test_the_car_on_the_left_is_which_car_not_which_way():
+    name, args = plan("move the car on the left 2 m forward", partners=PLACED)
+    assert [t["instruction"] for t in args["tasks"]] == ["Move partner 3 by 2 m ahead and 0 m to the left."]
+
+
+def test_where_is_each_car_answers_for_every_partner():
+    name, args = plan("where is each car?", partners=PLACED, focus="3")
+    assert name == "reply" and args["about"] == ["2", "3", "4", "5", "6"], args
+
+
+@pytest.mark.parametrize(
+    ("last", "text", "expected", "reverts"),
+    [
+        # the last change did more than paint: the colour goes to "it", the rest stays
+        (
+            [
+                ("asset_management", "Paint partner 3 red."),
+                ("foreground_rendering", "Hide partner 5 from the picture."),
+            ],
+            "I meant blue",
+            "3",
+            False,
+        ),
+        # "not red": the last paint job was not red, so the red partner is meant
+        ([("asset_management", "Paint partner 3 green.")], "not red, blue", "7", False),
+        ([("asset_management", "Paint partner 3 green.")], "not green, blue", "3", True),
+    ],
+)
+def test_which_colour_change_a_bare_colour_corrects(last, text, expected, reverts):
+    tasks = [{"agent": a, "instruction": i, "partner_id": i.split()[2]} for a, i in last]
+    name, args = plan(text, partners=THREE, focus="3", last_tasks=tasks, last_change_correctable=True)
+    assert name == "plan_tasks", args
+    assert [t["partner_id"] for t in args["tasks"]] == [expected]
+    assert bool(args.get("revert_last")) is reverts
