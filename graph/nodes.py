@@ -347,6 +347,7 @@ class Agents:
         update: dict[str, Any] = {}
         if continuing:
             turn: TurnReport = state["turn"]
+            update["history"] = history.model_copy(update={"asked_about": []})  # read once, as below
         else:
             humans = [m for m in state.get("messages", []) if isinstance(m, HumanMessage)]
             command = _text(humans[-1]) if humans else ""
@@ -428,6 +429,8 @@ class Agents:
             }
         if name == "ask_user":
             question = Clarify(question=args_model.question, options=list(args_model.options))
+            # the command is planned again with the answer, from what it read the first time
+            update["history"] = history
             return {**update, "turn": turn, "clarify": question, "route": "clarify"}
         if name in ("undo", "redo"):
             return {

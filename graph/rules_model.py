@@ -129,7 +129,8 @@ MATCH_TO_RE = re.compile(
 QUESTION_RE = re.compile(
     r"^\s*(?P<word>is|are|where(?:'s| is| are)|what colou?r (?:is|are)|what(?:'?s| is) the colou?r of"
     r"|(?:what|which) (?:3d )?model (?:does|do|is|are)|(?:in )?(?:which|what) camera (?:sees|is|has|shows)"
-    r"|how far(?: away)?(?: from (?:us|me|the ego))? (?:is|are))\b"
+    r"|how far(?: away)?(?: from (?:us|me|the ego))? (?:is|are)"
+    r"|which way (?:is|are|does|do)|what(?:'?s| is) the heading of|what heading (?:is|does|has))\b"
 )
 # the whole command is an undo or redo: a count in it can only be the number of steps
 HISTORY_RE = re.compile(
@@ -899,6 +900,15 @@ def cars_words(ids: Sequence[str]) -> str:
     return " and ".join(f"car {i}" for i in ids)
 
 
+def _seen_words(partner: dict) -> str:
+    """How much of a partner some camera shows: 'in view', or only its box ('centre_seen' False)."""
+    return (
+        "in view"
+        if partner.get("centre_seen", True)
+        else "partly in view (its box; its centre in no camera's view)"
+    )
+
+
 def _place_words(xy: Sequence[float]) -> str:
     """'20 m ahead and 11 m to the left' for a place in the ego frame (x ahead, y to the left)."""
     ahead, left = xy
@@ -1288,11 +1298,18 @@ class _Planner:
         if asked == "model":
             model = partner.get("asset")
             return "", f"uses the {model} model" if model else "has no 3D model chosen yet"
+        if asked == "heading":  # "which way is car 3 facing?"
+            heading, yaw = partner.get("heading_deg"), partner.get("yaw_deg")
+            if heading is not None:
+                return "", f"faces {heading:.0f} degrees from north, clockwise"
+            if yaw is None or abs(yaw) < 1:
+                return "", "faces the way we do"
+            return "", f"faces {abs(yaw):.0f} degrees to the {'left' if yaw > 0 else 'right'} of our heading"
         if asked == "camera":
             camera = partner.get("camera")
             return "", f"is seen by camera {camera}" if camera else "is in no camera's view"
         if asked == "view":
-            seen = "in view" if partner.get("visible") else "out of every camera's view"
+            seen = _seen_words(partner) if partner.get("visible") else "out of every camera's view"
             if partner.get("visible") and behind and not partner.get("see_through"):
                 seen += ", but behind a building (drawn only when shown through it)"
             drawn = ", but taken out of the picture (not drawn)" if partner.get("shown") is False else ""
@@ -1308,10 +1325,8 @@ class _Planner:
         if asked == "distance":
             return "", f"is {math.hypot(*xy):.0f} m away ({_place_words(xy)})"
         if asked == "where":
-            return (
-                "",
-                f"is {_place_words(xy)}, {'in view' if partner.get('visible') else 'out of view'}, {state}",
-            )
+            seen = _seen_words(partner) if partner.get("visible") else "out of view"
+            return "", f"is {_place_words(xy)}, {seen}, {state}"
         return "", f"is {state}"
 
     def asked(self, text: str) -> AIMessage | None:
@@ -1429,6 +1444,11 @@ class _Planner:
             "what camera": "camera",
             "in which camera": "camera",
             "in what camera": "camera",
+            "which way": "heading",
+            "what heading": "heading",
+            "what's the heading": "heading",
+            "whats the heading": "heading",
+            "what is the heading": "heading",
             "what": "colour",
         }
         kind = next((k for start, k in kinds.items() if word.replace(" 3d", "").startswith(start)), "state")

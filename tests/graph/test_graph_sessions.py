@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import typer
 from langgraph.checkpoint.memory import InMemorySaver
+from langgraph.types import Command
 from typer.testing import CliRunner
 
 from chatstitch.graph.context import Context
@@ -508,12 +509,14 @@ def test_loading_partners_again_says_whose_changes_it_replaced(graph):
 
 def test_a_box_in_view_for_a_partner_whose_centre_is_not_is_said(graph):
     """12 m straight ahead of the sample rig: the centre is in the front cameras' blind wedge, the box
-    reaches into view; the answer says both, and 'where' agrees ('in view')."""
+    reaches into view; the answer says both, and 'where' agrees ('partly in view')."""
     _loaded(graph, "wedge")
     answer = _say(graph, "add a blue suv 12 m ahead", thread="wedge")["messages"][-1].content
     assert "its centre in no camera's view" in answer and "its box partly in view" in answer, answer
     where = _say(graph, "where is car 6?", thread="wedge")["messages"][-1].content
-    assert where.startswith("Car 6 (blue suv) is 12 m ahead, in view"), where
+    assert where.startswith(
+        "Car 6 (blue suv) is 12 m ahead, partly in view (its box; its centre in no camera's view)"
+    ), where
 
 
 def test_turning_a_partner_turns_its_heading_and_box_and_undo_turns_it_back(graph):
@@ -543,3 +546,18 @@ def test_a_partner_said_again_as_another_kind_takes_that_kind_s_size(graph):
     bus = out["scene"].partner("3")
     assert (bus.category, bus.color) == ("bus", "blue")
     assert bus.length_m > 10 > before.length_m, (before.length_m, bus.length_m)
+
+
+def test_the_answer_to_which_partner_after_a_question_is_the_partner_changed(graph):
+    """'which cars are silver?', 'blue': which of them? 'car 5' paints car 5 (the question's
+    partners are read again when the command is planned with the answer)."""
+    _loaded(graph, "asked")
+    _say(graph, "make car 1 red", thread="asked")
+    _say(graph, "which cars are silver?", thread="asked")
+    _say(graph, "blue", thread="asked")
+    config = {"configurable": {"thread_id": "asked"}}
+    assert graph.get_state(config).interrupts, "it should ask which of the silver cars"
+    out = graph.invoke(Command(resume="car 5"), config)
+    colours = {p.id: p.color for p in out["scene"].partners}
+    assert (colours["1"], colours["5"]) == ("red", "blue"), colours
+    assert _say(graph, "make it green", thread="asked")["scene"].partner("5").color == "green"

@@ -2400,3 +2400,30 @@ def test_which_colour_change_a_bare_colour_corrects(last, text, expected, revert
     assert name == "plan_tasks", args
     assert [t["partner_id"] for t in args["tasks"]] == [expected]
     assert bool(args.get("revert_last")) is reverts
+
+
+def test_a_partner_whose_box_only_is_in_view_is_said_to_be_partly_in_view():
+    partners = [{**THREE[0], "ego_xy": [-13, 0], "visible": True, "centre_seen": False}]
+    for text in ("where is car 3?", "is car 3 in view?"):
+        name, args = plan(text, partners=partners)
+        assert (
+            name == "reply" and "partly in view (its box; its centre in no camera's view)" in args["text"]
+        ), args
+
+
+@pytest.mark.parametrize(
+    ("partner", "text", "answer"),
+    [
+        (
+            {"heading_deg": 97.3},
+            "which way is car 3 facing?",
+            "Car 3 (silver truck) faces 97 degrees from north, clockwise.",
+        ),
+        ({"heading_deg": 277.0}, "what's the heading of car 3?", "faces 277 degrees from north"),
+        ({"yaw_deg": 90.0}, "which way does car 3 face?", "faces 90 degrees to the left of our heading"),
+        ({"yaw_deg": 0.0}, "which way is car 3 facing?", "faces the way we do"),
+    ],
+)
+def test_which_way_a_partner_faces(partner, text, answer):
+    name, args = plan(text, partners=[{**THREE[0], **partner}])
+    assert name == "reply" and answer in args["text"], args
