@@ -63,6 +63,11 @@ METRES_PER = {"f": 0.3048, "y": 0.9144}
 NUMBER_WORD_RE = re.compile(rf"\b({VEHICLE}s?\s+(?:number\s+)?)({'|'.join(NUMBER_WORDS)})\b", re.I)
 _HEMI_NS = r"\s*°?\s*(?:([NS])(?![a-z]))?"
 _HEMI_EW = r"\s*°?\s*(?:([EW])(?![a-z]))?"
+NEXT_NUMBER_WORD_RE = re.compile(
+    rf"(\b{VEHICLE}s?\s+(?:number\s+)?#?\d+(?:\s*(?:,\s*and|,|and|&|or|to|through|thru|until)\s*#?\d+)*"
+    rf"\s*(?:,\s*and|,|and|&|or|to|through|thru|until)\s*)({'|'.join(NUMBER_WORDS)})\b",
+    re.I,
+)
 GPS_DECIMALS_RE = re.compile(rf"({NUM}){_HEMI_NS}\s*(?:,|;|/|\s)\s*({NUM}){_HEMI_EW}", re.I)
 GPS_AT_RE = re.compile(
     rf"\b(?:at|gps|position|located at|lat(?:itude)?)\s*[:=]?\s*({NUM}){_HEMI_NS}"
@@ -122,8 +127,10 @@ EVERY_PARTNER_RE = re.compile(
     r"\b(?:each|every|all(?:\s+the)?)\s+(?:partners?|cars?|vehicles?)\b|\bthe\s+(?:partners|cars|vehicles)\b"
     r"|\ball of them\b"
 )
+QUESTION_START_RE = re.compile(r"\s*(?:what|which|where|how|why|who|is|are|does|do)\b.*\?\s*$", re.I)
 MATCH_TO_RE = re.compile(
-    rf"^\s*match\s+(?P<who>(?:the\s+)?{VEHICLE}\s*#?\s*\d+|#?\d+|it|the\s+[a-z]+(?:\s+[a-z]+)?)\s+(?:to|with)\s+",
+    rf"^\s*match\s+(?P<who>(?:the\s+)?{VEHICLE}s?\s*#?\s*\d+(?:\s*(?:,|and|&)\s*(?:{VEHICLE}\s*)?#?\d+)*|#?\d+"
+    r"|it|them|the\s+[a-z]+(?:\s+[a-z]+)?)\s+(?:to|with)\s+",
     re.I,
 )
 QUESTION_RE = re.compile(
@@ -162,6 +169,12 @@ CLAUSE_RE = re.compile(
     rf"(?=(?:(?:please|just|only|actually|also|maybe|then|now|could you|can you)\s+)*{COMMAND_VERB}\b"
     rf"|{VEHICLE}\s*#?\s*\d+\s+(?:more|less|fully|half|a bit|\d)"  # "... and car 4 more transparent"
     rf"|{ANOTHER_ONE})",  # "add a bus 20 m ahead and a van 10 m behind"
+    re.I,
+)
+VERBLESS_MOVE_RE = re.compile(
+    rf"\s*(?:(?:and|then|now|ok|okay|another|also)[,]?\s+)*{NUM}\s*{LENGTH_UNIT}\s+"
+    r"(?:closer|nearer|further(?:\s+away)?|farther(?:\s+away)?|forwards?|ahead|back(?:wards?)?"
+    r"|(?:to\s+the\s+)?(?:left|right))(?:\s+(?:please|too|more))?\s*[.!]*\s*",
     re.I,
 )
 STARTS_WITH_VERB = re.compile(
@@ -210,6 +223,12 @@ TURN_RE = re.compile(
     r"|(?:to\s+(?:the|its)\s+)?(?P<side>left|right)\b)",
     re.I,
 )
+# "turn 90 left", "rotate by 45 degrees": what "it" is
+TURN_IT_RE = re.compile(
+    rf"^\s*(?:turn|rotate|spin)\s+(?:it\s+)?(?:by\s+)?(?P<deg>{NUM})\s*(?:°|deg(?:rees?)?\b)?\s*(?:to\s+(?:the|its)\s+)?"
+    r"(?P<way>left|right|clockwise|anti-?clockwise|counter-?clockwise|ccw|cw)?\s*[.!]*\s*$",
+    re.I,
+)
 # "car 2 faces the wrong way": turned round
 FACING_RE = re.compile(
     r"^\s*(?P<who>.+?)\s+(?:is\s+)?(?:fac(?:es|ing)|pointing|points)\s+the\s+(?:other|wrong|opposite)\s+way\b"
@@ -239,6 +258,7 @@ BEHIND_US_RE = re.compile(
 )
 SIDE_WORD_RE = re.compile(r"\bon\s+(?:the|our|my)\s+(left|right)\b")
 MARGIN_M = 1.0  # a partner this close to the ego's axis is neither left nor right of it
+LANE_HALF_WIDTH_M = 2.0  # "straight ahead": a partner this close to the ego's axis
 NEAREST_RE = re.compile(r"\b(nearest|closest|farthest|furthest)\b")
 # "one of the trucks", "either van": one partner among those described, not all of them
 ONE_OF_RE = re.compile(rf"\b(?:one|either)\s+of\b|\beither\b|\b(?:an?|one)\s+(?:[a-z]+\s+)?{VEHICLE}\b")
@@ -274,6 +294,11 @@ YES_NO_TOPICS = (
 THROUGH_OCCLUDERS = (
     r"through\s+(?:the\s+|a\s+)?(?:buildings?|walls?|occluders?|obstacles?|houses?)|x-?ray"
     r"|behind\s+(?:the\s+)?buildings?"
+)
+# "hide / remove / paint the car behind the building": which car, no wish to see it through
+BEHIND_AS_DESCRIPTION_RE = re.compile(
+    r"^(?!.*\b(?:show|see|reveal|display|draw|through|x-?ray|see[- ]?through)\b)"
+    r".*\b(?:hide|remove|delete|paint|colou?r|make|box|mark|move|turn|rotate|use)\b.*\bbehind\s+(?:the\s+|a\s+)?buildings?\b"
 )
 # "which cars are silver?", "which one is closest?", "what partners are in view?"
 WHICH_RE = re.compile(
@@ -319,7 +344,7 @@ _NOT_A_COUNT = (
 BARE_NUMBER_RE = re.compile(
     r"(\b(?:hide|unhide|show|mark|box|remove|delete|make|paint|colou?r|recolou?r|move|shift|turn|rotate|spin"
     r"|flip)|^\s*)\s*(?:number\s+)?#?(\d+)\b"
-    rf"{_NOT_A_UNIT}{_NOT_A_COUNT}",
+    rf"{_NOT_A_UNIT}{_NOT_A_COUNT}(?!\s*(?:left|right|clockwise|anti|counter|ccw|cw)\b)",
     re.I,
 )
 NEXT_BARE_NUMBER_RE = re.compile(
@@ -405,7 +430,7 @@ ALSO_WORD = re.compile(r"\b(?:also|too|as well|same)\b")
 # instead", "I meant yellow", "not red, blue", "black please"
 BARE_COLOUR_RE = re.compile(
     r"\s*(?P<lead>(?:(?:no|nope|actually|sorry|oops|hmm+|wait|ok|okay|rather|i meant|i mean"
-    r"|make (?:that|it)|not\s+[a-z]+(?:\s+[a-z]+)?)[,!.]*\s+)*)(?:in\s+)?"
+    r"|make (?:that|it)|change (?:that|it) to|not\s+[a-z]+(?:\s+[a-z]+)?)[,!.]*\s+)*)(?:in\s+)?"
     r"(?P<colour>#[0-9a-f]{6}|[a-z]+(?:\s+(?!instead|rather|actually|please|then)[a-z]+)?)"
     r"(?P<tail>(?:[,\s]+(?:instead|rather|actually|please|then))*)\s*[.!]*\s*",
     re.I,
@@ -529,8 +554,13 @@ def parse_context(messages: Sequence[BaseMessage]) -> dict:
 
 
 def digits_for_words(text: str) -> str:
-    """'car two' -> 'car 2': a partner's number written as a word, up to twenty."""
-    return NUMBER_WORD_RE.sub(lambda m: m.group(1) + str(NUMBER_WORDS.index(m.group(2).lower())), text)
+    """'car two' -> 'car 2', 'cars one and five' -> 'cars 1 and 5': a partner's number written as a
+    word, up to twenty."""
+    text = NUMBER_WORD_RE.sub(lambda m: m.group(1) + str(NUMBER_WORDS.index(m.group(2).lower())), text)
+    while (found := NEXT_NUMBER_WORD_RE.search(text)) is not None:  # the rest of a list or a range
+        digit = str(NUMBER_WORDS.index(found.group(2).lower()))
+        text = text[: found.start(2)] + digit + text[found.end(2) :]
+    return text
 
 
 def _word_number(words: str) -> int:
@@ -565,6 +595,12 @@ def id_mentions(text: str) -> list[tuple[str, int]]:
         out.append((match.group(1) or match.group(2), match.start()))
         end = match.end()
         span = ID_RANGE_RE.match(text, end)
+        if (
+            span
+            and span.group(0).strip().lower().startswith("to")
+            and not re.match(r"\w+s\b", match.group(0))
+        ):
+            span = None  # "set opacity of car 2 to 5": a value; "cars 2 to 5" is a range
         if span and match.group(1) and 0 < int(span.group(1)) - int(match.group(1)) < 20:
             first, last = int(match.group(1)), int(span.group(1))
             out += [(str(i), span.start()) for i in range(first + 1, last + 1)]
@@ -577,7 +613,12 @@ def id_mentions(text: str) -> list[tuple[str, int]]:
 
 def stitch_method(lowered: str) -> str:
     """The stitching method a command names ("with the mesh method", "using calibration"), else auto."""
-    return next((m for m, words in METHOD_WORDS.items() if re.search(rf"\b(?:{words})\b", lowered)), "auto")
+    named = (
+        m
+        for m, words in METHOD_WORDS.items()
+        if re.search(rf"(?<!without )(?<!not )\b(?:{words})\b", lowered)
+    )
+    return next(named, "auto")  # "without calibration": not that one
 
 
 def explicit_ids(text: str) -> list[str]:
@@ -823,7 +864,8 @@ def ego_place(ahead_m: float | None, left_m: float | None) -> str:
 
 def shorthand(text: str) -> str:
     """'hide 4', 'show 5 thru bldg', 'teh van' -> 'hide car 4', 'show car 5 through building', 'the van'."""
-    text = THE_TYPO_RE.sub("the", text)
+    # distances first ("a van twenty-five meters behind"), then partners' numbers ("car four")
+    text = digits_for_words(metric_distances(THE_TYPO_RE.sub("the", text)))
     text = re.sub(r"\bthru\b", "through", text, flags=re.I)
     text = re.sub(r"\bfwd\b", "forward", text, flags=re.I)
     text = re.sub(r"\bbldgs?\b", "building", text, flags=re.I)
@@ -1028,6 +1070,12 @@ class _Planner:
             )
             if kept == ["all"]:
                 kept = [p["id"] for p in self.partners]
+            absent = sorted(i for i in dropped if i.isdigit() and i not in self.ids)
+            if absent:  # "hide all but 9": there is no car 9 to leave out
+                known = ", ".join(self.ids)
+                return _reply(
+                    f"There is no car {absent[0]} in the scene (partners: {known}). Nothing was changed."
+                )
             left = [i for i in kept if i not in dropped]
             return (
                 left
@@ -1043,6 +1091,8 @@ class _Planner:
         if self.new_ids:
             return list(self.new_ids)
         if allow_all and ALL_RE.search(text):
+            if HIDDEN_RE.search(text.lower()):  # "hide every car behind a building": those hidden
+                return self.hidden_ids() or _reply(self.none_hidden())
             return ["all"]
         if not self.partners:
             return []
@@ -1091,7 +1141,8 @@ class _Planner:
         group = asked or named
         if re.search(r"\b(?:them|both|those|these|the two)\b", lowered) and len(group) > 1:
             return group
-        if len(group) > 1 and (asked or self.focus not in group):  # "make it red" after a change to two
+        if len(group) > 1 and (asked or self.focus not in group or not PRONOUN_RE.search(lowered)):
+            # "make it red" after a change to two: the last one ("it"); "hide" alone: which?
             return self.ask_which([known[i] for i in group])
         about = [i for i in dict.fromkeys(last) if i not in (None, "all")]
         if about and not named and not asked and PRONOUN_RE.search(lowered):  # "remove car 4", "make it blue"
@@ -1177,6 +1228,8 @@ class _Planner:
             picked, said = [p for p in picked if p["ego_xy"][0] > MARGIN_M], True
         if BEHIND_US_RE.search(lowered):
             picked, said = [p for p in picked if p["ego_xy"][0] < -MARGIN_M], True
+        if said and re.search(r"\b(?:straight|directly|right|dead)\s+(?:ahead|behind|in front)\b", lowered):
+            picked = [p for p in picked if abs(p["ego_xy"][1]) < LANE_HALF_WIDTH_M]  # in our lane
         side = SIDE_WORD_RE.search(lowered)
         if side:
             left = side.group(1) == "left"
@@ -1552,7 +1605,10 @@ class _Planner:
             r"^\s*(?:what|which|list|how many|show me the list of)\b.*\b(?:partners?|cars?|vehicles?)\b",
             lowered,
         ):
-            return _reply(self.inventory(bool(re.search(HIDDEN_WORD, lowered))))
+            hidden_only = bool(re.search(HIDDEN_WORD, lowered))
+            return _reply(
+                self.inventory(hidden_only), about=self.hidden_ids() if hidden_only else list(self.ids)
+            )
         if re.match(r"^\s*(?:what|which|who|why)\b", lowered):  # a question changes nothing
             return _reply(self.inventory(bool(HIDDEN_RE.search(lowered))))
         if re.search(r"\b(video|movie|clip|animation)\b", lowered):
@@ -1601,12 +1657,18 @@ class _Planner:
         # a semicolon always ends a command: "hide 2; frobnicate 4; remove 5" has three
         parts = [c for part in re.split(r"\s*;\s*", stripped) for c in CLAUSE_RE.split(part) if c]
         clauses = joined_moves([p for c in parts for p in colour_pairs_apart(c) if p.strip()])
+        # "4 m closer", "and 2 m to the left": a move with no verb and no partner moves "it"
+        clauses = [f"move it {c}" if VERBLESS_MOVE_RE.fullmatch(c) else c for c in clauses]
         if len(clauses) == 1 and NEGATED_RE.match(lowered):
             return self.nothing_for(stripped) or _reply("OK, nothing was changed.")
+        if len(clauses) == 1 and VERBLESS_MOVE_RE.fullmatch(stripped):
+            stripped, lowered = f"move it {stripped}", f"move it {lowered}"
         if len(clauses) == 1:
             return self.command(stripped, lowered)
         pending = ""
         for index, clause in enumerate(clauses):  # each clause read on its own, the tasks in one plan
+            if index and QUESTION_START_RE.match(clause):  # "paint 4 green; where is car 4?"
+                return _reply(f"Ask {clause.strip()!r} on its own, after the command. Nothing was changed.")
             if index and re.match(ANOTHER_ONE, clause, re.I):
                 clause = "add " + clause  # the verb of the command's first new partner
             if COLOUR_LIST_RE.fullmatch(clause.lower()) and self.listed_colours(clause.lower()):
@@ -1669,7 +1731,8 @@ class _Planner:
         if not_colour is not None and not any(t["instruction"].endswith(f" {not_colour}.") for t in painted):
             return self.command(f"make the {not_colour} one {colour}", f"make the {not_colour} one {colour}")
         correcting = re.search(
-            r"\b(?:no|nope|actually|rather|instead|meant|mean|not|make that)\b", lead + tail
+            r"\b(?:no|nope|actually|rather|instead|meant|mean|not|make that|sorry|oops|change that)\b",
+            lead + tail,
         )
         if correcting and painted_only and self.ctx.get("last_change_correctable"):
             return self.instead(f"no, make it {colour} instead")
@@ -1890,7 +1953,7 @@ class _Planner:
             )
             handled.add("define")
         # A partner turned in place ------------------------------------------------------------
-        turn = TURN_RE.search(lowered) or FACING_RE.search(lowered)
+        turn = TURN_RE.search(lowered) or FACING_RE.search(lowered) or TURN_IT_RE.match(lowered)
         if turn and "define" not in handled:
             answer = self.turn(lowered, turn)
             if answer is not None:
@@ -1928,7 +1991,8 @@ class _Planner:
         keep_drawn = re.search(rf"\b{_KEEP_DRAWN}", lowered)
         if keep_drawn:
             hide, again = None, hide  # "don't hide car 3": drawn, as it is or again
-        if (hide or again) and not re.search(THROUGH_OCCLUDERS + r"|see[- ]?through", lowered):
+        seen_through = re.search(THROUGH_OCCLUDERS + r"|see[- ]?through", lowered)
+        if (hide or again) and (not seen_through or BEHIND_AS_DESCRIPTION_RE.search(lowered)):
             targets = self.resolve(lowered)
             if isinstance(targets, AIMessage):
                 return targets
@@ -1976,8 +2040,12 @@ class _Planner:
                 self.task("relative_pose", f"Remove partner {ident}.", ident)
             handled.add("remove")
         # Every hidden partner -----------------------------------------------------------------
-        if re.search(HIDDEN_WORD, lowered) and re.search(
-            r"\b(every|all|each|any)\b|\b(?:hidden|occluded)\s+(?:partners|cars|vehicles|ones)\b", lowered
+        if (
+            HIDDEN_RE.search(lowered)
+            and not BEHIND_AS_DESCRIPTION_RE.search(lowered)
+            and re.search(
+                r"\b(every|all|each|any)\b|\b(?:hidden|occluded)\s+(?:partners|cars|vehicles|ones)\b", lowered
+            )
         ):
             ids = self.hidden_ids()
             if not ids:
@@ -1992,7 +2060,7 @@ class _Planner:
             + r"|see[- ]?through"
             + r"|\b(?:show|see|reveal)\b(?:\s+me)?\s+(?:the\s+)?hidden\s+(?:car|one|partner|vehicle)\b",
             lowered,
-        ):
+        ) and not BEHIND_AS_DESCRIPTION_RE.search(lowered):
             targets = self.resolve(lowered)
             if isinstance(targets, AIMessage):
                 return targets
@@ -2038,7 +2106,7 @@ class _Planner:
             description = model.group(1).strip()
             # the partner is described outside the model's own words ("use the milk truck model for it")
             outside = lowered[: model.start(1)] + " " + lowered[model.end(1) :]
-            everyone = ALL_RE.search(outside) and not explicit_ids(outside)  # one task per partner
+            everyone = ALL_RE.search(outside) and not explicit_ids(outside) and not EXCEPT_RE.search(outside)
             targets = list(self.ids) if everyone else self.resolve(outside, allow_all=False)
             if isinstance(targets, AIMessage):
                 return targets
@@ -2217,7 +2285,7 @@ class _Planner:
             return _reply(
                 "Say how far to turn it, in degrees up to 360 ('turn car 2 90 degrees'). Nothing was changed."
             )
-        who = turn.group("who")
+        who = groups.get("who") or "it"
         if degrees == 360:
             return _reply(f"A full turn leaves {who} as it is. Nothing was changed.")
         if who.startswith("the ") and self.described(who) is None:  # "turn the view around"

@@ -2356,7 +2356,7 @@ def test_a_question_about_a_turn_or_a_match_changes_nothing():
     [
         ("hide the car ahead", ["2", "4"]),
         ("box the car behind", ["5", "6"]),
-        ("hide the car straight ahead", ["2", "4"]),
+        ("hide the car behind us", ["5", "6"]),
     ],
 )
 def test_the_car_ahead_or_behind_is_picked_by_place(text, ids):
@@ -2427,3 +2427,61 @@ def test_a_partner_whose_box_only_is_in_view_is_said_to_be_partly_in_view():
 def test_which_way_a_partner_faces(partner, text, answer):
     name, args = plan(text, partners=[{**THREE[0], **partner}])
     assert name == "reply" and answer in args["text"], args
+
+
+def test_the_car_straight_ahead_is_the_one_in_our_lane():
+    placed = [{**p, "ego_xy": [18, 0.1] if p["id"] == "2" else p["ego_xy"]} for p in PLACED if p["id"] != "3"]
+    name, args = plan("box the car straight ahead", partners=placed, focus="5")
+    assert name == "plan_tasks" and [t["partner_id"] for t in args["tasks"]] == ["2"], args
+
+
+@pytest.mark.parametrize(
+    ("text", "ids"),
+    [
+        ("make cars two and five red", ["2", "5"]),
+        ("hide cars two through four", ["2", "3", "4"]),
+        ("turn car four around", ["4"]),
+        ("set opacity of car 2 to 5", ["2"]),
+        ("match car 2 and car 3 to car 4", ["2", "3"]),
+        ("use the sedan model for all cars except the trucks", ["7", "2", "4"]),
+        ("hide every car behind a building", ["5"]),
+    ],
+)
+def test_which_partners_a_command_is_about(text, ids):
+    partners = [*THREE[:2], {**THREE[2]}, THREE[3], {"id": "4", "category": "hatchback", "color": "white"}]
+    name, args = plan(text, partners=partners, focus="7", hidden={"ids": ["5"], "definition": "test"})
+    assert name == "plan_tasks", args
+    assert list(dict.fromkeys(t["partner_id"] for t in args["tasks"])) == ids, args
+
+
+@pytest.mark.parametrize(
+    ("text", "answer"),
+    [
+        ("hide all but 9", "There is no car 9"),
+        ("paint car 7 green; where is car 7?", "Ask 'where is car 7?' on its own"),
+    ],
+)
+def test_what_cannot_be_done_as_asked_changes_nothing(text, answer):
+    name, args = plan(text, partners=THREE, focus="7")
+    assert name == "reply" and answer in args["text"], args
+
+
+def test_a_move_with_no_verb_moves_it_and_no_pronoun_after_a_change_to_two_asks():
+    name, args = plan("4 m closer", partners=THREE, focus="7")
+    assert [t["instruction"] for t in args["tasks"]] == ["Move partner 7 4 m closer."]
+    last = [
+        {"agent": "asset_management", "instruction": f"Paint partner {i} red.", "partner_id": i} for i in "37"
+    ]
+    assert plan("hide", partners=THREE, focus="7", last_tasks=last)[0] == "ask_user"
+    name, args = plan("hide it", partners=THREE, focus="7", last_tasks=last)
+    assert [t["partner_id"] for t in args["tasks"]] == ["7"]
+
+
+def test_what_partners_are_there_makes_them_every_partner():
+    name, args = plan("what partners are there?", partners=THREE)
+    assert name == "reply" and args["about"] == ["3", "5", "7", "2", "4"]
+
+
+def test_a_stitch_without_a_method_uses_the_default():
+    name, args = plan("stitch the street without calibration", stitched=False)
+    assert args["tasks"][0]["instruction"].endswith("with method auto."), args
