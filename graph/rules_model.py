@@ -127,6 +127,9 @@ EVERY_PARTNER_RE = re.compile(
     r"\b(?:each|every|all(?:\s+the)?)\s+(?:partners?|cars?|vehicles?)\b|\bthe\s+(?:partners|cars|vehicles)\b"
     r"|\ball of them\b"
 )
+SAME_COLOUR_ASKED_RE = re.compile(
+    r"^\s*(?:is|are|does|do)\s+(?P<a>.+?)\s+(?:(?:have\s+)?the same colou?r as|match(?:es)?)\s+(?P<b>.+?)\W*$"
+)
 QUESTION_START_RE = re.compile(r"\s*(?:what|which|where|how|why|who|is|are|does|do)\b.*\?\s*$", re.I)
 MATCH_TO_RE = re.compile(
     rf"^\s*match\s+(?P<who>(?:the\s+)?{VEHICLE}s?\s*#?\s*\d+(?:\s*(?:,|and|&)\s*(?:{VEHICLE}\s*)?#?\d+)*|#?\d+"
@@ -1466,6 +1469,18 @@ class _Planner:
         """The answer to a question about named partners ('where is the black truck?'), a question
         back when it could mean several, or None when ``text`` is no such question."""
         lowered = text.lower()
+        same = SAME_COLOUR_ASKED_RE.match(lowered)
+        if same:  # "is car 4 the same colour as car 1?", "does car 4 match car 1?"
+            pair = [self.ids_in(same.group(k)) for k in ("a", "b")]
+            if all(len(ids) == 1 for ids in pair) and pair[0] != pair[1]:
+                first, second = (next(p for p in self.partners if p["id"] == ids[0]) for ids in pair)
+                a, b = first.get("color") or "of no set colour", second.get("color") or "of no set colour"
+                verdict = (
+                    f"Yes: both are {a}"
+                    if a == b
+                    else f"No: {self.label(first)} is {a}, {self.label(second)} {b}"
+                )
+                return _reply(verdict + ".", about=[first["id"], second["id"]])
         asked = QUESTION_RE.match(lowered)
         if asked is None:
             return None

@@ -2485,3 +2485,17 @@ def test_what_partners_are_there_makes_them_every_partner():
 def test_a_stitch_without_a_method_uses_the_default():
     name, args = plan("stitch the street without calibration", stitched=False)
     assert args["tasks"][0]["instruction"].endswith("with method auto."), args
+
+
+@pytest.mark.parametrize(
+    ("text", "answer"),
+    [
+        ("is car 4 the same colour as car 2?", "Yes: both are green."),
+        ("does car 3 match car 5?", "No: car 3 (silver truck) is silver, car 5 (black truck) black."),
+        ("does the van have the same colour as car 4?", "Yes: both are green."),
+    ],
+)
+def test_whether_two_partners_have_the_same_colour(text, answer):
+    partners = [*THREE[:4], {"id": "4", "category": "hatchback", "color": "green"}]
+    name, args = plan(text, partners=partners)
+    assert name == "reply" and args["text"] == answer, args
