@@ -878,6 +878,16 @@ def shorthand(text: str) -> str:
     return NEXT_BARE_NUMBER_RE.sub(lambda m: f"{m.group(1)} car {m.group(2)}", named) if count else named
 
 
+def colour_list(text: str) -> bool:
+    """Whether ``text`` is a verbless 'car N colour' list ("car 1 yellow, car 3 black", "car 2 and car
+    4 blue") that names colours only, the last partner's included."""
+    lowered = text.lower()
+    if not COLOUR_LIST_RE.fullmatch(lowered):
+        return False
+    phrases = [m.group(1) for m in PARTNER_COLOUR_RE.finditer(lowered)]
+    return bool(phrases) and phrases[-1] is not None and all(colour_phrase(p) for p in phrases if p)
+
+
 def colour_pairs_apart(clause: str) -> list[str]:
     """'hide car 5 and car 1 red' -> ['hide car 5', 'car 1 red']: a partner and its colour after
     'and' or a comma is a paint job of its own (a verbless one, planned as 'make car 1 red')."""
@@ -1648,7 +1658,7 @@ class _Planner:
         recoloured = self.bare_colour(lowered)
         if recoloured is not None:
             return recoloured
-        if COLOUR_LIST_RE.fullmatch(lowered) and self.listed_colours(lowered):  # "car 1 yellow, car 3 black"
+        if colour_list(lowered):  # "car 1 yellow, car 3 black"
             return self.command("make " + stripped, "make " + lowered)
         correction = re.match(
             r"^\s*(no|nope|not that|wrong|not this|i meant|not (?:car|partner)\s*#?\d+)\b", lowered
@@ -1686,7 +1696,7 @@ class _Planner:
                 return _reply(f"Ask {clause.strip()!r} on its own, after the command. Nothing was changed.")
             if index and re.match(ANOTHER_ONE, clause, re.I):
                 clause = "add " + clause  # the verb of the command's first new partner
-            if COLOUR_LIST_RE.fullmatch(clause.lower()) and self.listed_colours(clause.lower()):
+            if colour_list(clause):
                 clause = "make " + clause  # "hide car 5 and car 1 red": car 1 is painted
             clause = pending + clause
             keeps_drawn = KEEP_DRAWN_RE.match(clause) and not any(
@@ -1756,15 +1766,7 @@ class _Planner:
     def own_command(self, clause: str) -> bool:
         """Whether a clause is a command of its own (a verb, or partners with their colours), not the
         rest of the one before ("make car 2 and | car 3 more transparent")."""
-        return bool(STARTS_WITH_VERB.match(clause)) or bool(
-            COLOUR_LIST_RE.fullmatch(clause.lower()) and self.listed_colours(clause.lower())
-        )
-
-    @staticmethod
-    def listed_colours(lowered: str) -> bool:
-        """Whether a verbless 'car N colour' list names colours only, the last partner's included."""
-        phrases = [m.group(1) for m in PARTNER_COLOUR_RE.finditer(lowered)]
-        return bool(phrases) and phrases[-1] is not None and all(colour_phrase(p) for p in phrases if p)
+        return bool(STARTS_WITH_VERB.match(clause)) or colour_list(clause)
 
     def instead(self, text: str) -> AIMessage | None:
         """'no, make car 3 blue instead', 'no, just hide it': a whole command after a correcting word
@@ -2312,12 +2314,11 @@ class _Planner:
             return targets
         if not targets:
             return _reply("There are no partners to turn yet.")
-        known = [p["id"] for p in self.partners]
         if targets == ["all"]:
-            targets = known
+            targets = list(self.ids)
         for ident in targets:
-            if ident not in known:
-                return _reply(f"There is no car {ident} in the scene (partners: {', '.join(known)}).")
+            if ident not in self.ids:
+                return _reply(f"There is no car {ident} in the scene (partners: {', '.join(self.ids)}).")
             how = f"{_fmt(degrees)} degrees {'anticlockwise' if anticlockwise else 'clockwise'}"
             self.task("relative_pose", f"Turn partner {ident} by {how}.", ident)
         return None
