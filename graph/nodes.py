@@ -78,6 +78,7 @@ class ModelError(ChatStitchError):
 TRANSIENT_STATUS = frozenset({408, 409, 429, 500, 502, 503, 504, 529})
 """HTTP statuses of a provider error worth another try: timeouts, rate limits, overload, 5xx."""
 TRANSIENT_ERRORS = frozenset({"APIConnectionError", "APITimeoutError"})  # the OpenAI and Anthropic SDKs
+TIMEOUT_ERRORS = frozenset({"APITimeoutError", "TimeoutException", "TimeoutError"})  # the SDKs, httpx, Python
 RETRY_DELAYS_S = (0.5, 1.0, 2.0)
 """Waits before each further try of a call whose retries the graph owns (see ``init_model``)."""
 
@@ -87,6 +88,11 @@ def transient(error: BaseException) -> bool:
     return getattr(error, "status_code", None) in TRANSIENT_STATUS or any(
         kind.__name__ in TRANSIENT_ERRORS for kind in type(error).__mro__
     )
+
+
+def timed_out(error: BaseException) -> bool:
+    """Whether a provider error is its client giving up waiting (its own timeout, not the graph's)."""
+    return any(kind.__name__ in TIMEOUT_ERRORS for kind in type(error).__mro__)
 
 
 def call_with_deadline(function: Callable[[threading.Event], Any], seconds: float) -> Any:
@@ -304,6 +310,7 @@ class Agents:
         self, agent: str, ctx: Context, messages: list[BaseMessage], tools: list, config
     ) -> AIMessage:
         model = self.bound(agent, ctx, tools)
+        no_answer = f"the {AGENT_TITLES[agent]} model did not answer within {ctx.llm_timeout_s:g} s"
         try:
             if isinstance(self.model(agent, ctx), RulesChatModel):
                 # the offline model is a few regexes in this process and cannot hang: no watchdog
@@ -320,12 +327,14 @@ class Agents:
                 try:
                     result = call_with_deadline(call, ctx.llm_timeout_s)
                 except TimeoutError:
-                    raise ModelError(
-                        f"the {AGENT_TITLES[agent]} model did not answer within {ctx.llm_timeout_s:g} s"
-                    ) from None
+                    raise ModelError(no_answer) from None
         except ChatStitchError:
             raise
         except Exception as error:  # provider / network errors become one line for the user
+            if timed_out(error) and self.owns_retries(agent, ctx):
+                # its client has the graph's deadline as its timeout and may give up a moment
+                # before the graph does: the same wait, told the same way
+                raise ModelError(no_answer) from None
             raise ModelError(
                 f"the {AGENT_TITLES[agent]} model failed ({type(error).__name__}: {error})"
             ) from None

@@ -115,6 +115,21 @@ def test_hung_provider_calls_do_not_block_later_turns(stitch_turn):
     assert len(stub.requests) == hung + 2  # a call given up on is not tried again in the background
 
 
+def test_the_clients_own_timeout_is_told_as_the_graphs(stitch_turn, monkeypatch):
+    """The client has the graph's deadline as its timeout, so either may give up first; when the
+    client does, the user reads the same line as when the graph does."""
+    from scripted_model import Sleep
+
+    from chatstitch.graph import nodes
+
+    watchdog = nodes.call_with_deadline
+    monkeypatch.setattr(nodes, "call_with_deadline", lambda call, seconds: watchdog(call, seconds + 5))
+    with OpenAIStub([Sleep(2.0)]) as stub:
+        _, _, out = stitch_turn(stub, "openai-client-timeout", llm_timeout_s=0.3)
+    assert out["turn"].error == "the Task Management model did not answer within 0.3 s"
+    assert len(stub.requests) == 1
+
+
 def test_a_rate_limited_call_is_tried_again_within_the_deadline(stitch_turn):
     """The client has the graph's deadline and no retries of its own; the graph retries a 429 or a
     503 (after 0.5 s, then 1 s) and the turn succeeds. A 400 is not retried."""
