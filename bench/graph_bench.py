@@ -4,7 +4,9 @@
    commands (target: under 0.5 s each).
 2. The graph's overhead: the same tool calls made directly (the tools' functions on a scene, the
    patches merged, the final image composed) against the whole graph round (planning, routing,
-   ToolNodes, checkpointing, the rules model itself). Target: under 10 %.
+   ToolNodes, checkpointing, the rules model itself). Target: under 10 %. The rules model's own
+   reading of the commands (its ``_generate``, timed inside the same graph runs) is shown too,
+   and the overhead without it: with a real LLM that time is the provider's.
 
     .venv/bin/python bench/graph_bench.py [--rounds 7] [--artifacts DIR] [--out bench/results/graph.md]
 
@@ -24,6 +26,7 @@ cold, repetition is not counted.
 from __future__ import annotations
 
 import argparse
+import functools
 import gc
 import shutil
 import statistics
@@ -32,6 +35,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
+from typing import NamedTuple
 
 from timing import publish
 
@@ -88,12 +92,39 @@ def _cold(artifacts: Path) -> None:
     agent_render._LAYERS.clear()  # noqa: SLF001 - the bench's own cache reset
 
 
-class Timings:
-    """Wall and process-CPU seconds of repeated runs of the graph and of the direct calls."""
+class ModelClock:
+    """Seconds the offline model spends reading (its own ``_generate``), summed over a run.
+
+    With a real LLM the model's time is the provider's, not the graph's; the rules model's is
+    shown apart so that the graph's own part can be read without it (langchain's chat-model
+    interface around each call stays on the graph's side)."""
 
     def __init__(self) -> None:
+        from chatstitch.graph.rules_model import RulesChatModel
+
+        self.seconds = 0.0
+        reading = RulesChatModel._generate  # noqa: SLF001 - timed, not changed
+
+        @functools.wraps(reading)  # langchain reads its signature (``run_manager``)
+        def timed(model, *args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return reading(model, *args, **kwargs)
+            finally:
+                self.seconds += time.perf_counter() - start
+
+        RulesChatModel._generate = timed  # noqa: SLF001
+
+
+class Timings:
+    """Wall and process-CPU seconds of repeated runs of the graph and of the direct calls, and
+    the offline model's own seconds in each graph run."""
+
+    def __init__(self, clock: ModelClock) -> None:
+        self.clock = clock
         self.graph: list[tuple[float, float]] = []
         self.direct: list[tuple[float, float]] = []
+        self.model: list[float] = []
 
     def pair(
         self,
@@ -109,17 +140,42 @@ class Timings:
         for run, into in sides if index % 2 == 0 else sides[::-1]:
             before()
             gc.collect()
-            wall, cpu = time.perf_counter(), time.process_time()
+            wall, cpu, model = time.perf_counter(), time.process_time(), self.clock.seconds
             run()
             if keep:
                 into.append((time.perf_counter() - wall, time.process_time() - cpu))
+                if into is self.graph:
+                    self.model.append(self.clock.seconds - model)
 
-    def row(self, label: str) -> tuple:
+    def row(self, label: str) -> Row:
         g, d = min(t for t, _ in self.graph), min(t for t, _ in self.direct)
         g_cpu, d_cpu = min(c for _, c in self.graph), min(c for _, c in self.direct)
-        g_med = statistics.median(t for t, _ in self.graph)
-        d_med = statistics.median(t for t, _ in self.direct)
-        return label, g, g_med, d, d_med, _percent(g, d), _percent(g_cpu, d_cpu)
+        g_own = min(t - m for (t, _), m in zip(self.graph, self.model, strict=True))
+        return Row(
+            label=label,
+            graph=g,
+            graph_median=statistics.median(t for t, _ in self.graph),
+            direct=d,
+            direct_median=statistics.median(t for t, _ in self.direct),
+            wall=_percent(g, d),
+            cpu=_percent(g_cpu, d_cpu),
+            model=statistics.median(self.model),
+            without_model=_percent(g_own, d),
+        )
+
+
+class Row(NamedTuple):
+    """One round's result: best and median seconds, overheads in percent of the direct calls."""
+
+    label: str
+    graph: float
+    graph_median: float
+    direct: float
+    direct_median: float
+    wall: float
+    cpu: float
+    model: float
+    without_model: float
 
 
 def _percent(graph: float, direct: float) -> float:
@@ -215,13 +271,14 @@ def main(argv: list[str] | None = None) -> None:
             return base_scene
         return graph.get_state(config).values["scene"]
 
+    clock = ModelClock()
     rows, floors = [], {}
     for label, command, calls in ROUNDS:
         counting = {"configurable": {"thread_id": f"{label}-steps"}}
         prepare(label, counting)
         updates = graph.stream({"messages": [("user", command)]}, counting, stream_mode="updates")
         steps = sum(1 for _ in updates)  # one update per node run
-        timings = Timings()
+        timings = Timings(clock)
         for index in range(args.rounds + 1):
             config = {"configurable": {"thread_id": f"{label}-{index}"}}
             start_scene = prepare(label, config)
@@ -240,8 +297,8 @@ def main(argv: list[str] | None = None) -> None:
         floors[label] = (steps, langgraph_floor(steps, args.rounds))
 
     # a round whose tools do real work: stitching into an empty store (no cached panorama)
-    timings = Timings()
-    for index in range(min(4, args.rounds)):  # an even count: each order as often
+    timings = Timings(clock)
+    for index in range(min(6, args.rounds)):  # an even count: each order as often
         fresh = Context(artifact_dir=Path(tempfile.mkdtemp(prefix="chatstitch-bench-cold-")))
 
         def stitch_graph(index=index, fresh=fresh) -> None:
@@ -271,26 +328,33 @@ def main(argv: list[str] | None = None) -> None:
         "rules model; InMemorySaver; overhead from the best times",
         "",
         "| round | graph.invoke (s) | same tools directly (s) | graph overhead, wall | graph overhead, CPU "
+        "| the rules model's own reading (median) | graph overhead without it, wall "
         "| LangGraph's floor: the same steps, empty |",
-        "|---|---:|---:|---:|---:|---:|",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for label, g, g_med, d, d_med, wall, cpu in rows:
+    for row in rows:
         floor = "-"
-        if label in floors:
-            steps, seconds = floors[label]
-            floor = f"{steps} steps: {seconds * 1000:.1f} ms ({_percent(d + seconds, d):+.0f} %)"
+        if row.label in floors:
+            steps, seconds = floors[row.label]
+            share = _percent(row.direct + seconds, row.direct)
+            floor = f"{steps} steps: {seconds * 1000:.1f} ms ({share:+.0f} %)"
         lines.append(
-            f"| {label} | {g:.3f} ({g_med:.3f}) | {d:.3f} ({d_med:.3f}) | "
-            f"{wall:+.0f} % ({(g - d) * 1000:.0f} ms) | {cpu:+.0f} % | {floor} |"
+            f"| {row.label} | {row.graph:.3f} ({row.graph_median:.3f}) | "
+            f"{row.direct:.3f} ({row.direct_median:.3f}) | "
+            f"{row.wall:+.0f} % ({(row.graph - row.direct) * 1000:.0f} ms) | {row.cpu:+.0f} % | "
+            f"{row.model * 1000:.1f} ms | {row.without_model:+.0f} % | {floor} |"
         )
-    worst = max(g for label, g, *_ in rows if not label.startswith("stitch"))
-    light = max(wall for label, *_, wall, _ in rows if not label.startswith("stitch"))
-    stitch_overhead = rows[-1][5]
+    follow_ups = [row for row in rows if not row.label.startswith("stitch")]
+    worst = max(row.graph for row in follow_ups)
+    light = max(row.wall for row in follow_ups)
+    light_own = max(row.without_model for row in follow_ups)
+    stitch_overhead = rows[-1].wall
     lines += [
         "",
         f"slowest follow-up round {worst:.3f} s (target < 0.5 s): {'OK' if worst < 0.5 else 'MISSED'}",
         f"graph overhead (target < 10 %): at most {light:+.1f} % on the follow-up rounds, "
-        f"{stitch_overhead:+.1f} % on the stitch: {'OK' if max(light, stitch_overhead) < 10 else 'MISSED'}",
+        f"{stitch_overhead:+.1f} % on the stitch: {'OK' if max(light, stitch_overhead) < 10 else 'MISSED'}; "
+        f"without the rules model's own reading at most {light_own:+.1f} % on the follow-up rounds",
     ]
     print(f"first stitch of the sample (cold, incl. imports of the tools): {stitch_s:.2f} s")
     print(f"artifacts in {artifacts}\n")
