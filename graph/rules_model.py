@@ -1006,6 +1006,8 @@ class _Planner:
         item = {"agent": agent, "instruction": instruction}
         if partner_id is not None:
             item["partner_id"] = partner_id
+        if item in self.tasks and agent != "relative_pose":
+            return  # said twice, done once ("show the hidden car again"); a move or turn adds up
         self.tasks.append(item)
 
     def label(self, partner: dict) -> str:
@@ -1549,7 +1551,8 @@ class _Planner:
         text = MATCH_TO_RE.sub(lambda m: f"make {m.group('who')} the same colour as ", text)
         if QUESTION_RE.match(text.lower()) or re.match(r"\s*(?:does|do|did)\b", text, re.I):
             return text  # "what's the colour of the van?", "does car 4 match car 1?" ask
-        for match in reversed(list(SAME_COLOUR_RE.finditer(text))):  # each borrowing, from the end
+        searched = 0
+        while match := SAME_COLOUR_RE.search(text, searched):  # each borrowing, front to back
             reference = match.group("ref")
             named = self.ids_in(reference)
             found = [p for p in self.partners if p["id"] in named]
@@ -1558,10 +1561,12 @@ class _Planner:
                     "could be " + " or ".join(self.label(p) for p in found) if found else "fits no partner"
                 )
                 return _reply(f"'{reference.strip()}' {which}; say whose colour to use. Nothing was changed.")
-            colour = found[0].get("color")
+            # "make car 2 red and car 3 match car 2": the colour this command gives car 2 first
+            colour = colour_per_partner(text[: match.start()]).get(found[0]["id"]) or found[0].get("color")
             if not colour:
                 return _reply(f"{self.label(found[0])} has no colour set to copy. Nothing was changed.")
             text = text[: match.start()] + " " + colour + text[match.end() :]
+            searched = match.start() + 1 + len(colour)
         return text
 
     def plan(self, text: str) -> AIMessage:
@@ -2009,8 +2014,19 @@ class _Planner:
         if keep_drawn:
             hide, again = None, hide  # "don't hide car 3": drawn, as it is or again
         seen_through = re.search(THROUGH_OCCLUDERS + r"|see[- ]?through", lowered)
+        # "show the hidden car again": the one the user hid, else the one a building hides
+        hidden_word_taken = False
         if (hide or again) and (not seen_through or BEHIND_AS_DESCRIPTION_RE.search(lowered)):
-            targets = self.resolve(lowered)
+            taken_out = [p for p in self.partners if p.get("shown") is False]
+            hidden_word_taken = bool(HIDDEN_RE.search(lowered)) and not explicit_ids(lowered)
+            if again and not hide and taken_out and hidden_word_taken:
+                many = len(taken_out) > 1 and not (PLURAL_RE.search(lowered) or ALL_RE.search(lowered))
+                if self.forced:  # the answer to which of them
+                    targets = list(self.forced)
+                else:
+                    targets = self.ask_which(taken_out) if many else [p["id"] for p in taken_out]
+            else:
+                targets = self.resolve(lowered)
             if isinstance(targets, AIMessage):
                 return targets
             if not targets:
@@ -2059,6 +2075,7 @@ class _Planner:
         # Every hidden partner -----------------------------------------------------------------
         if (
             HIDDEN_RE.search(lowered)
+            and not hidden_word_taken
             and not BEHIND_AS_DESCRIPTION_RE.search(lowered)
             and re.search(
                 r"\b(every|all|each|any)\b|\b(?:hidden|occluded)\s+(?:partners|cars|vehicles|ones)\b", lowered
@@ -2075,7 +2092,11 @@ class _Planner:
         elif re.search(
             THROUGH_OCCLUDERS
             + r"|see[- ]?through"
-            + r"|\b(?:show|see|reveal)\b(?:\s+me)?\s+(?:the\s+)?hidden\s+(?:car|one|partner|vehicle)\b",
+            + (
+                ""
+                if hidden_word_taken
+                else r"|\b(?:show|see|reveal)\b(?:\s+me)?\s+(?:the\s+)?hidden\s+(?:car|one|partner|vehicle)\b"
+            ),
             lowered,
         ) and not BEHIND_AS_DESCRIPTION_RE.search(lowered):
             targets = self.resolve(lowered)

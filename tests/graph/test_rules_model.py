@@ -2316,6 +2316,19 @@ def test_the_stitching_method_a_command_names(text, method):
             [("2", "Paint partner 2 black."), ("3", "Paint partner 3 red.")],
         ),
         ("match car 2 to car 7", [("2", "Paint partner 2 red.")]),
+        # a colour the same command gives first is the one borrowed (car 7 is red before)
+        (
+            "make car 7 blue and car 3 match car 7",
+            [("7", "Paint partner 7 blue."), ("3", "Paint partner 3 blue.")],
+        ),
+        (
+            "make car 4 yellow, car 3 the same colour as car 4 and car 5 the colour of car 3",
+            [(i, f"Paint partner {i} yellow.") for i in ("4", "3", "5")],
+        ),
+        (
+            "make car 3 the same colour as car 7 and car 7 white",
+            [("3", "Paint partner 3 red."), ("7", "Paint partner 7 white.")],
+        ),
         ("make it blue not red", [("7", "Paint partner 7 blue.")]),
         ("hide all but 2", [(i, f"Hide partner {i} from the picture.") for i in ("3", "5", "7", "4")]),
         (
@@ -2499,3 +2512,47 @@ def test_whether_two_partners_have_the_same_colour(text, answer):
     partners = [*THREE[:4], {"id": "4", "category": "hatchback", "color": "green"}]
     name, args = plan(text, partners=partners)
     assert name == "reply" and args["text"] == answer, args
+
+
+HIDDEN_5 = {"ids": ["5"], "definition": "behind a building"}
+
+
+def _tasks(args: dict) -> list[tuple[str, str]]:
+    return [(t["agent"], t["instruction"]) for t in args["tasks"]]
+
+
+def test_show_the_hidden_car_again_brings_back_the_one_the_user_hid():
+    """'hidden ... again' is the partner the user took out of the picture; with none taken out, the
+    one a building hides is shown through it, once (the see-through wording planned it twice)."""
+    took_out_3 = [{**p, "shown": p["id"] != "3"} for p in THREE]
+    name, args = plan("show the hidden car again", partners=took_out_3, hidden=HIDDEN_5)
+    assert _tasks(args) == [("foreground_rendering", "Show partner 3 in the picture again.")]
+    name, args = plan("show the hidden car again", partners=THREE, hidden=HIDDEN_5)
+    assert _tasks(args) == [
+        ("view_change", "Compute the render view of partner 5."),
+        ("foreground_rendering", "Show partner 5 through occluders."),
+    ]
+    took_out_3_and_7 = [{**p, "shown": p["id"] not in ("3", "7")} for p in THREE]
+    name, args = plan("show the hidden car again", partners=took_out_3_and_7, hidden=HIDDEN_5)
+    assert name == "ask_user" and args["options"] == ["car 3 (silver truck)", "car 7 (red suv)"], args
+    name, args = _answered("show the hidden car again", "car 7", partners=took_out_3_and_7, hidden=HIDDEN_5)
+    assert _tasks(args) == [("foreground_rendering", "Show partner 7 in the picture again.")]
+    name, args = plan("bring the hidden cars back", partners=took_out_3_and_7, hidden=HIDDEN_5)
+    assert sorted(_tasks(args)) == [
+        ("foreground_rendering", "Show partner 3 in the picture again."),
+        ("foreground_rendering", "Show partner 7 in the picture again."),
+    ]
+    # a partner named: the hidden word is the see-through's
+    name, args = plan("unhide car 3 and show me the hidden car", partners=took_out_3, hidden=HIDDEN_5)
+    assert _tasks(args) == [
+        ("foreground_rendering", "Show partner 3 in the picture again."),
+        ("view_change", "Compute the render view of partner 5."),
+        ("foreground_rendering", "Show partner 5 through occluders."),
+    ]
+
+
+def test_a_task_said_twice_is_planned_once_but_moves_add_up():
+    name, args = plan("paint car 3 red and make car 3 red", partners=THREE)
+    assert _tasks(args) == [("asset_management", "Paint partner 3 red.")]
+    name, args = plan("move car 3 5 m ahead, then move car 3 5 m ahead", partners=THREE)
+    assert [a for a, _ in _tasks(args)].count("relative_pose") == 2, args
