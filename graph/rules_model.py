@@ -157,7 +157,10 @@ EXCEPT_RE = re.compile(
     re.I,
 )
 # one more new partner in the same command: "... and a van 10 m behind", "..., and another bus at ..."
-ANOTHER_ONE = rf"(?:an?|another)\s+(?:[a-z]+\s+){{0,3}}?{VEHICLE}\b(?=[^,;]*?(?:\d\s*m\b|\bat\s+{NUM}))"
+ANOTHER_ONE = (
+    rf"(?:(?:an?|another)\s+(?:[a-z]+\s+){{0,3}}?{VEHICLE}\b|another one\b)"
+    rf"(?=[^,;]*?(?:\d\s*m\b|\bat\s+{NUM}))"
+)
 # the verbs a command (or one clause of it) starts with
 COMMAND_VERB = (
     r"(?:don't|do not|never|keep|leave|make|paint|colou?r|show|use|remove|delete|erase"
@@ -361,6 +364,11 @@ SECOND_THOUGHT_RE = re.compile(
     re.I,
 )
 NEW_COMMAND_RE = re.compile(rf"\s*(?:please\s+)?(?!make\s+(?:it|that|this)\b){COMMAND_VERB}\s+\S", re.I)
+# "another one", "one more", "a second one", "the same again": a partner like the last one
+SAME_AGAIN_RE = re.compile(
+    r"(?:an?\s+)?(?:another|one more|(?:a\s+)?second|the same)"
+    r"(?:\s+(?:one|again|of (?:those|them|these)|kind))*"
+)
 GENERIC_WORDS = ("partner", "car", "vehicle", "one", "partner car", "new partner", "new car")
 # "make car 1 red, I mean car 3", "hide car 2 and car 3, no, just car 3", "paint car 1 red, no, car 2 blue"
 OTHER_PARTNER_RE = re.compile(
@@ -1949,24 +1957,39 @@ class _Planner:
         offset = offset_from(text)
         stated = rf"\b{VEHICLE}\s*(?:car\s*|vehicle\s*)?#?\s*\d+\s+is"  # "car 9 is a blue bus 15 m behind us"
         relative_to = re.search(
-            rf"\b(?:of|from|next to|beside|near|behind)\s+(?:the\s+)?{VEHICLE}\s*#?\s*\d+", lowered
+            rf"\b(?:of|from|next to|beside|near|behind)\s+"
+            rf"(?:(?:the\s+)?{VEHICLE}\s*#?\s*\d+|it\b|that one\b)",
+            lowered,
         )
         if offset is not None and "define" not in handled and relative_to:
             return _reply(
                 "I can place a partner only relative to our car (metres ahead or behind, left or right of "
                 "the ego), not relative to another partner. Nothing was changed."
             )
-        if offset is not None and "define" not in handled and re.search(rf"\b{ADD_VERB}\b|{stated}", lowered):
+        verbless_another = re.match(r"\s*(?:and\s+|then\s+)?(?:another|one more)\b", lowered)
+        if (
+            offset is not None
+            and "define" not in handled
+            and (re.search(rf"\b{ADD_VERB}\b|{stated}", lowered) or verbless_another)
+        ):
             ids = explicit_ids(text)
             ident = ids[0] if ids else self.next_id()
             added = re.search(
-                rf"(?:\b{ADD_VERB}|{stated})\s+(?:an?\s+|the\s+)?(.*?)"
+                rf"(?:\b{ADD_VERB}|{stated}|^\s*(?:and\s+|then\s+)?(?=another|one more))"
+                rf"\s*(?:an?\s+|the\s+)?(.*?)"
                 rf"\s+{NUM}\s*(?:m|metres|meters)\b",
                 text,
                 re.I,
             )
             description = re.sub(r"\s+", " ", added.group(1)).strip() if added else ""
             description = re.sub(rf"\b(?:as\s+)?{VEHICLE}\s*#?\d+\b", "", description, flags=re.I).strip()
+            if SAME_AGAIN_RE.fullmatch(description.lower()):  # "add another one 10 m behind"
+                description = self.last_described()
+                if not description:
+                    return _reply(
+                        "Another what? Say its kind: 'add another white sedan 10 m ahead'. "
+                        "Nothing was changed."
+                    )
             self.define(ident, description, text, lowered)
             self.task(
                 "relative_pose",
@@ -2414,6 +2437,15 @@ class _Planner:
         self.new_ids.append(ident)
         self.descriptions[ident] = description
 
+    def last_described(self) -> str:
+        """What 'another one' is: the partner this command added last, else the one 'it' is."""
+        if self.new_ids:
+            return self.descriptions.get(self.new_ids[-1], "")
+        partner = next((p for p in self.partners if p["id"] == self.focus), None)
+        if partner is None:
+            return ""
+        return " ".join(w for w in (partner.get("color"), partner.get("category")) if w)
+
     def tags(self, description: str) -> str:
         category = find_category(description) if description else None
         colour = find_colour(description) if description else None
@@ -2439,7 +2471,15 @@ def resolve_answer(answer: str, ctx: dict, question: str = "") -> list[str]:
     if ids:
         return ids
     if offered and EVERY_OFFERED_RE.fullmatch(text):
-        return offered
+        counted = re.search(r"\b(?:both|two|three|four|five|six)\b", text)
+        said = (
+            2
+            if counted and counted.group(0) == "both"
+            else NUMBER_WORDS.index(counted.group(0))
+            if counted
+            else 0
+        )
+        return offered if not counted or said == len(offered) else []  # "both" of three names none
     hidden = [i for i in planner.hidden_ids() if i in offered]
     if len(hidden) == 1 and HIDDEN_RE.search(text):  # "the one behind the building"
         return hidden

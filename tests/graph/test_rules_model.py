@@ -1723,6 +1723,28 @@ def test_both_names_nobody_without_a_question_that_offered_partners():
     assert name == "reply" and "which partner you mean" in args["text"]
 
 
+SILVERS = [
+    {"id": "2", "category": "truck", "color": "silver"},
+    {"id": "3", "category": "hatchback", "color": "silver"},
+    {"id": "5", "category": "suv", "color": "silver"},
+]
+
+
+@pytest.mark.parametrize(
+    ("answer", "ids"), [("both", None), ("the two", None), ("all three", ["2", "3", "5"])]
+)
+def test_a_count_in_the_answer_must_fit_the_partners_offered(answer, ids):
+    """'both' when three were offered names none of them (it painted all three)."""
+    question = (
+        "Which partner do you mean: car 2 (silver truck), car 3 (silver hatchback), car 5 (silver suv)?"
+    )
+    name, args = _answered("make the silver car red", answer, question=question, partners=SILVERS)
+    if ids is None:
+        assert name == "reply" and "which partner you mean" in args["text"], args
+    else:
+        assert name == "plan_tasks" and [t["partner_id"] for t in args["tasks"]] == ids
+
+
 def test_a_taxi_is_a_sedan():
     name, args = plan("add a taxi 20 m ahead", partners=TWO)
     assert name == "plan_tasks"
@@ -2556,3 +2578,23 @@ def test_a_task_said_twice_is_planned_once_but_moves_add_up():
     assert _tasks(args) == [("asset_management", "Paint partner 3 red.")]
     name, args = plan("move car 3 5 m ahead, then move car 3 5 m ahead", partners=THREE)
     assert [a for a, _ in _tasks(args)].count("relative_pose") == 2, args
+
+
+def test_another_one_is_a_partner_like_the_last_one():
+    """'another one 10 m behind': the kind and colour of the partner added last in this command, else
+    of the one 'it' is; placed from our car, not from another partner."""
+    name, args = plan("add a red bus 30 m ahead and another one 40 m ahead", partners=THREE)
+    places = [t["instruction"] for t in args["tasks"] if t["agent"] == "relative_pose"]
+    assert places == [
+        "Place partner 8 (bus, red) 30 m ahead and 0 m to the left of the ego.",
+        "Place partner 9 (bus, red) 40 m ahead and 0 m to the left of the ego.",
+    ]
+    for text in ("add another one 10 m behind", "another one 10 m behind", "add one more 10 m behind"):
+        name, args = plan(text, partners=THREE, focus="7")
+        place = [t["instruction"] for t in args["tasks"] if t["agent"] == "relative_pose"]
+        assert place == ["Place partner 8 (suv, red) 10 m behind and 0 m to the left of the ego."], text
+    name, args = plan("add another one 10 m behind", partners=THREE)
+    assert name == "reply" and args["text"].startswith("Another what?"), args
+    for text in ("another one 10 m behind it", "add a van 5 m ahead of it"):
+        name, args = plan(text, partners=THREE, focus="7")
+        assert name == "reply" and "not relative to another partner" in args["text"], (text, args)
