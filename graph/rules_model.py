@@ -1966,7 +1966,8 @@ class _Planner:
                 "I can place a partner only relative to our car (metres ahead or behind, left or right of "
                 "the ego), not relative to another partner. Nothing was changed."
             )
-        verbless_another = re.match(r"\s*(?:and\s+|then\s+)?(?:another|one more)\b", lowered)
+        # "another one 10 m behind" (a bare "another 5 m" moves the last partner again)
+        verbless_another = re.match(r"\s*(?:and\s+|then\s+)?another one\b", lowered)
         if (
             offset is not None
             and "define" not in handled
@@ -1975,7 +1976,7 @@ class _Planner:
             ids = explicit_ids(text)
             ident = ids[0] if ids else self.next_id()
             added = re.search(
-                rf"(?:\b{ADD_VERB}|{stated}|^\s*(?:and\s+|then\s+)?(?=another|one more))"
+                rf"(?:\b{ADD_VERB}|{stated}|^\s*(?:and\s+|then\s+)?(?=another one))"
                 rf"\s*(?:an?\s+|the\s+)?(.*?)"
                 rf"\s+{NUM}\s*(?:m|metres|meters)\b",
                 text,
@@ -2473,13 +2474,13 @@ def resolve_answer(answer: str, ctx: dict, question: str = "") -> list[str]:
     if offered and EVERY_OFFERED_RE.fullmatch(text):
         counted = re.search(r"\b(?:both|two|three|four|five|six)\b", text)
         said = (
-            2
-            if counted and counted.group(0) == "both"
+            None
+            if counted is None
+            else 2
+            if counted.group(0) == "both"
             else NUMBER_WORDS.index(counted.group(0))
-            if counted
-            else 0
         )
-        return offered if not counted or said == len(offered) else []  # "both" of three names none
+        return offered if said in (None, len(offered)) else []  # "both" of three names none
     hidden = [i for i in planner.hidden_ids() if i in offered]
     if len(hidden) == 1 and HIDDEN_RE.search(text):  # "the one behind the building"
         return hidden
