@@ -60,6 +60,17 @@ DISTANCE_WORDS_RE = re.compile(
 )
 IMPERIAL_RE = re.compile(rf"({NUM})\s*({_IMPERIAL_UNIT})(?![a-z])", re.I)
 METRES_PER = {"f": 0.3048, "y": 0.9144}
+# "5 km", "50 cm", "300 mm": metres for the tools
+METRIC_RE = re.compile(
+    rf"({NUM})\s*(km|kilomet(?:re|er)s?|cm|centimet(?:re|er)s?|mm|millimet(?:re|er)s?)(?![a-z])", re.I
+)
+METRES_PER_METRIC = {"k": 1000.0, "c": 0.01, "m": 0.001}
+_SOME_LENGTH = rf"(?=\s*(?:{_ANY_LENGTH}|km|cm|mm)(?![a-z]))"
+# numbers before a length written with a thousands separator, a decimal comma or an exponent:
+# "1,200 m", "2,5 m", "1e5 m" (else "1,200" reads as car 1 and 200 m)
+THOUSANDS_RE = re.compile(rf"\b(\d{{1,3}}(?:,\d{{3}})+)(?:\.\d+)?{_SOME_LENGTH}")
+DECIMAL_COMMA_RE = re.compile(rf"\b(\d+),(\d{{1,2}}){_SOME_LENGTH}")
+EXPONENT_RE = re.compile(rf"\b(\d+(?:\.\d+)?[eE][-+]?\d+){_SOME_LENGTH}")
 NUMBER_WORD_RE = re.compile(rf"\b({VEHICLE}s?\s+(?:number\s+)?)({'|'.join(NUMBER_WORDS)})\b", re.I)
 _HEMI_NS = r"\s*°?\s*(?:([NS])(?![a-z]))?"
 _HEMI_EW = r"\s*°?\s*(?:([EW])(?![a-z]))?"
@@ -582,7 +593,8 @@ def _word_number(words: str) -> int:
 
 
 def metric_distances(text: str) -> str:
-    """Distances in digits and metres: 'ten metres' -> '10 metres', '30 feet' -> '9.1 m'."""
+    """Distances in digits and metres: 'ten metres' -> '10 metres', '30 feet' -> '9.1 m', '0.5 km' ->
+    '500 m', '1,200 m' -> '1200 m', '2,5 m' -> '2.5 m'."""
     text = re.sub(r"\bhalf an?\s+(?:metre|meter)\b", "0.5 m", text, flags=re.I)
     text = re.sub(r"\b(?:a|one)\s+(?:metre|meter)\b", "1 m", text, flags=re.I)
     text = re.sub(
@@ -592,6 +604,12 @@ def metric_distances(text: str) -> str:
         flags=re.I,
     )
     text = DISTANCE_WORDS_RE.sub(lambda m: str(_word_number(m.group(1))), text)
+    text = THOUSANDS_RE.sub(lambda m: m.group(0).replace(",", ""), text)
+    text = DECIMAL_COMMA_RE.sub(r"\1.\2", text)
+    text = EXPONENT_RE.sub(lambda m: _fmt(float(m.group(1))), text)
+    text = METRIC_RE.sub(
+        lambda m: f"{_fmt(round(float(m.group(1)) * METRES_PER_METRIC[m.group(2)[0].lower()], 3))} m", text
+    )
     return IMPERIAL_RE.sub(
         lambda m: f"{_fmt(round(float(m.group(1)) * METRES_PER[m.group(2)[0].lower()], 1))} m", text
     )
@@ -1935,6 +1953,9 @@ class _Planner:
         if gps is not None:
             ids = [defined.group(1)] if defined else explicit_ids(text)
             ident = ids[0] if ids else self.next_id()
+            existing = None if defined else self.added_again(ident, lowered)
+            if existing is not None:
+                return existing
             added = re.search(  # "add a red bus at 39.95715, 116.3109"
                 rf"\b{ADD_VERB}\s+(?:an?\s+|the\s+)?([a-z][a-z ]*?)\s+(?:at|located)\b",
                 text,
@@ -1975,6 +1996,9 @@ class _Planner:
         ):
             ids = explicit_ids(text)
             ident = ids[0] if ids else self.next_id()
+            existing = self.added_again(ident, lowered)
+            if existing is not None:
+                return existing
             added = re.search(
                 rf"(?:\b{ADD_VERB}|{stated}|^\s*(?:and\s+|then\s+)?(?=another one))"
                 rf"\s*(?:an?\s+|the\s+)?(.*?)"
@@ -2437,6 +2461,18 @@ class _Planner:
     def define(self, ident: str, description: str, text: str, lowered: str) -> None:
         self.new_ids.append(ident)
         self.descriptions[ident] = description
+
+    def added_again(self, ident: str, lowered: str) -> AIMessage | None:
+        """'add car 3, a red sedan, 10 m ahead' when car 3 exists: said, not overwritten ('car 3 is a
+        red sedan ...' and 'put car 3 10 m ahead' change car 3, as asked)."""
+        partner = next((p for p in self.partners if p["id"] == ident), None)
+        if partner is None or not re.search(r"\b(?:add|spawn|insert|create|new)\b", lowered):
+            return None
+        return _reply(
+            f"{self.label(partner).capitalize()} already exists. To change it, say 'move car {ident} ...' or "
+            f"'car {ident} is a ...'; to add a new partner, leave out the number (it becomes car "
+            f"{self.next_id()}). Nothing was changed."
+        )
 
     def last_described(self) -> str:
         """What 'another one' is: the partner this command added last, else the one 'it' is."""

@@ -2598,3 +2598,32 @@ def test_another_one_is_a_partner_like_the_last_one():
     for text in ("another one 10 m behind it", "add a van 5 m ahead of it"):
         name, args = plan(text, partners=THREE, focus="7")
         assert name == "reply" and "not relative to another partner" in args["text"], (text, args)
+
+
+@pytest.mark.parametrize(
+    ("text", "metres"),
+    [
+        ("add a blue sedan 1,200 m ahead", "add a blue sedan 1200 m ahead"),
+        ("add a white sedan 2,5 m to the left", "add a white sedan 2.5 m to the left"),
+        ("add a red sedan 1e5 m ahead", "add a red sedan 100000 m ahead"),
+        ("a van 0.5 km ahead", "a van 500 m ahead"),
+        ("move it 50 cm left", "move it 0.5 m left"),
+        ("hide cars 1,2,3", "hide cars 1,2,3"),  # ids, not a number
+    ],
+)
+def test_lengths_with_separators_exponents_and_metric_units_are_metres(text, metres):
+    assert metric_distances(text) == metres
+
+
+def test_a_number_with_a_comma_is_no_partner_id_and_an_existing_id_is_not_added_again():
+    """'1,200 m ahead' moved car 1 to 200 m; 'add car 3, a red sedan, ...' overwrote car 3."""
+    name, args = plan("add a blue sedan 1,200 m ahead", partners=THREE)
+    assert _tasks(args) == [
+        ("relative_pose", "Place partner 8 (sedan, blue) 1200 m ahead and 0 m to the left of the ego."),
+        ("perspective", "Box partner 8."),
+        ("asset_management", "Choose the 3D asset for partner 8 matching 'blue sedan'."),
+    ]
+    name, args = plan("add car 3, a red sedan, 10 m ahead", partners=THREE)
+    assert name == "reply" and args["text"].startswith("Car 3 (silver truck) already exists"), args
+    name, args = plan("put car 3 10 m ahead", partners=THREE)  # a move, as before
+    assert name == "plan_tasks" and args["tasks"][0]["agent"] == "relative_pose", args
