@@ -375,6 +375,11 @@ SECOND_THOUGHT_RE = re.compile(
     re.I,
 )
 NEW_COMMAND_RE = re.compile(rf"\s*(?:please\s+)?(?!make\s+(?:it|that|this)\b){COMMAND_VERB}\s+\S", re.I)
+# what makes a question about the partners more than "which partners are there?"
+SPECIFIC_QUESTION_RE = re.compile(
+    r"\b(?:within|nearer|closer|farther|further|than|between|apart|size|big|long|wide|tall|distance"
+    r"|camera|sees?|or)\b"
+)
 # "another one", "one more", "a second one", "the same again": a partner like the last one
 SAME_AGAIN_RE = re.compile(
     r"(?:an?\s+)?(?:another|one more|(?:a\s+)?second|the same)"
@@ -1657,7 +1662,8 @@ class _Planner:
                 "A partner's box cannot be taken off on its own; 'hide car 3' takes the partner, box and "
                 "all, out of the picture. Nothing was changed."
             )
-        if re.match(
+        specific = SPECIFIC_QUESTION_RE.search(lowered)  # "which cars are within 10 m?": no list asked
+        if not specific and re.match(
             r"^\s*(?:what|which|list|how many|show me the list of)\b.*\b(?:partners?|cars?|vehicles?)\b",
             lowered,
         ):
@@ -1666,7 +1672,14 @@ class _Planner:
                 self.inventory(hidden_only), about=self.hidden_ids() if hidden_only else list(self.ids)
             )
         if re.match(r"^\s*(?:what|which|who|why)\b", lowered):  # a question changes nothing
-            return _reply(self.inventory(bool(HIDDEN_RE.search(lowered))))
+            unknown = [i for i in explicit_ids(lowered) if i not in self.ids]
+            if unknown:
+                known = ", ".join(self.ids) or "none"
+                return _reply(f"There is no car {', '.join(unknown)} in the scene (partners: {known}).")
+            return _reply(
+                "I cannot answer that exactly. What I know: "
+                + self.inventory(bool(HIDDEN_RE.search(lowered)))
+            )
         if re.search(r"\b(video|movie|clip|animation)\b", lowered):
             if VIDEO_LIMIT_RE.search(lowered):  # "a video with only car 1", "... but leave out car 2"
                 return _reply(

@@ -2627,3 +2627,24 @@ def test_a_number_with_a_comma_is_no_partner_id_and_an_existing_id_is_not_added_
     assert name == "reply" and args["text"].startswith("Car 3 (silver truck) already exists"), args
     name, args = plan("put car 3 10 m ahead", partners=THREE)  # a move, as before
     assert name == "plan_tasks" and args["tasks"][0]["agent"] == "relative_pose", args
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "which cars are within 10 m?",
+        "which is nearer, car 3 or car 7?",
+        "which cars does the left camera see?",
+    ],
+)
+def test_a_question_it_cannot_answer_says_so_before_the_partner_list(text):
+    """These were answered with the list of partners as if it were the answer."""
+    name, args = plan(text, partners=THREE)
+    assert name == "reply" and args["text"].startswith("I cannot answer that exactly. What I know: "), args
+
+
+def test_a_question_about_an_unknown_partner_says_there_is_none():
+    name, args = plan("what size is car 14?", partners=THREE)
+    assert name == "reply" and args["text"] == "There is no car 14 in the scene (partners: 3, 5, 7, 2, 4).", (
+        args
+    )
