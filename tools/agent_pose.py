@@ -48,7 +48,12 @@ class PartnerRef(AgentArgs):
 class PlaceGpsArgs(PartnerRef):
     lat: float = Field(ge=-90, le=90, description="latitude, degrees (WGS84)")
     lon: float = Field(ge=-180, le=180, description="longitude, degrees (WGS84)")
-    heading_deg: float | None = Field(default=None, ge=-360, le=720, description="clockwise from north")
+    heading_deg: float | None = Field(
+        default=None,
+        ge=-360,
+        le=720,
+        description="clockwise from north; none: a new partner faces our way, one that moves keeps its own",
+    )
     alt: float | None = Field(default=None, ge=-500, le=9000, description="metres; None: the ego's altitude")
     category: str | None = Field(default=None, min_length=1, max_length=40, description="e.g. 'suv'")
     colour: str | None = Field(default=None, min_length=1, max_length=40, description="e.g. 'red'")
@@ -251,7 +256,8 @@ def make_tools(env: Env) -> list:
         runtime: Any = None,
     ) -> tuple[str, dict]:
         gps = {"lat": lat, "lon": lon, **({} if alt is None else {"alt": alt})}
-        orientation = {"heading_deg": heading_deg, "yaw_deg": None}
+        # no heading given: a partner placed again keeps its own (as one placed by an offset does)
+        orientation = None if heading_deg is None else {"heading_deg": heading_deg, "yaw_deg": None}
         return _place(runtime, normalise_id(partner_id), {"gps": gps}, orientation, category, colour, "user")
 
     def place_partner_relative(

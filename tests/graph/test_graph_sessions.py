@@ -346,6 +346,17 @@ def test_moving_a_partner_keeps_its_heading(graph):
     assert moved.bbox != car.bbox
 
 
+def test_moving_a_partner_to_a_gps_point_keeps_its_heading(graph):
+    """'move car 7 to LAT, LON' with no heading: it set the heading to none ('faces the way we do')."""
+    for text in ("Stitch the surround view from the sample street", DEFINE):
+        _say(graph, text, thread="move-gps")
+    out = _say(graph, "move car 7 to 39.95716, 116.31075", thread="move-gps")
+    assert out["turn"].error is None, out["turn"].error
+    assert out["scene"].partner("7").heading_deg == 92
+    out = _say(graph, "move car 7 to 39.95712, 116.31071, heading 180", thread="move-gps")
+    assert out["scene"].partner("7").heading_deg == 180
+
+
 def test_a_hidden_partner_is_not_drawn_and_comes_back_unchanged(graph):
     """Hiding keeps the partner in the scene but draws the picture as if it were gone; drawing it
     again gives back the very same picture (the composite is addressed by what it shows)."""
