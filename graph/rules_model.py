@@ -1401,12 +1401,20 @@ class _Planner:
             heading, yaw = partner.get("heading_deg"), partner.get("yaw_deg")
             if heading is not None:
                 return "", f"faces {heading:.0f} degrees from north, clockwise"
+            yaw = None if yaw is None else (yaw + 180) % 360 - 180  # within [-180, 180)
             if yaw is None or abs(yaw) < 1:
                 return "", "faces the way we do"
+            if abs(yaw) > 179:
+                return "", "faces the opposite way to us"
             return "", f"faces {abs(yaw):.0f} degrees to the {'left' if yaw > 0 else 'right'} of our heading"
         if asked == "camera":
             camera = partner.get("camera")
-            return "", f"is seen by camera {camera}" if camera else "is in no camera's view"
+            if not camera:
+                return "", "is in no camera's view"
+            # in that camera's field of view; a building between may hide it there
+            if behind:
+                return "", f"is in camera {camera}'s view, behind a building"
+            return "", f"is seen by camera {camera}"
         if asked == "view":
             seen = _seen_words(partner) if partner.get("visible") else "out of every camera's view"
             if partner.get("visible") and behind and not partner.get("see_through"):
@@ -2399,7 +2407,7 @@ class _Planner:
         if targets == ["all"]:
             targets = list(self.ids)
         for ident in targets:
-            if ident not in self.ids:
+            if ident not in self.ids and ident not in self.new_ids:  # "add a van ... and turn it around"
                 return _reply(f"There is no car {ident} in the scene (partners: {', '.join(self.ids)}).")
             how = f"{_fmt(degrees)} degrees {'anticlockwise' if anticlockwise else 'clockwise'}"
             self.task("relative_pose", f"Turn partner {ident} by {how}.", ident)

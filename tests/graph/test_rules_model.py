@@ -2457,6 +2457,9 @@ def test_a_partner_whose_box_only_is_in_view_is_said_to_be_partly_in_view():
         ({"heading_deg": 277.0}, "what's the heading of car 3?", "faces 277 degrees from north"),
         ({"yaw_deg": 90.0}, "which way does car 3 face?", "faces 90 degrees to the left of our heading"),
         ({"yaw_deg": 0.0}, "which way is car 3 facing?", "faces the way we do"),
+        ({"yaw_deg": 180.0}, "which way is car 3 facing?", "faces the opposite way to us"),
+        ({"yaw_deg": -180.0}, "which way is car 3 facing?", "faces the opposite way to us"),
+        ({"yaw_deg": 270.0}, "which way is car 3 facing?", "faces 90 degrees to the right of our heading"),
     ],
 )
 def test_which_way_a_partner_faces(partner, text, answer):
@@ -2648,3 +2651,19 @@ def test_a_question_about_an_unknown_partner_says_there_is_none():
     assert name == "reply" and args["text"] == "There is no car 14 in the scene (partners: 3, 5, 7, 2, 4).", (
         args
     )
+
+
+def test_a_partner_added_in_the_command_can_be_turned_in_it():
+    """'add a red sedan 10 m to the left and turn it around' said 'There is no car 8'."""
+    name, args = plan("add a red sedan 10 m to the left and turn it around", partners=THREE)
+    relative = [t["instruction"] for t in args["tasks"] if t["agent"] == "relative_pose"]
+    assert relative == [
+        "Place partner 8 (sedan, red) 0 m ahead and 10 m to the left of the ego.",
+        "Turn partner 8 by 180 degrees clockwise.",
+    ], args
+
+
+def test_the_camera_of_a_partner_behind_a_building_says_so():
+    partners = [{**THREE[1], "camera": "rear_right"}]
+    name, args = plan("which camera sees car 5?", partners=partners, hidden={"ids": ["5"], "definition": "x"})
+    assert args["text"] == "Car 5 (black truck) is in camera rear_right's view, behind a building.", args
