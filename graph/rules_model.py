@@ -86,7 +86,9 @@ GPS_AT_RE = re.compile(
     re.I,
 )
 HEADING_RE = re.compile(
-    rf"\b(?:heading|hdg)\s*(?:of\s*|is\s*|=\s*|:\s*)?({NUM})|({NUM})\s*(?:deg(?:rees)?|°)\s*heading", re.I
+    rf"\b(?:heading|hdg|bearing|(?:facing|pointing|oriented)(?:\s+at)?)\s*(?:of\s*|is\s*|=\s*|:\s*)?({NUM})"
+    rf"(?!\s*{_ANY_LENGTH}\b)|({NUM})\s*(?:deg(?:rees)?|°)\s*(?:heading|bearing)",
+    re.I,
 )
 LENGTH_UNIT = r"(?:m|metres|meters|metre|meter)"
 SIZE3_RE = re.compile(rf"({NUM})\s*(?:m\s*)?(?:by|x|×|\*)\s*({NUM})\s*(?:m\s*)?(?:by|x|×|\*)\s*({NUM})", re.I)

@@ -2667,3 +2667,19 @@ def test_the_camera_of_a_partner_behind_a_building_says_so():
     partners = [{**THREE[1], "camera": "rear_right"}]
     name, args = plan("which camera sees car 5?", partners=partners, hidden={"ids": ["5"], "definition": "x"})
     assert args["text"] == "Car 5 (black truck) is in camera rear_right's view, behind a building.", args
+
+
+@pytest.mark.parametrize(
+    ("text", "heading"),
+    [
+        ("facing 277 degrees", 277),
+        ("oriented at 120 deg", 120),
+        ("bearing 200", 200),
+        ("pointing south-west", 225),
+        ("car 3 facing 5 m ahead", None),  # a distance, no heading
+    ],
+)
+def test_headings_in_other_words(text, heading):
+    from chatstitch.graph.rules_model import heading_from
+
+    assert heading_from(text) == heading
