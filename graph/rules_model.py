@@ -2019,7 +2019,7 @@ class _Planner:
         ):
             ids = explicit_ids(text)
             ident = ids[0] if ids else self.next_id()
-            existing = self.added_again(ident, lowered)
+            existing = None if re.search(stated, lowered) else self.added_again(ident, lowered)
             if existing is not None:
                 return existing
             added = re.search(
@@ -2491,8 +2491,9 @@ class _Planner:
         partner = next((p for p in self.partners if p["id"] == ident), None)
         if partner is None or not re.search(r"\b(?:add|spawn|insert|create|new)\b", lowered):
             return None
+        label = self.label(partner)
         return _reply(
-            f"{self.label(partner).capitalize()} already exists. To change it, say 'move car {ident} ...' or "
+            f"{label[0].upper() + label[1:]} already exists. To change it, say 'move car {ident} ...' or "
             f"'car {ident} is a ...'; to add a new partner, leave out the number (it becomes car "
             f"{self.next_id()}). Nothing was changed."
         )

@@ -2683,3 +2683,12 @@ def test_headings_in_other_words(text, heading):
     from chatstitch.graph.rules_model import heading_from
 
     assert heading_from(text) == heading
+
+
+def test_a_partner_said_again_with_its_number_is_changed_not_refused():
+    name, args = plan("car 3 is a new blue bus 15 m behind us", partners=THREE)
+    assert name == "plan_tasks", args
+    assert (
+        args["tasks"][0]["instruction"]
+        == "Place partner 3 (bus, blue) 15 m behind and 0 m to the left of the ego."
+    )
