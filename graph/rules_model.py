@@ -377,6 +377,7 @@ SECOND_THOUGHT_RE = re.compile(
     re.I,
 )
 NEW_COMMAND_RE = re.compile(rf"\s*(?:please\s+)?(?!make\s+(?:it|that|this)\b){COMMAND_VERB}\s+\S", re.I)
+MIN_OPACITY = 0.05  # the renderer's least (a partner at 0 would be gone: that is "hide")
 # what makes a question about the partners more than "which partners are there?"
 SPECIFIC_QUESTION_RE = re.compile(
     r"\b(?:within|nearer|closer|farther|further|than|between|apart|size|big|long|wide|tall|distance"
@@ -733,7 +734,7 @@ def opacity_in_words(lowered: str) -> float | None:
     if re.search(r"\bhalf[- ](?:transparent|see[- ]?through|opaque|opacity)\b", lowered):
         return 0.5
     if re.search(r"\b(?:fully|completely|totally)\s+(?:transparent|see[- ]?through)\b", lowered):
-        return 0.05
+        return MIN_OPACITY
     if re.search(
         r"\b(?:fully|completely|totally)\s+(?:opaque|solid)\b|\bfull opacity\b"
         rf"|\b(?:make|set|turn)\s+(?:{_SUBJECT}|the\s+[a-z ]+?)\s+(?:opaque|solid)(?:\s+again)?\b",
@@ -2273,6 +2274,8 @@ class _Planner:
             opacity = value if absolute.group(1) == "opacity" else 1 - value
         elif worded is not None:
             opacity = worded
+        if absolute or worded is not None:  # "opacity 0", "100% transparent": the least there is
+            opacity = min(1.0, max(MIN_OPACITY, opacity))
         elif re.search(
             r"\b(more|less)\s+(transparent|see[- ]through|opaque|solid|faded)\b|\bfade\b|"
             + SLIGHTLY_TRANSPARENT

@@ -2692,3 +2692,10 @@ def test_a_partner_said_again_with_its_number_is_changed_not_refused():
         args["tasks"][0]["instruction"]
         == "Place partner 3 (bus, blue) 15 m behind and 0 m to the left of the ego."
     )
+
+
+@pytest.mark.parametrize("text", ["set its opacity to 0", "make it 100% transparent", "transparency 100%"])
+def test_opacity_zero_is_the_least_there_is(text):
+    """'set its opacity to 0' got the tool's raw validation error (opacity >= 0.05)."""
+    name, args = plan(text, partners=THREE, focus="7")
+    assert _tasks(args) == [("foreground_rendering", "Set the opacity of partner 7 to 0.05.")], args
