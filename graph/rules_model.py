@@ -86,7 +86,7 @@ GPS_AT_RE = re.compile(
     re.I,
 )
 HEADING_RE = re.compile(
-    rf"\b(?:heading|hdg|bearing|(?:facing|pointing|oriented)(?:\s+at)?)\s*(?:of\s*|is\s*|=\s*|:\s*)?({NUM})"
+    rf"\b(?:heading|hdg|bearing|(?:fac(?:e|es|ing)|pointing|oriented)(?:\s+at)?)\s*(?:of\s*|is\s*|to\s*|=\s*|:\s*)?({NUM})"
     rf"(?!\s*{_ANY_LENGTH}\b)|({NUM})\s*(?:deg(?:rees)?|°)\s*(?:heading|bearing)",
     re.I,
 )
@@ -127,6 +127,11 @@ DIRECTION_RE = re.compile(
 )
 RADIAL_RE = re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(closer|nearer|further|farther)\b", re.I)
 SIDE_RE = re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(?:to\s+(?:the|our|my)\s+|on\s+the\s+)?(left|right)", re.I)
+# "30 m ahead, 5 to the right": a side's number without its unit, after a length with one
+UNITLESS_SIDE_RE = re.compile(
+    rf"(?:,|\band\b)\s*({NUM})\s+(?:to\s+(?:the|our|my)\s+|on\s+the\s+)?(left|right)\b", re.I
+)
+SIDE_ONLY_RE = re.compile(r"\b(?:on|to)\s+(?:the|our|my)\s+(left|right)\b|\bin\s+the\s+(left|right)\s+lane\b")
 PATH_RE = re.compile(r"(?<![\w@])((?:~|\.{1,2})?(?:[\w.\-]+)?(?:[/\\][\w.\-]+)+|[\w.\-]+\.json)\b")
 PRONOUN_RE = re.compile(
     r"\b(it|its|it's|that one|this one|that car|this car|the car|the partner|him|her)\b", re.I
@@ -187,6 +192,8 @@ CLAUSE_RE = re.compile(
     r"|,?\s*\bbut\b)\s+"
     rf"(?=(?:(?:please|just|only|actually|also|maybe|then|now|could you|can you)\s+)*{COMMAND_VERB}\b"
     rf"|{VEHICLE}\s*#?\s*\d+\s+(?:more|less|fully|half|a bit|\d)"  # "... and car 4 more transparent"
+    # "..., and car 11 is a red bus at ...", "... and car 11 at 39.95702, 116.31081"
+    rf"|{VEHICLE}\s*#?\s*\d+\s+(?:is\s+(?:an?|the)\s|(?:is\s+)?at\s+{NUM})"
     rf"|{ANOTHER_ONE})",  # "add a bus 20 m ahead and a van 10 m behind"
     re.I,
 )
@@ -802,6 +809,24 @@ def description_after_gps(text: str) -> str:
     return words if find_category(words) or find_colour(words) else ""
 
 
+def kind_words(words: str) -> str:
+    """``words`` if they say what a partner is ('red bus', 'yellow taxi'), else '' ('partner', 'lat',
+    'sits')."""
+    if words.lower() in GENERIC_WORDS:
+        return ""
+    return words if find_category(words) or find_colour(words) else ""
+
+
+def kind_said(text: str) -> str:
+    """The colour and kind a command gives a partner anywhere but in its number and its place ('a
+    white van, car 12, sits at ...' -> 'white van'); '' when it gives none."""
+    match = _gps_match(text)
+    rest = text[: match.start()] + " " + text[match.end() :] if match else text
+    rest = re.sub(rf"\b{VEHICLE}\s*#?\s*\d+\b", " ", rest, flags=re.I)
+    category, colour = find_category(rest), find_colour(rest)
+    return " ".join(w for w in (colour, category) if w and w != "car")
+
+
 def _gps_match(text: str) -> re.Match | None:
     match = GPS_AT_RE.search(text)
     if match is None:
@@ -828,7 +853,7 @@ COMPASS = {
     "northwest": 315,
 }
 COMPASS_RE = re.compile(
-    r"\b(?:facing|heading|driving|going|pointing|towards?)\s+(?:due\s+)?("
+    r"\b(?:fac(?:e|es|ing)|heading|driving|going|point(?:s|ing)?|towards?)\s+(?:due\s+)?("
     + "|".join(sorted(COMPASS, key=len, reverse=True))
     + r")\b",
     re.I,
@@ -836,12 +861,67 @@ COMPASS_RE = re.compile(
 
 
 def heading_from(text: str) -> float | None:
-    """Degrees clockwise from north: 'heading 92 degrees', '92° heading', 'facing east'."""
+    """Degrees clockwise from north, in [0, 360): 'heading 92 degrees', '92° heading', 'facing
+    east', 'heading -90' (270)."""
     match = HEADING_RE.search(text)
     if match is not None:
-        return _num(match.group(1) or match.group(2))
+        return _num(str(float(match.group(1) or match.group(2)) % 360))
     compass = COMPASS_RE.search(text)
     return None if compass is None else COMPASS[compass.group(1).lower()]
+
+
+_US = r"(?:us|me|our\s+car|the\s+ego(?:\s+car)?)"
+FACING_WAYS = (  # (pattern, tool arguments, how an instruction says it), the first that matches
+    (
+        r"\bfac(?:e|es|ing)\s+(?:the\s+)?(?:other|opposite)\s+(?:way|direction)\b|\boncoming\b",
+        {"yaw_deg": 180},
+        "facing the opposite way to us",
+    ),
+    (
+        r"\bfac(?:e|es|ing)\s+(?:the\s+)?same\s+(?:way|direction)\b",
+        {"yaw_deg": 0},
+        "facing the same way as us",
+    ),
+    (
+        rf"\b(?:fac(?:e|es|ing)|point(?:s|ing)?)\s+away\b|\b(?:its|their)\s+back\s+to\s+{_US}",
+        {"facing": "away"},
+        "facing away from us",
+    ),
+    (
+        rf"\b(?:fac(?:e|es|ing)|point(?:s|ing)?|turned)\s+(?:towards?\s+)?{_US}(?![a-z])"
+        rf"|\b(?:driving|coming|heading)\s+towards\s+{_US}(?![a-z])",
+        {"facing": "ego"},
+        "facing us",
+    ),
+)
+
+
+def facing_from(text: str) -> tuple[dict, str] | None:
+    """(tool arguments, words) for the way a partner faces said against our car: 'facing us',
+    'facing away', 'oncoming' (our heading turned round), 'facing the same way'; None if not said."""
+    lowered = text.lower()
+    for pattern, args, words in FACING_WAYS:
+        if re.search(pattern, lowered):
+            return args, words
+    return None
+
+
+def orientation_from(text: str) -> dict:
+    """The orientation arguments of a placement: its heading from north, else its facing ({} if none)."""
+    heading = heading_from(text)
+    if heading is not None:
+        return {"heading_deg": heading}
+    facing = facing_from(text)
+    return dict(facing[0]) if facing else {}
+
+
+def orientation_words(text: str) -> str:
+    """' with heading 90 degrees', ', facing us' or '': the orientation a placement's instruction says."""
+    heading = heading_from(text)
+    if heading is not None:
+        return f" with heading {_fmt(heading)} degrees"
+    facing = facing_from(text)
+    return f", {facing[1]}" if facing else ""
 
 
 def size_from(text: str) -> dict[str, float]:
@@ -873,6 +953,8 @@ def offset_axes(text: str) -> tuple[float | None, float | None]:
     """(metres ahead, metres to the left) the text names; None for an axis it does not name."""
     ahead = _metres_and_way(text, AHEAD_RE, AHEAD_FIRST_RE)
     side = _metres_and_way(text, SIDE_RE, SIDE_FIRST_RE)
+    if side is None and ahead is not None and (unitless := UNITLESS_SIDE_RE.search(text)):
+        side = float(unitless.group(1)), unitless.group(2).lower()
     backwards = ahead is not None and ahead[1].startswith(("behind", "back", "to the rear"))
     ahead_m = None if ahead is None else -ahead[0] if backwards else ahead[0]
     left_m = None if side is None else side[0] if side[1] == "left" else -side[0]
@@ -1985,16 +2067,13 @@ class _Planner:
                 text,
                 re.I,
             )
-            description = defined.group(2) if defined else (added.group(1) if added else "")
-            description = description.strip(" :,;")
-            if description.lower() in GENERIC_WORDS:  # "add a partner at ...": no kind said there
-                description = ""
-            description = description or description_after_gps(text)
+            said = defined.group(2) if defined else (added.group(1) if added else "")
+            description = kind_words(said.strip(" :,;")) or description_after_gps(text) or kind_said(text)
             self.define(ident, description, text, lowered)
             self.task(
                 "relative_pose",
                 f"Place partner {ident}{self.tags(description)} at GPS {_fmt(gps[0])}, {_fmt(gps[1])}"
-                + (f" with heading {_fmt(h)} degrees." if (h := heading_from(text)) is not None else "."),
+                f"{orientation_words(text)}.",
                 ident,
             )
             handled.add("define")
@@ -2018,6 +2097,13 @@ class _Planner:
             and "define" not in handled
             and (re.search(rf"\b{ADD_VERB}\b|{stated}", lowered) or verbless_another)
         ):
+            side_only = SIDE_ONLY_RE.search(lowered) if offset_axes(text)[1] is None else None
+            if side_only:  # "25 m ahead on the left": how far to the left?
+                side = side_only.group(1) or side_only.group(2)
+                return _reply(
+                    f"How far to the {side}? Say it in metres: '{ego_place(offset[0], None)} and 3 m to "
+                    f"the {side}'. Nothing was changed."
+                )
             ids = explicit_ids(text)
             ident = ids[0] if ids else self.next_id()
             existing = None if re.search(stated, lowered) else self.added_again(ident, lowered)
@@ -2042,7 +2128,8 @@ class _Planner:
             self.define(ident, description, text, lowered)
             self.task(
                 "relative_pose",
-                f"Place partner {ident}{self.tags(description)} {ego_place(*offset)} of the ego.",
+                f"Place partner {ident}{self.tags(description)} {ego_place(*offset)} of the ego"
+                f"{orientation_words(text)}.",
                 ident,
             )
             handled.add("define")
@@ -2050,6 +2137,13 @@ class _Planner:
         turn = TURN_RE.search(lowered) or FACING_RE.search(lowered) or TURN_IT_RE.match(lowered)
         if turn and "define" not in handled:
             answer = self.turn(lowered, turn)
+            if answer is not None:
+                return answer
+            handled.add("turn")
+        # A partner turned to a heading or towards us: "turn car 4 to face north", "car 4 faces us"
+        aimed = heading_from(lowered) is not None or (facing_from(lowered) or ({},))[0].get("facing")
+        if aimed and not handled & {"define", "turn"} and offset is None and not re.search(ADD_VERB, lowered):
+            answer = self.aim(lowered)
             if answer is not None:
                 return answer
             handled.add("turn")
@@ -2418,6 +2512,25 @@ class _Planner:
             self.task("relative_pose", f"Turn partner {ident} by {how}.", ident)
         return None
 
+    def aim(self, lowered: str) -> AIMessage | None:
+        """The tasks of 'turn car 4 to face north' / 'set its heading to 90' (a heading from north)
+        and 'make the van face us' / '... face away from us' (towards or away from our car)."""
+        targets = self.resolve(lowered)
+        if isinstance(targets, AIMessage):
+            return targets
+        if not targets:
+            return _reply("There are no partners to turn yet.")
+        heading = heading_from(lowered)
+        if heading is not None:
+            how = f"to heading {_fmt(heading)} degrees"
+        else:
+            how = "to face us" if facing_from(lowered)[0]["facing"] == "ego" else "to face away from us"
+        for ident in self.ids if targets == ["all"] else targets:
+            if ident not in self.ids and ident not in self.new_ids:
+                return _reply(f"There is no car {ident} in the scene (partners: {', '.join(self.ids)}).")
+            self.task("relative_pose", f"Turn partner {ident} {how}.", ident)
+        return None
+
     def move(self, lowered: str, radial: re.Match | None) -> AIMessage | None:
         """The tasks of 'move car 3 5 m forward' (an offset from where it is), 'move it to 20 m
         ahead' (a place; an axis it does not name stays as it is) or 'move the truck 4 m closer';
@@ -2626,10 +2739,7 @@ def specialist_call(agent: str, instruction: str, ctx: dict) -> tuple[str, dict]
             return "remove_partner", {"partner_id": pid}
         gps = gps_from(text)
         if gps is not None:
-            args = {"partner_id": pid, "lat": gps[0], "lon": gps[1]}
-            heading = heading_from(text)
-            if heading is not None:
-                args["heading_deg"] = heading
+            args = {"partner_id": pid, "lat": gps[0], "lon": gps[1], **orientation_from(text)}
             return "place_partner_gps", {**args, **_tags(text)}
         turned = re.match(rf"\s*turn\b.*?\bby\s+({NUM})\s*degrees\s+(anticlockwise|clockwise)", lowered)
         if turned:
@@ -2638,6 +2748,8 @@ def specialist_call(agent: str, instruction: str, ctx: dict) -> tuple[str, dict]
                 "partner_id": pid,
                 "by_deg": -step if turned.group(2) == "anticlockwise" else step,
             }
+        if re.match(r"\s*turn\b.*\bto\s+(?:heading|face)\b", lowered) and (aim := orientation_from(text)):
+            return "turn_partner", {"partner_id": pid, **aim}
         radial = RADIAL_RE.search(text)
         if radial and re.match(r"\s*move\b", lowered):
             step = _num(radial.group(1))
@@ -2651,7 +2763,12 @@ def specialist_call(agent: str, instruction: str, ctx: dict) -> tuple[str, dict]
         ahead, left = offset_axes(text)
         if ahead is not None or left is not None:  # an axis not named is kept (a partner that moves)
             named = {k: _num(v) for k, v in (("ahead_m", ahead), ("left_m", left)) if v is not None}
-            return "place_partner_relative", {"partner_id": pid, **named, **_tags(text)}
+            return "place_partner_relative", {
+                "partner_id": pid,
+                **named,
+                **orientation_from(text),
+                **_tags(text),
+            }
         return "locate_partner", {"partner_id": pid}
     if agent == "perspective":
         if pid is None:

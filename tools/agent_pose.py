@@ -10,7 +10,7 @@ from __future__ import annotations
 import functools
 import json
 import math
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -41,6 +41,25 @@ GROUND_TRUTH_MATCH_M = 2.0
 """A partner is matched to a ground-truth car whose centre is this close (horizontally)."""
 
 
+Facing = Literal["ego", "away"]
+"""Which way a partner faces, said by our car: ``ego`` towards it, ``away`` with its back to it."""
+
+HEADING_FIELD = Field(
+    default=None,
+    ge=-360,
+    le=720,
+    description="degrees clockwise from north (read modulo 360)",
+)
+FACING_FIELD = Field(default=None, description="'ego': it faces our car; 'away': its back is to our car")
+
+
+def _one_way(model: AgentArgs, names: tuple[str, ...], *, required: bool) -> None:
+    """At most one (``required``: exactly one) of the orientation fields ``names`` is given."""
+    given = [name for name in names if getattr(model, name) is not None]
+    if len(given) > 1 or (required and not given):
+        raise ValueError(f"give {'exactly' if required else 'at most'} one of {', '.join(names)}")
+
+
 class PartnerRef(AgentArgs):
     partner_id: str = Field(min_length=1, max_length=40, description="partner id, e.g. '7'")
 
@@ -48,15 +67,16 @@ class PartnerRef(AgentArgs):
 class PlaceGpsArgs(PartnerRef):
     lat: float = Field(ge=-90, le=90, description="latitude, degrees (WGS84)")
     lon: float = Field(ge=-180, le=180, description="longitude, degrees (WGS84)")
-    heading_deg: float | None = Field(
-        default=None,
-        ge=-360,
-        le=720,
-        description="clockwise from north; none: a new partner faces our way, one that moves keeps its own",
-    )
+    heading_deg: float | None = HEADING_FIELD
+    facing: Facing | None = FACING_FIELD
     alt: float | None = Field(default=None, ge=-500, le=9000, description="metres; None: the ego's altitude")
     category: str | None = Field(default=None, min_length=1, max_length=40, description="e.g. 'suv'")
     colour: str | None = Field(default=None, min_length=1, max_length=40, description="e.g. 'red'")
+
+    @model_validator(mode="after")
+    def _one_orientation(self) -> PlaceGpsArgs:
+        _one_way(self, ("heading_deg", "facing"), required=False)
+        return self
 
 
 class PlaceRelativeArgs(PartnerRef):
@@ -72,6 +92,8 @@ class PlaceRelativeArgs(PartnerRef):
         le=360,
         description="CCW from the ego's heading; default: 0 for a new partner, unchanged for one that moves",
     )
+    heading_deg: float | None = HEADING_FIELD
+    facing: Facing | None = FACING_FIELD
     category: str | None = Field(default=None, min_length=1, max_length=40)
     colour: str | None = Field(default=None, min_length=1, max_length=40)
 
@@ -81,6 +103,7 @@ class PlaceRelativeArgs(PartnerRef):
             raise ValueError(
                 "give ahead_m or left_m (an axis not given: 0 for a new partner, kept for one that moves)"
             )
+        _one_way(self, ("yaw_deg", "heading_deg", "facing"), required=False)
         return self
 
 
@@ -103,14 +126,22 @@ class MoveArgs(PartnerRef):
 
 
 class TurnArgs(PartnerRef):
-    by_deg: float = Field(
+    by_deg: float | None = Field(
+        default=None,
         ge=-360,
         le=360,
         description="degrees to turn it in place, clockwise seen from above (negative: anticlockwise)",
     )
+    heading_deg: float | None = Field(
+        default=None, ge=-360, le=720, description="or: the heading to turn it to, clockwise from north"
+    )
+    facing: Facing | None = Field(
+        default=None, description="or: 'ego' to face our car, 'away' to turn its back"
+    )
 
     @model_validator(mode="after")
     def _a_turn(self) -> TurnArgs:
+        _one_way(self, ("by_deg", "heading_deg", "facing"), required=True)
         if self.by_deg == 0:
             raise ValueError("give by_deg, not 0")
         return self
@@ -200,6 +231,55 @@ def _ego_point(scene: Scene, partner: PartnerState) -> tuple[float, float, float
     return partner.ego_xyz or partner_to_ego(scene.ego, partner.position)
 
 
+def _wrapped_yaw(yaw_deg: float) -> float:
+    return (yaw_deg + 180) % 360 - 180
+
+
+def orientation(
+    scene: Scene,
+    position: PartnerPosition,
+    *,
+    yaw_deg: float | None = None,
+    heading_deg: float | None = None,
+    facing: Facing | None = None,
+) -> dict | None:
+    """The orientation fields of a partner at ``position`` turned one of three ways (a yaw from our
+    heading, a heading from north, or towards / away from our car); None when none is given."""
+    if heading_deg is not None:
+        return {"heading_deg": heading_deg % 360, "yaw_deg": None}
+    if yaw_deg is not None:
+        return {"yaw_deg": _wrapped_yaw(yaw_deg), "heading_deg": None}
+    if facing is None:
+        return None
+    x, y, _ = partner_to_ego(scene.ego, position)
+    if math.hypot(x, y) < 0.5:
+        raise InputError("it would stand where our car is: give it a heading instead of facing us")
+    towards_ego = math.degrees(math.atan2(-y, -x))  # the yaw is counter-clockwise from our heading
+    return {"yaw_deg": _wrapped_yaw(towards_ego + (180 if facing == "away" else 0)), "heading_deg": None}
+
+
+FACING_WORDS = {"ego": "to face us", "away": "to face away from us"}
+PLACED_FACING_WORDS = {"ego": "facing us", "away": "facing away from us"}
+
+
+def _orientation_words(
+    yaw_deg: float | None = None, heading_deg: float | None = None, facing: Facing | None = None
+) -> str:
+    """', heading 90 degrees' / ', facing us' / '': the orientation a placement was given, as said."""
+    if heading_deg is not None:
+        return f", heading {heading_deg % 360:g} degrees"
+    if facing is not None:
+        return f", {PLACED_FACING_WORDS[facing]}"
+    if yaw_deg is not None and (yaw := _wrapped_yaw(yaw_deg)) != 0:
+        way = (
+            "the opposite way to us"
+            if abs(yaw) == 180
+            else f"{abs(yaw):g} degrees {'left' if yaw > 0 else 'right'} of our way"
+        )
+        return f", facing {way}"
+    return ""
+
+
 def _where(partner: PartnerState) -> str:
     if partner.pixel is None:
         return "its centre in no camera's view"
@@ -207,20 +287,18 @@ def _where(partner: PartnerState) -> str:
 
 
 def make_tools(env: Env) -> list:
-    def _place(
-        runtime: Any, ident: str, position: dict, orientation: dict | None, category, colour, source: str
-    ):
-        """``orientation`` None: a partner that moves keeps its own, a new one faces the ego's way."""
+    def _place(runtime: Any, ident: str, position: dict, category, colour, source: str, **turned: Any):
+        """``turned``: :func:`orientation`'s keywords; none given, a partner that moves keeps its
+        own orientation and a new one faces the ego's way."""
         scene = env.draft(runtime)
         require_panorama(env, runtime, scene)
         existing = scene.partner(ident)
-        if orientation is None:
-            orientation = {} if existing is not None else {"yaw_deg": 0.0, "heading_deg": None}
-        fields: dict[str, Any] = {
-            "position": PartnerPosition.parse(position),
-            **orientation,
-            **colour_fields(colour),
-        }
+        parsed = PartnerPosition.parse(position)
+        facing = orientation(scene, parsed, **turned)
+        facing_said = _orientation_words(**turned)
+        if facing is None:
+            facing = {} if existing is not None else {"yaw_deg": 0.0, "heading_deg": None}
+        fields: dict[str, Any] = {"position": parsed, **facing, **colour_fields(colour)}
         if category:
             fields["category"] = category.strip().lower()
         if existing is None:
@@ -241,7 +319,8 @@ def make_tools(env: Env) -> list:
             put_partner(partner),
             focus_op(ident),
             changes=[
-                f"{verb} and marked {partner.label()} {partner.distance_m:.0f} m away, {_where(partner)}"
+                f"{verb} and marked {partner.label()} {partner.distance_m:.0f} m away{facing_said}, "
+                f"{_where(partner)}"
             ],
         )
 
@@ -250,6 +329,7 @@ def make_tools(env: Env) -> list:
         lat: float,
         lon: float,
         heading_deg: float | None = None,
+        facing: Facing | None = None,
         alt: float | None = None,
         category: str | None = None,
         colour: str | None = None,
@@ -257,14 +337,24 @@ def make_tools(env: Env) -> list:
     ) -> tuple[str, dict]:
         gps = {"lat": lat, "lon": lon, **({} if alt is None else {"alt": alt})}
         # no heading given: a partner placed again keeps its own (as one placed by an offset does)
-        orientation = None if heading_deg is None else {"heading_deg": heading_deg, "yaw_deg": None}
-        return _place(runtime, normalise_id(partner_id), {"gps": gps}, orientation, category, colour, "user")
+        return _place(
+            runtime,
+            normalise_id(partner_id),
+            {"gps": gps},
+            category,
+            colour,
+            "user",
+            heading_deg=heading_deg,
+            facing=facing,
+        )
 
     def place_partner_relative(
         partner_id: str,
         ahead_m: float | None = None,
         left_m: float | None = None,
         yaw_deg: float | None = None,
+        heading_deg: float | None = None,
+        facing: Facing | None = None,
         category: str | None = None,
         colour: str | None = None,
         runtime: Any = None,
@@ -274,9 +364,18 @@ def make_tools(env: Env) -> list:
         existing = scene.partner(ident)
         now = (0.0, 0.0, 0.0) if existing is None else _ego_point(scene, existing)
         ahead, left = (now[0] if ahead_m is None else ahead_m), (now[1] if left_m is None else left_m)
-        orientation = None if yaw_deg is None else {"yaw_deg": yaw_deg, "heading_deg": None}
         position = {"ego": [ahead, left, 0.0]}
-        return _place(runtime, ident, position, orientation, category, colour, "relative")
+        return _place(
+            runtime,
+            ident,
+            position,
+            category,
+            colour,
+            "relative",
+            yaw_deg=yaw_deg,
+            heading_deg=heading_deg,
+            facing=facing,
+        )
 
     def move_partner(
         partner_id: str, ahead_m: float = 0.0, left_m: float = 0.0, closer_m: float = 0.0, runtime: Any = None
@@ -293,22 +392,31 @@ def make_tools(env: Env) -> list:
                 f"car {partner.id} is {distance:.0f} m away; it cannot come {closer_m:g} m closer"
             )
         scale = (distance - closer_m) / distance if distance > 0 else 1.0
-        return _place(runtime, partner.id, {"ego": [x * scale, y * scale, z]}, None, None, None, "relative")
+        return _place(runtime, partner.id, {"ego": [x * scale, y * scale, z]}, None, None, "relative")
 
-    def turn_partner(partner_id: str, by_deg: float, runtime: Any = None) -> tuple[str, dict]:
-        """In place, about its own centre: a heading from north turns with it, or its ego-frame yaw."""
+    def turn_partner(
+        partner_id: str,
+        by_deg: float | None = None,
+        heading_deg: float | None = None,
+        facing: Facing | None = None,
+        runtime: Any = None,
+    ) -> tuple[str, dict]:
+        """In place, about its own centre: by degrees (a heading from north turns with it, or its
+        ego-frame yaw), or to a heading, or towards / away from our car."""
         scene = env.draft(runtime)
         partner = find_partner(scene, partner_id)
-        if partner.heading_deg is not None:
-            orientation = {"heading_deg": (partner.heading_deg + by_deg) % 360, "yaw_deg": None}
-        else:  # the yaw is counter-clockwise
-            yaw = ((partner.yaw_deg or 0.0) - by_deg + 180) % 360 - 180
-            orientation = {"yaw_deg": yaw, "heading_deg": None}
-        turned = locate(env, runtime, scene, updated(partner, **orientation))
-        way = "clockwise" if by_deg > 0 else "anticlockwise"
-        change = f"turned {turned.label()} {abs(by_deg):g} degrees {way}"
-        return f"turned partner {turned.id} {abs(by_deg):g} degrees {way}", patch(
-            put_partner(turned), focus_op(turned.id), changes=[change]
+        if by_deg is None:
+            fields = orientation(scene, partner.position, heading_deg=heading_deg, facing=facing)
+            how = FACING_WORDS[facing] if facing else f"to heading {heading_deg % 360:g} degrees"
+        else:
+            if partner.heading_deg is not None:
+                fields = {"heading_deg": (partner.heading_deg + by_deg) % 360, "yaw_deg": None}
+            else:  # the yaw is counter-clockwise
+                fields = {"yaw_deg": _wrapped_yaw((partner.yaw_deg or 0.0) - by_deg), "heading_deg": None}
+            how = f"{abs(by_deg):g} degrees {'clockwise' if by_deg > 0 else 'anticlockwise'}"
+        turned = locate(env, runtime, scene, updated(partner, **fields))
+        return f"turned partner {turned.id} {how}", patch(
+            put_partner(turned), focus_op(turned.id), changes=[f"turned {turned.label()} {how}"]
         )
 
     def load_partners_file(file: str, runtime: Any = None) -> tuple[str, dict]:
@@ -390,7 +498,8 @@ def make_tools(env: Env) -> list:
             turn_partner,
             "turn_partner",
             TurnArgs,
-            "Turn a partner in place by degrees, clockwise seen from above (negative: anticlockwise).",
+            "Turn a partner in place: by degrees clockwise seen from above (negative: anticlockwise), "
+            "or to a heading from north, or to face our car (or turn its back to it).",
         ),
         make_tool(
             load_partners_file,

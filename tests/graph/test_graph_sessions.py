@@ -5,6 +5,7 @@ and the ``chat`` command."""
 from __future__ import annotations
 
 import logging
+import math
 import pickle
 
 import numpy as np
@@ -572,3 +573,36 @@ def test_the_answer_to_which_partner_after_a_question_is_the_partner_changed(gra
     colours = {p.id: p.color for p in out["scene"].partners}
     assert (colours["1"], colours["5"]) == ("red", "blue"), colours
     assert _say(graph, "make it green", thread="asked")["scene"].partner("5").color == "green"
+
+
+def test_a_partner_placed_facing_us_points_at_our_car_and_says_so(graph):
+    _say(graph, "Stitch the surround view from the sample street", thread="facing")
+    out = _say(graph, "add a black van 20 m ahead and 5 m to the left, facing us", thread="facing")
+    (van,) = out["scene"].partners
+    assert out["turn"].error is None, out["turn"].error
+    assert (van.heading_deg, van.yaw_deg) == (None, pytest.approx(math.degrees(math.atan2(-5, -20))))
+    assert "facing us" in out["messages"][-1].content
+
+
+def test_a_partner_turned_to_a_heading_or_to_face_us(graph):
+    _loaded(graph, "aim")
+    north = _say(graph, "turn car 4 to face north", thread="aim")
+    assert north["turn"].error is None and north["scene"].partner("4").heading_deg == 0
+    wrapped = _say(graph, "car 4 faces 400 degrees", thread="aim")["scene"].partner("4")
+    assert wrapped.heading_deg == pytest.approx(40)
+    out = _say(graph, "make car 4 face us", thread="aim")
+    faced = out["scene"].partner("4")
+    x, y, _ = faced.ego_xyz
+    assert faced.heading_deg is None and faced.yaw_deg == pytest.approx(math.degrees(math.atan2(-y, -x)))
+    assert "turned car 4 (black truck) to face us" in out["messages"][-1].content.lower()
+
+
+def test_two_orientations_for_one_placement_are_refused_by_the_tool():
+    from pydantic import ValidationError
+
+    from chatstitch.tools.agent_pose import PlaceRelativeArgs, TurnArgs
+
+    with pytest.raises(ValidationError, match="at most one of yaw_deg, heading_deg, facing"):
+        PlaceRelativeArgs(partner_id="6", ahead_m=20, yaw_deg=10, facing="ego")
+    with pytest.raises(ValidationError, match="exactly one of by_deg, heading_deg, facing"):
+        TurnArgs(partner_id="6")

@@ -2699,3 +2699,115 @@ def test_opacity_zero_is_the_least_there_is(text):
     """'set its opacity to 0' got the tool's raw validation error (opacity >= 0.05)."""
     name, args = plan(text, partners=THREE, focus="7")
     assert _tasks(args) == [("foreground_rendering", "Set the opacity of partner 7 to 0.05.")], args
+
+
+def test_two_partners_defined_by_gps_in_one_sentence_are_both_placed():
+    """'car 10 is a white van at ..., and car 11 is a red bus at ...' placed car 10 only."""
+    for text in (
+        "car 10 is a white van at 39.95712, 116.31071, and car 11 is a red bus at 39.95702, 116.31081",
+        "car 10 at 39.95712, 116.31071 and car 11 at 39.95702, 116.31081",
+    ):
+        name, args = plan(text, partners=THREE)
+        placed = [t["instruction"] for t in args["tasks"] if t["agent"] == "relative_pose"]
+        assert name == "plan_tasks" and len(placed) == 2, (text, args)
+        assert "partner 10" in placed[0] and "39.95712, 116.31071" in placed[0], placed
+        assert "partner 11" in placed[1] and "39.95702, 116.31081" in placed[1], placed
+
+
+@pytest.mark.parametrize(
+    ("text", "ident", "description"),
+    [
+        ("car 8: lat 39.95722 lon 116.31071, a yellow taxi heading 90", "8", "yellow taxi"),
+        ("a white van, car 12, sits at 39.95732, 116.31071", "12", "white van"),
+    ],
+)
+def test_a_gps_partner_s_kind_said_apart_from_its_number(text, ident, description):
+    """The words after 'car 8:' ('lat') or the verb ('sits') were taken as the kind: the asset
+    agent then failed the whole turn."""
+    name, args = plan(text, partners=THREE)
+    assert name == "plan_tasks", args
+    assert (
+        "asset_management",
+        f"Choose the 3D asset for partner {ident} matching '{description}'.",
+    ) in _tasks(args)
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        (
+            "add a yellow taxi 20 m ahead, heading 90",
+            "20 m ahead and 0 m to the left of the ego with heading 90 degrees.",
+        ),
+        ("add a black van 15 m behind facing us", "15 m behind and 0 m to the left of the ego, facing us."),
+        (
+            "add a white bus 30 m ahead, oncoming",
+            "30 m ahead and 0 m to the left of the ego, facing the opposite way to us.",
+        ),
+        ("add a blue sedan 30 m ahead, 5 to the right", "30 m ahead and 5 m to the right of the ego."),
+    ],
+)
+def test_an_offset_placement_keeps_its_heading_and_a_side_said_without_its_unit(text, words):
+    """The heading of an offset placement, 'facing us', and '5 to the right' were dropped silently."""
+    name, args = plan(text, partners=THREE)
+    assert name == "plan_tasks", args
+    assert args["tasks"][0]["instruction"].endswith(words), args["tasks"][0]
+
+
+def test_a_side_without_how_far_is_asked_not_dropped():
+    name, args = plan("add a green suv 25 m ahead on the left", partners=THREE)
+    assert name == "reply" and args["text"].startswith("How far to the left?"), args
+
+
+@pytest.mark.parametrize(
+    ("text", "ids", "how"),
+    [
+        ("turn car 4 to face north", ["4"], "to heading 0 degrees"),
+        ("car 4 faces 400 degrees", ["4"], "to heading 40 degrees"),
+        ("set car 3's heading to -90", ["3"], "to heading 270 degrees"),
+        ("make the green van face us", ["2"], "to face us"),
+        ("car 5 should face away from us", ["5"], "to face away from us"),
+    ],
+)
+def test_a_partner_turned_to_a_heading_or_towards_us(text, ids, how):
+    name, args = plan(text, partners=THREE, focus="7")
+    assert name == "plan_tasks", args
+    assert _tasks(args) == [("relative_pose", f"Turn partner {i} {how}.") for i in ids]
+
+
+@pytest.mark.parametrize(
+    ("instruction", "tool", "args"),
+    [
+        ("Turn partner 4 to heading 40 degrees.", "turn_partner", {"partner_id": "4", "heading_deg": 40}),
+        ("Turn partner 4 to face us.", "turn_partner", {"partner_id": "4", "facing": "ego"}),
+        ("Turn partner 4 to face away from us.", "turn_partner", {"partner_id": "4", "facing": "away"}),
+        (
+            "Place partner 6 (bus, white) 30 m ahead of the ego, facing the opposite way to us.",
+            "place_partner_relative",
+            {"partner_id": "6", "ahead_m": 30, "yaw_deg": 180, "category": "bus", "colour": "white"},
+        ),
+        (
+            "Place partner 6 (sedan, yellow) 20 m ahead of the ego with heading 90 degrees.",
+            "place_partner_relative",
+            {"partner_id": "6", "ahead_m": 20, "heading_deg": 90, "category": "sedan", "colour": "yellow"},
+        ),
+        (
+            "Place partner 12 (suv, red) at GPS 39.95742, 116.31071, facing us.",
+            "place_partner_gps",
+            {"partner_id": "12", "lat": 39.95742, "lon": 116.31071, "facing": "ego", "category": "suv"},
+        ),
+    ],
+)
+def test_orientations_reach_the_pose_tools(instruction, tool, args):
+    name, actual = specialist_call("relative_pose", instruction, {"files": FILES})
+    assert name == tool and {k: actual.get(k) for k in args} == args, actual
+
+
+def test_headings_are_read_modulo_a_full_turn():
+    from chatstitch.graph.rules_model import heading_from
+
+    assert (heading_from("heading 400"), heading_from("heading -90"), heading_from("heading 360")) == (
+        40,
+        270,
+        0,
+    )
