@@ -125,6 +125,9 @@ DIRECTION_RE = re.compile(
     r"\b(?:forwards?|ahead|in front|back(?:wards?)?|behind|to the rear|left|right"
     r"|closer|nearer|further|farther)\b"
 )
+CLOSER_BY_RE = re.compile(
+    rf"\b(closer|nearer|further|farther)(\s+away)?\s+by\s+({NUM}\s*{LENGTH_UNIT})\b", re.I
+)
 RADIAL_RE = re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(closer|nearer|further|farther)\b", re.I)
 SIDE_RE = re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(?:to\s+(?:the|our|my)\s+|on\s+the\s+)?(left|right)", re.I)
 # "30 m ahead, 5 to the right": a side's number without its unit, after a length with one
@@ -320,6 +323,13 @@ YES_NO_TOPICS = (
 THROUGH_OCCLUDERS = (
     r"through\s+(?:the\s+|a\s+)?(?:buildings?|walls?|occluders?|obstacles?|houses?)|x-?ray"
     r"|behind\s+(?:the\s+)?buildings?"
+)
+# "hide the see-through ones", "paint the transparent cars red": the partners in that state
+_ANY_PARTNERS = r"(?:ones?|cars?|partners?|vehicles?)"
+STATE_DESCRIBED_RE = re.compile(
+    rf"\bthe\s+(?:see[- ]?through|x-?rayed|(?P<faded>transparent|faded))\s+{_ANY_PARTNERS}\b"
+    rf"|\bthe\s+{_ANY_PARTNERS}\s+(?:shown|seen)\s+through\s+(?:the\s+)?buildings?\b",
+    re.I,
 )
 # "hide / remove / paint the car behind the building": which car, no wish to see it through
 BEHIND_AS_DESCRIPTION_RE = re.compile(
@@ -986,6 +996,7 @@ def shorthand(text: str) -> str:
     # distances first ("a van twenty-five meters behind"), then partners' numbers ("car four")
     text = digits_for_words(metric_distances(THE_TYPO_RE.sub("the", text)))
     text = re.sub(r"\bthru\b", "through", text, flags=re.I)
+    text = CLOSER_BY_RE.sub(r"\3 \1\2", text)  # "closer by 3 m": "3 m closer"
     text = re.sub(r"\bfwd\b", "forward", text, flags=re.I)
     text = re.sub(r"\bbldgs?\b", "building", text, flags=re.I)
     text = COUNT_RE.sub("the ", text)  # "the 2 trucks": the trucks (a count, no partner's number)
@@ -1250,7 +1261,12 @@ class _Planner:
             r"\b(it|its|him|her|that one|this one|them)\b", lowered
         ):
             hidden_ids = self.hidden_ids()
-            hidden = [p for p in self.partners if p["id"] in hidden_ids]  # "the hidden car"
+            # "paint the hidden one": either kind; "show me the hidden car": the one behind a building
+            if not re.search(
+                r"\bbehind\b|\bbuildings?\b|\bthrough\b|\boccluded\b|\b(?:show|see|reveal)\b", lowered
+            ):
+                hidden_ids += [i for i in self.ids if self.user_hidden(i) and i not in hidden_ids]
+            hidden = [p for p in self.partners if p["id"] in hidden_ids]  # "the hidden car": either kind
             if len(hidden) == 1:
                 return [hidden[0]["id"]]
             if hidden:
@@ -1668,6 +1684,27 @@ class _Planner:
         return _reply(self.about(ids, kind, colour), about=[i for i in ids if i in self.ids])
 
     # -- the intents
+    def last_change_was_to_several(self) -> bool:
+        """Whether the newest change (still the scene's last) was to two partners or more."""
+        touched = {t.get("partner_id") for t in self.ctx.get("last_tasks") or []} - {None}
+        return bool(self.ctx.get("last_change_correctable")) and (len(touched) > 1 or "all" in touched)
+
+    def in_state(self, text: str) -> str | AIMessage:
+        """'hide the see-through ones' -> 'hide car 5': the partners a state describes, by number (the
+        words 'see-through' would otherwise ask to show them so)."""
+        match = STATE_DESCRIBED_RE.search(text)
+        if match is None:
+            return text
+        if match.group("faded"):
+            chosen = [p["id"] for p in self.partners if (p.get("opacity") or 1.0) < 1.0]
+            state = "transparent"
+        else:
+            chosen = [p["id"] for p in self.partners if p.get("see_through")]
+            state = "shown through the buildings"
+        if not chosen:
+            return _reply(f"No partner is {state} now. Nothing was changed.")
+        return text[: match.start()] + cars_words(chosen) + text[match.end() :]
+
     def borrowed_colour(self, text: str) -> str | AIMessage:
         """'make car 3 the same colour as car 4' -> 'make car 3 black' (car 4 is black); the text
         as it is when it borrows no colour; a reply when the partner it names has none."""
@@ -1713,6 +1750,9 @@ class _Planner:
         stripped = self.borrowed_colour(metric_distances(stripped))
         if isinstance(stripped, AIMessage):
             return stripped
+        stripped = self.in_state(stripped)
+        if isinstance(stripped, AIMessage):
+            return stripped
         lowered = stripped.lower()
         if not stripped:
             return _reply("Please type a command. " + HELP)
@@ -1723,6 +1763,8 @@ class _Planner:
                 steps = min(int(count.group(1)), 50)
             elif re.search(r"\b(?:everything|all)\b", lowered):
                 steps = 50  # the most one call takes; the history stops at the first scene
+            elif re.search(r"\bboth\b", lowered) and self.last_change_was_to_several():
+                steps = 1  # "make car 1 and car 2 red", "undo both": that one change
             else:
                 times = {"twice": 2, "two": 2, "both": 2, "three": 3, "thrice": 3, "four": 4, "five": 5}
                 steps = next((n for word, n in times.items() if re.search(rf"\b{word}\b", lowered)), 1)
@@ -2192,7 +2234,19 @@ class _Planner:
                 else:
                     targets = self.ask_which(taken_out) if many else [p["id"] for p in taken_out]
             else:
+                pronoun = re.search(r"\b(?:them|those|both)\b", lowered) or PRONOUN_RE.search(lowered)
                 targets = self.resolve(lowered)
+                plural = bool(pronoun) and pronoun.group(0) in ("them", "those", "both")
+                drawn = isinstance(targets, list) and not any(map(self.user_hidden, targets))
+                one_of_them = plural and isinstance(targets, list) and len(targets) < len(taken_out)
+                if again and not hide and taken_out and pronoun and (drawn or one_of_them or self.forced):
+                    # "show it again" when 'it' is in the picture: the one taken out (which, of several?);
+                    # "show them again": all taken out
+                    many = len(taken_out) > 1 and not plural
+                    if self.forced:  # the answer to which of them
+                        targets = list(self.forced)
+                    else:
+                        targets = self.ask_which(taken_out) if many else [p["id"] for p in taken_out]
             if isinstance(targets, AIMessage):
                 return targets
             if not targets:

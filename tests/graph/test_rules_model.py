@@ -2811,3 +2811,70 @@ def test_headings_are_read_modulo_a_full_turn():
         270,
         0,
     )
+
+
+def test_show_it_again_when_it_is_in_the_picture_is_the_one_taken_out():
+    """'hide car 3', 'make car 7 red', 'show it again': car 7 was 'already that way'; it is car 3."""
+    took_out_3 = [{**p, "shown": p["id"] != "3"} for p in THREE]
+    name, args = plan("show it again", partners=took_out_3, focus="7")
+    assert _tasks(args) == [("foreground_rendering", "Show partner 3 in the picture again.")], args
+    took_out_two = [{**p, "shown": p["id"] not in ("3", "4")} for p in THREE]
+    name, args = plan("bring it back", partners=took_out_two, focus="7")
+    assert name == "ask_user" and args["options"] == ["car 3 (silver truck)", "car 4 (white hatchback)"], args
+    hid_4_last = [
+        {
+            "agent": "foreground_rendering",
+            "instruction": "Hide partner 4 from the picture.",
+            "partner_id": "4",
+        }
+    ]
+    name, args = plan("show them again", partners=took_out_two, focus="4", last_tasks=hid_4_last)
+    assert [t["partner_id"] for t in args["tasks"]] == ["3", "4"], args
+
+
+def _painted_red(*ids: str) -> list[dict]:
+    return [
+        {"agent": "asset_management", "instruction": f"Paint partner {i} red.", "partner_id": i} for i in ids
+    ]
+
+
+def test_undo_both_after_a_change_to_two_partners_takes_back_that_change():
+    after_two = plan(
+        "undo both", partners=THREE, last_change_correctable=True, last_tasks=_painted_red("3", "7")
+    )
+    assert after_two == ("undo", {"steps": 1})
+    after_one = plan("undo both", partners=THREE, last_change_correctable=True, last_tasks=_painted_red("3"))
+    assert after_one == ("undo", {"steps": 2})
+
+
+def test_the_hidden_one_is_asked_when_one_is_taken_out_and_another_behind_a_building():
+    took_out_3 = [{**p, "shown": p["id"] != "3"} for p in THREE]
+    name, args = plan("paint the hidden one red", partners=took_out_3, hidden=HIDDEN_5)
+    assert name == "ask_user" and args["options"] == ["car 3 (silver truck)", "car 5 (black truck)"], args
+    name, args = plan("paint the car hidden behind the building red", partners=took_out_3, hidden=HIDDEN_5)
+    assert _tasks(args) == [("asset_management", "Paint partner 5 red.")], args
+
+
+def test_partners_described_by_how_they_are_drawn():
+    """'hide the see-through ones' showed them through the buildings (again) instead of hiding them."""
+    through = [{**p, "see_through": p["id"] in ("5", "7")} for p in THREE]
+    name, args = plan("hide the see-through ones", partners=through)
+    assert _tasks(args) == [
+        ("foreground_rendering", "Hide partner 5 from the picture."),
+        ("foreground_rendering", "Hide partner 7 from the picture."),
+    ], args
+    faded = [{**p, "opacity": 0.6 if p["id"] == "2" else 1.0} for p in THREE]
+    assert _tasks(plan("paint the transparent ones yellow", partners=faded)[1]) == [
+        ("asset_management", "Paint partner 2 yellow.")
+    ]
+    name, args = plan("hide the see-through ones", partners=THREE)
+    assert name == "reply" and args["text"].startswith("No partner is shown through the buildings now"), args
+
+
+def test_closer_by_a_distance():
+    assert _tasks(plan("move car 2 closer by 3 m", partners=THREE)[1]) == [
+        ("relative_pose", "Move partner 2 3 m closer.")
+    ]
+    assert _tasks(plan("push car 2 further away by 2 metres", partners=THREE)[1]) == [
+        ("relative_pose", "Move partner 2 2 m further away.")
+    ]
