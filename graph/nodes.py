@@ -216,6 +216,17 @@ def context_block(ctx: Context, scene: Scene, history: History) -> str:
     return "<context>\n" + json.dumps(data, separators=(",", ":")) + "\n</context>"
 
 
+def taken_back_words(history: History, tasks: list[Task]) -> str:
+    """What a correction says it took back: the whole last change, or (when it plans the rest of it
+    again, as 'not car 4' after a change to two partners does) the part for some partners."""
+    again = {(t.agent, t.instruction, t.partner_id) for t in tasks}
+    last = {t.partner_id for t in history.last_tasks} - {None}
+    kept = {t.partner_id for t in history.last_tasks if (t.agent, t.instruction, t.partner_id) in again}
+    if kept and last - kept and "all" not in last:
+        return f"took back the last change for {cars_phrase(sorted(last - kept))} (the rest of it stays)"
+    return f"took back the last change ({history.notes.get(history.lineage[-1], 'the previous change')})"
+
+
 def correctable(history: History) -> bool:
     """Whether the last tasks made the scene as it is now (what a correction takes back and re-aims)."""
     return bool(history.last_tasks) and history.last_tasks_revision == history.lineage[-1]
@@ -468,8 +479,7 @@ class Agents:
                 error = "the previous scene is not in this session's history (no checkpointer?)"
                 return {**update, "turn": turn.model_copy(update={"error": error}), "route": "respond"}
             draft, draft_artifacts = found
-            taken_back = history.notes.get(history.lineage[-1], "the previous change")
-            turn = turn.model_copy(update={"changes": [f"took back the last change ({taken_back})"]})
+            turn = turn.model_copy(update={"changes": [taken_back_words(history, tasks)]})
         writer(
             {
                 "agent": "task_management",

@@ -388,6 +388,19 @@ NEXT_BARE_NUMBER_RE = re.compile(
 )  # "make 2 red and 3 blue"
 COUNT_RE = re.compile(r"\bthe\s+(?:\d+|two|three|four|five|six)\s+(?=[a-z])", re.I)  # "hide the 2 trucks"
 # "hide car 1, actually no, hide car 3": what comes after is what is meant
+# "car 3 should be orange": what a partner should be, a paint job (or another change) without a verb
+SHOULD_BE_RE = re.compile(
+    rf"(?P<who>(?:{VEHICLE}\s*#?\s*\d+|the\s+[a-z]+)(?:\s*(?:,|and)\s*(?:{VEHICLE}\s*)?#?\d+)*)"
+    r"\s+(?:should|must|needs?\s+to|has\s+to|ought\s+to)\s+be\s+(?P<what>.+?)[.!]*",
+    re.I,
+)
+# "not car 4", "except the suv", "but not the black truck": the last change, leaving those out
+LEFT_OUT_RE = re.compile(
+    r"\s*(?:(?:no|oh|oops|sorry|wait|actually)[,!.]*\s+)*"
+    r"(?:not|except(?:\s+for)?|but\s+not|excluding|leave\s+out|apart\s+from|skip)\s+(?P<who>.+?)"
+    r"(?:[,\s]+(?:please|though))?\s*[.!]*",
+    re.I,
+)
 SECOND_THOUGHT_RE = re.compile(
     r"[,;.]?\s*\b(?:actually\s+no|no\s+wait|wait\s+no|no\s+sorry|sorry\s+no|on second thought|actually|no)"
     rf"[,!.]\s+(?=(?:please\s+)?(?!don't|do not|never){COMMAND_VERB}\b)",
@@ -1839,6 +1852,9 @@ class _Planner:
             return recoloured
         if colour_list(lowered):  # "car 1 yellow, car 3 black"
             return self.command("make " + stripped, "make " + lowered)
+        left_out = LEFT_OUT_RE.fullmatch(lowered)
+        if left_out and (answer := self.left_out_of_last_change(left_out.group("who"))) is not None:
+            return answer  # "make the trucks red", "not car 4": car 4 as it was
         correction = re.match(
             r"^\s*(no|nope|not that|wrong|not this|i meant|not (?:car|partner)\s*#?\d+)\b", lowered
         )
@@ -1954,7 +1970,12 @@ class _Planner:
         if not lead or CANCELLED_RE.search(text.lower()):  # "no wait, don't": nothing at all
             return None
         rest = re.sub(r"[,\s]*\binstead\b[.!]*\s*$", "", text[lead.end() :], flags=re.I)
-        rest = re.sub(r"^(?:just|rather|please)\s+", "", rest, flags=re.I)
+        only = re.match(r"(?:just|only)\b", rest, re.I)
+        rest = re.sub(r"^(?:just|only|rather|please)\s+", "", rest, flags=re.I)
+        if should := SHOULD_BE_RE.fullmatch(rest):  # "no, car 3 should be orange"
+            rest = f"make {should.group('who')} {should.group('what')}"
+        elif colour_list(rest):  # "no, car 3 orange"
+            rest = "make " + rest
         if not re.match(rf"{COMMAND_VERB}\b", rest, re.I):
             return None
         takes_back = (
@@ -1971,8 +1992,39 @@ class _Planner:
         answer = _Planner(ctx, self.forced).plan(rest)
         call = answer.tool_calls[0] if answer.tool_calls else None
         if takes_back and call and call["name"] == "plan_tasks":
-            return _answer("plan_tasks", {**call["args"], "revert_last": True})
+            tasks = call["args"]["tasks"]
+            if not only:  # "no, make car 3 orange" after a change to cars 3 and 7: car 7's part stays
+                tasks = self.rest_of_last_change({t.get("partner_id") for t in tasks}) + tasks
+            return _answer("plan_tasks", {**call["args"], "tasks": tasks, "revert_last": True})
         return answer
+
+    def rest_of_last_change(self, corrected: set) -> list[dict]:
+        """The last change's tasks for its other partners, when a correction is about some of them only
+        (it takes the whole change back, so those are planned again); [] when it is about them all, or
+        about others."""
+        last = self.ctx.get("last_tasks") or []
+        touched = {t.get("partner_id") for t in last} - {None}
+        if "all" in touched or not (corrected - {None}) < touched:
+            return []
+        return [t for t in last if t.get("partner_id") not in corrected]
+
+    def left_out_of_last_change(self, who: str) -> AIMessage | None:
+        """'not car 4', 'except the suv' right after a change to several partners: that change
+        without them (None when ``who`` names none of its partners)."""
+        last = self.ctx.get("last_tasks") or []
+        touched = {t.get("partner_id") for t in last} - {None}
+        dropped = set(self.ids_in(who))
+        if not (
+            self.ctx.get("last_change_correctable") and len(touched) > 1 and dropped and dropped <= touched
+        ):
+            return None  # ("not car 3" after a change to car 3 alone: another partner, asked below)
+        if dropped == touched:
+            return _reply(
+                f"That leaves nothing of the last change ({cars_words(sorted(touched))}); 'undo' takes it "
+                "back. Nothing was changed."
+            )
+        tasks = [t for t in last if t.get("partner_id") not in dropped]
+        return _answer("plan_tasks", {"tasks": tasks, "revert_last": True})
 
     def nothing_for(self, clause: str) -> AIMessage | None:
         """A clause that asks for nothing ('don't remove car 3'): what it names is what 'it' means in
@@ -2008,13 +2060,13 @@ class _Planner:
             return _reply(f"The last change was only about {cars_words(previous)}.")
         negated = re.findall(r"\bnot\s+(?:car|partner|vehicle)?\s*#?(\d+)\b", lowered)  # "not car 5, car 2"
         replaced = [i for i in negated if i in previous]
+        if negated and not replaced and not keep_last:
+            return _reply(f"The last change was not about car {negated[0]}. Nothing was changed.")
         if len(previous) > 1 and not replaced and not keep_last:
             return _reply(
                 f"The last change was about {cars_words(previous)}; say which one "
                 f"to change, e.g. 'not car {previous[0]}, car N'. Nothing was changed."
             )
-        if negated and not replaced and not keep_last:
-            return _reply(f"The last change was not about car {negated[0]}. Nothing was changed.")
         named = [i for i in explicit_ids(lowered) if i not in negated]
         if named and set(named) <= set(previous) and not self.forced:
             return _reply(f"The last change was already about {cars_words(named)}.")
@@ -2370,7 +2422,14 @@ class _Planner:
                 return targets
             if not targets:
                 return _reply("There are no partners yet to give a model to.")
+            own_kind = re.fullmatch(
+                r"(?:the\s+|its\s+|their\s+)?(?:default|original|normal|standard|usual|own|plain)",
+                description,
+            )
+            known = {p["id"]: p for p in self.partners}
             for ident in targets:
+                if own_kind and ident in known:  # "use the default model again": its own kind's model
+                    description = known[ident].get("category") or "car"
                 self.task("asset_management", f"Use the '{description}' model for partner {ident}.", ident)
             handled.add("asset")
         # Colour --------------------------------------------------------------------------

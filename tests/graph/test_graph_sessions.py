@@ -606,3 +606,16 @@ def test_two_orientations_for_one_placement_are_refused_by_the_tool():
         PlaceRelativeArgs(partner_id="6", ahead_m=20, yaw_deg=10, facing="ego")
     with pytest.raises(ValidationError, match="exactly one of by_deg, heading_deg, facing"):
         TurnArgs(partner_id="6")
+
+
+def test_leaving_a_partner_out_of_the_last_change_says_which_part_was_taken_back(graph):
+    _loaded(graph, "left-out")
+    before = {p.id: p.color for p in _say(graph, "make the trucks red", thread="left-out")["scene"].partners}
+    out = _say(graph, "not car 4", thread="left-out")
+    colours = {p.id: p.color for p in out["scene"].partners}
+    assert (before["2"], before["4"], colours["2"], colours["4"]) == ("red", "red", "red", "black"), colours
+    assert out["messages"][-1].content.startswith(
+        "Took back the last change for car 4 (the rest of it stays)"
+    )
+    undone = {p.id: p.color for p in _say(graph, "undo", thread="left-out")["scene"].partners}
+    assert (undone["2"], undone["4"]) == ("silver", "black"), undone

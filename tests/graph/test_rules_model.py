@@ -2878,3 +2878,57 @@ def test_closer_by_a_distance():
     assert _tasks(plan("push car 2 further away by 2 metres", partners=THREE)[1]) == [
         ("relative_pose", "Move partner 2 2 m further away.")
     ]
+
+
+@pytest.mark.parametrize(
+    ("text", "kept"),
+    [("not car 3", "7"), ("except the suv", "3"), ("no, not the silver truck", "7"), ("but not car 7", "3")],
+)
+def test_a_partner_left_out_of_the_last_change_to_several(text, kept):
+    """'make the trucks red', 'not car 4' asked which partner was meant; 'except the suv' was not
+    understood. Now the last change again without that partner, in its place."""
+    name, args = plan(text, partners=THREE, last_change_correctable=True, last_tasks=_painted_red("3", "7"))
+    assert (name, args.get("revert_last")) == ("plan_tasks", True), args
+    assert _tasks(args) == [("asset_management", f"Paint partner {kept} red.")]
+
+
+def test_leaving_out_every_partner_or_one_not_in_the_change_changes_nothing():
+    last = {"partners": THREE, "last_change_correctable": True, "last_tasks": _painted_red("3", "7")}
+    name, args = plan("not car 3 and car 7", **last)
+    assert name == "reply" and args["text"].startswith("That leaves nothing of the last change"), args
+    assert plan("not car 5", **last) == (
+        "reply",
+        {"text": "The last change was not about car 5. Nothing was changed."},
+    )
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "no, car 3 should be orange",
+        "no, make car 3 orange",
+        "no, car 3 orange",
+        "no, car 3 should be orange instead",
+    ],
+)
+def test_a_correction_about_one_partner_of_a_change_to_two_keeps_the_other(text):
+    """After 'make car 3 and car 7 red', 'no, car 3 should be orange' was refused ('say which one'),
+    and 'no, make car 3 orange' took car 7's red back too."""
+    name, args = plan(text, partners=THREE, last_change_correctable=True, last_tasks=_painted_red("3", "7"))
+    assert args.get("revert_last") is True, args
+    assert sorted(_tasks(args)) == [
+        ("asset_management", "Paint partner 3 orange."),
+        ("asset_management", "Paint partner 7 red."),
+    ]
+    just = plan(
+        "no, just make car 3 orange",
+        partners=THREE,
+        last_change_correctable=True,
+        last_tasks=_painted_red("3", "7"),
+    )
+    assert _tasks(just[1]) == [("asset_management", "Paint partner 3 orange.")]
+
+
+def test_the_default_model_is_the_model_of_the_partner_s_own_kind():
+    name, args = plan("use the default model again", partners=THREE, focus="3")
+    assert _tasks(args) == [("asset_management", "Use the 'truck' model for partner 3.")], args
