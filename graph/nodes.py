@@ -210,6 +210,7 @@ def context_block(ctx: Context, scene: Scene, history: History) -> str:
         ],
         # after an undo (or a redo to another revision) the last change is no longer the newest one
         "last_change_correctable": correctable(history),
+        "last_change": history.notes.get(history.lineage[-1]),
     }
     if history.asked_about:
         data["asked_about"] = history.asked_about

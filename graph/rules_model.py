@@ -161,7 +161,9 @@ QUESTION_RE = re.compile(
     r"^\s*(?P<word>is|are|where(?:'s| is| are)|what colou?r (?:is|are)|what(?:'?s| is) the colou?r of"
     r"|(?:what|which) (?:3d )?model (?:does|do|is|are)|(?:in )?(?:which|what) camera (?:sees|is|has|shows)"
     r"|how far(?: away)?(?: from (?:us|me|the ego))? (?:is|are)"
-    r"|which way (?:is|are|does|do)|what(?:'?s| is) the heading of|what heading (?:is|does|has))\b"
+    r"|which way (?:is|are|does|do)|what(?:'?s| is) the heading of|what heading (?:is|does|has)"
+    r"|how (?:transparent|opaque|see-through) (?:is|are)|what(?:'?s| is) the (?:opacity|transparency) of"
+    r"|what opacity (?:is|does|has))\b"
 )
 # the whole command is an undo or redo: a count in it can only be the number of steps
 HISTORY_RE = re.compile(
@@ -360,6 +362,14 @@ MODEL_PAIR_RE = re.compile(
 POSITION_RE = re.compile(
     r"^\s*what(?:'?s| is)\s+(?:the\s+)?(?:(?P<who>.+?)'s\s+(?:position|location|place)"
     r"|(?:position|location|place)\s+of\s+(?P<of>.+?))\W*$",
+    re.I,
+)
+OPACITY_OF_RE = re.compile(r"^\s*what(?:'?s| is)\s+(?P<who>.+?)'s\s+(?:opacity|transparency)\W*$", re.I)
+# "what did you just do?", "what was the last change?"
+LAST_CHANGE_ASKED_RE = re.compile(
+    r"\s*what\s+(?:did\s+you\s+(?:just\s+)?(?:do|change)|have\s+you\s+(?:just\s+)?(?:done|changed)"
+    r"|was\s+(?:the\s+|your\s+)?last\s+(?:change|step|thing\s+you\s+did)|(?:has\s+|just\s+)?changed)"
+    r"(?:\s+(?:just\s+now|last|now))?\s*\?*\s*",
     re.I,
 )
 UNBOX_RE = re.compile(r"\bunbox\b|\b(?:remove|delete|drop|take off|clear)\s+(?:the\s+|its\s+)?box(?:es)?\b")
@@ -1521,6 +1531,11 @@ class _Planner:
             if abs(yaw) > 179:
                 return "", "faces the opposite way to us"
             return "", f"faces {abs(yaw):.0f} degrees to the {'left' if yaw > 0 else 'right'} of our heading"
+        if asked == "opacity":
+            opacity = partner.get("opacity")
+            opacity = 1.0 if opacity is None else opacity
+            seen = "" if partner.get("see_through") else "; it shows when it is drawn through the buildings"
+            return "", f"has opacity {opacity:.2f} ({(1 - opacity) * 100:.0f}% transparent){seen}"
         if asked == "camera":
             camera = partner.get("camera")
             if not camera:
@@ -1669,6 +1684,15 @@ class _Planner:
             return None
         word = asked.group("word")
         kinds = {
+            "how transparent": "opacity",
+            "how opaque": "opacity",
+            "how see-through": "opacity",
+            "what's the opacity": "opacity",
+            "whats the opacity": "opacity",
+            "what is the opacity": "opacity",
+            "what's the transparency": "opacity",
+            "what is the transparency": "opacity",
+            "what opacity": "opacity",
             "how": "distance",
             "where": "where",
             "what model": "model",
@@ -1697,6 +1721,15 @@ class _Planner:
         return _reply(self.about(ids, kind, colour), about=[i for i in ids if i in self.ids])
 
     # -- the intents
+    def last_change_words(self) -> str:
+        """The answer to 'what did you just do?': the newest change, from the session's history."""
+        said = self.ctx.get("last_change")
+        if not said:
+            return "Nothing has been changed yet in this session."
+        if self.ctx.get("last_change_correctable") is False:
+            return f"The last step was an undo or redo; the scene is now as this change left it: {said}."
+        return f"The last change: {said}."
+
     def last_change_was_to_several(self) -> bool:
         """Whether the newest change (still the scene's last) was to two partners or more."""
         touched = {t.get("partner_id") for t in self.ctx.get("last_tasks") or []} - {None}
@@ -1760,6 +1793,10 @@ class _Planner:
             stripped = f"{head} {other.group('rest') or ''}".strip()
         if position := POSITION_RE.match(stripped):  # "what is car 9's position?"
             stripped = f"where is {position.group('who') or position.group('of')}?"
+        if opacity := OPACITY_OF_RE.match(stripped):  # "what is car 4's opacity?"
+            stripped = f"how transparent is {opacity.group('who')}?"
+        if LAST_CHANGE_ASKED_RE.fullmatch(stripped):
+            return _reply(self.last_change_words())
         stripped = self.borrowed_colour(metric_distances(stripped))
         if isinstance(stripped, AIMessage):
             return stripped

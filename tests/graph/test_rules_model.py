@@ -65,6 +65,7 @@ def _context(
     video=False,
     last_change_correctable=None,
     asked_about=(),
+    last_change=None,
 ) -> str:
     data = {
         "scene": {
@@ -82,6 +83,8 @@ def _context(
         data["last_change_correctable"] = last_change_correctable
     if asked_about:
         data["asked_about"] = list(asked_about)
+    if last_change is not None:
+        data["last_change"] = last_change
     return "<context>\n" + json.dumps(data) + "\n</context>"
 
 
@@ -2932,3 +2935,34 @@ def test_a_correction_about_one_partner_of_a_change_to_two_keeps_the_other(text)
 def test_the_default_model_is_the_model_of_the_partner_s_own_kind():
     name, args = plan("use the default model again", partners=THREE, focus="3")
     assert _tasks(args) == [("asset_management", "Use the 'truck' model for partner 3.")], args
+
+
+@pytest.mark.parametrize(
+    "text", ["how transparent is car 7?", "what is car 7's opacity?", "what's the opacity of the suv?"]
+)
+def test_how_transparent_a_partner_is(text):
+    faded = [{**p, "opacity": 0.8 if p["id"] == "7" else 1.0} for p in THREE]
+    assert plan(text, partners=faded) == (
+        "reply",
+        {
+            "text": "Car 7 (red suv) has opacity 0.80 (20% transparent); it shows when it is drawn "
+            "through the buildings.",
+            "about": ["7"],
+        },
+    )
+
+
+def test_what_the_last_change_was():
+    said = "car 7 (red suv): opacity 1.00 -> 0.80"
+    assert plan("what did you just do?", partners=THREE, last_change=said, last_change_correctable=True) == (
+        "reply",
+        {"text": f"The last change: {said}."},
+    )
+    name, args = plan(
+        "what was the last change?", partners=THREE, last_change=said, last_change_correctable=False
+    )
+    assert args["text"].startswith("The last step was an undo or redo"), args
+    assert plan("what did you change?", partners=THREE) == (
+        "reply",
+        {"text": "Nothing has been changed yet in this session."},
+    )
