@@ -87,7 +87,9 @@ GPS_AT_RE = re.compile(
 )
 HEADING_RE = re.compile(
     rf"\b(?:heading|hdg|bearing|(?:fac(?:e|es|ing)|pointing|oriented)(?:\s+at)?)\s*(?:of\s*|is\s*|to\s*|=\s*|:\s*)?({NUM})"
-    rf"(?!\s*{_ANY_LENGTH}\b)|({NUM})\s*(?:deg(?:rees)?|°)\s*(?:heading|bearing)",
+    rf"(?![\d.])(?!\s*{_ANY_LENGTH}\b)"
+    r"(?!\s*(?:°|deg(?:rees?)?)?\s*(?:to\s+)?(?:the\s+|our\s+|my\s+|its\s+)?(?:left|right)\b)"
+    rf"|({NUM})\s*(?:deg(?:rees)?|°)\s*(?:heading|bearing)",
     re.I,
 )
 LENGTH_UNIT = r"(?:m|metres|meters|metre|meter)"
@@ -163,7 +165,8 @@ QUESTION_RE = re.compile(
     r"|how far(?: away)?(?: from (?:us|me|the ego))? (?:is|are)"
     r"|which way (?:is|are|does|do)|what(?:'?s| is) the heading of|what heading (?:is|does|has)"
     r"|how (?:transparent|opaque|see-through) (?:is|are)|what(?:'?s| is) the (?:opacity|transparency) of"
-    r"|what opacity (?:is|does|has))\b"
+    r"|what opacity (?:is|does|has)|(?:what|which) direction (?:is|are|does|do)"
+    r"|how (?:is|are)(?=[^?]*\boriented\b))\b"
 )
 # the whole command is an undo or redo: a count in it can only be the number of steps
 HISTORY_RE = re.compile(
@@ -199,6 +202,8 @@ CLAUSE_RE = re.compile(
     rf"|{VEHICLE}\s*#?\s*\d+\s+(?:more|less|fully|half|a bit|\d)"  # "... and car 4 more transparent"
     # "..., and car 11 is a red bus at ...", "... and car 11 at 39.95702, 116.31081"
     rf"|{VEHICLE}\s*#?\s*\d+\s+(?:is\s+(?:an?|the)\s|(?:is\s+)?at\s+{NUM})"
+    # "turn car 1 to face us and car 4 to face north", "car 1 faces north and car 3 faces south"
+    rf"|{VEHICLE}\s*#?\s*\d+\s+(?:to\s+(?:face|heading)|fac(?:es|ing)|should\s+face)\b"
     rf"|{ANOTHER_ONE})",  # "add a bus 20 m ahead and a van 10 m behind"
     re.I,
 )
@@ -254,6 +259,7 @@ TURN_RE = re.compile(
     r"|(?:to\s+(?:the|its)\s+)?(?P<side>left|right)\b)",
     re.I,
 )
+TURN_VERB_RE = re.compile(r"\s*(?:please\s+)?(?:turn|rotate|spin)\b", re.I)
 # "turn 90 left", "rotate by 45 degrees": what "it" is
 TURN_IT_RE = re.compile(
     rf"^\s*(?:turn|rotate|spin)\s+(?:it\s+)?(?:by\s+)?(?P<deg>{NUM})\s*(?:°|deg(?:rees?)?\b)?\s*(?:to\s+(?:the|its)\s+)?"
@@ -311,6 +317,7 @@ HIDDEN_WORD = r"\b(?:hidden|occluded)\b"
 HIDDEN_RE = re.compile(HIDDEN_WORD + r"|\bbehind\s+(?:the\s+|a\s+)?(?:buildings?|walls?|houses?)\b")
 # what a yes/no question about a partner asks, first match wins ("is car 3 red?": its colour)
 YES_NO_TOPICS = (
+    ("heading", re.compile(r"\bfac(?:e|es|ing)\b|\bheading\b|\bpointing\b|\boncoming\b|\boriented\b")),
     (
         "where",
         re.compile(r"\bon (?:the|our|my) (?:left|right)\b|\bahead\b|\bin front\b|\bbehind (?:us|me)\b"),
@@ -365,6 +372,9 @@ POSITION_RE = re.compile(
     re.I,
 )
 OPACITY_OF_RE = re.compile(r"^\s*what(?:'?s| is)\s+(?P<who>.+?)'s\s+(?:opacity|transparency)\W*$", re.I)
+HEADING_OF_RE = re.compile(
+    r"^\s*what(?:'?s| is)\s+(?P<who>.+?)'s\s+(?:heading|direction|orientation)\W*$", re.I
+)
 # "what did you just do?", "what was the last change?"
 LAST_CHANGE_ASKED_RE = re.compile(
     r"\s*what\s+(?:did\s+you\s+(?:just\s+)?(?:do|change)|have\s+you\s+(?:just\s+)?(?:done|changed)"
@@ -598,6 +608,11 @@ HELP = (
 
 
 # ---------------------------------------------------------------------------- small helpers
+
+
+def _off(a: float, b: float) -> float:
+    """How many degrees apart two directions are (0 to 180)."""
+    return abs((a - b + 180) % 360 - 180)
 
 
 def _num(text: str) -> float:
@@ -838,8 +853,7 @@ def description_after_gps(text: str) -> str:
         text[match.end() :] if match else "",
         re.I,
     )
-    words = after.group(1).strip() if after else ""
-    return words if find_category(words) or find_colour(words) else ""
+    return kind_words(after.group(1).strip()) if after else ""
 
 
 def kind_words(words: str) -> str:
@@ -850,14 +864,28 @@ def kind_words(words: str) -> str:
     return words if find_category(words) or find_colour(words) else ""
 
 
+def _beside_number_and_place(text: str) -> str:
+    """``text`` without its GPS position and its partners' numbers ('car 12')."""
+    match = _gps_match(text)
+    rest = text[: match.start()] + " " + text[match.end() :] if match else text
+    return re.sub(rf"\b{VEHICLE}\s*#?\s*\d+\b", " ", rest, flags=re.I)
+
+
 def kind_said(text: str) -> str:
     """The colour and kind a command gives a partner anywhere but in its number and its place ('a
     white van, car 12, sits at ...' -> 'white van'); '' when it gives none."""
-    match = _gps_match(text)
-    rest = text[: match.start()] + " " + text[match.end() :] if match else text
-    rest = re.sub(rf"\b{VEHICLE}\s*#?\s*\d+\b", " ", rest, flags=re.I)
+    rest = _beside_number_and_place(text)
     category, colour = find_category(rest), find_colour(rest)
     return " ".join(w for w in (colour, category) if w and w != "car")
+
+
+def partner_words(said: str, text: str) -> str:
+    """What a new partner is ('red bus'): the words where its kind is said (``said``) if they name
+    one, else the words after its coordinates, else what the command says anywhere; with the colour
+    said apart ('a van 10 m behind us, silver', 'add one 20 m ahead, a yellow truck')."""
+    words = kind_words(said.strip(" :,;")) or description_after_gps(text) or kind_said(text)
+    colour = None if not words or find_colour(words) else find_colour(_beside_number_and_place(text))
+    return f"{colour} {words}" if colour else words
 
 
 def _gps_match(text: str) -> re.Match | None:
@@ -873,88 +901,163 @@ def _gps_match(text: str) -> re.Match | None:
 
 COMPASS = {
     "north": 0,
+    "north-north-east": 22.5,
     "north-east": 45,
     "northeast": 45,
+    "east-north-east": 67.5,
     "east": 90,
+    "east-south-east": 112.5,
     "south-east": 135,
     "southeast": 135,
+    "south-south-east": 157.5,
     "south": 180,
+    "south-south-west": 202.5,
     "south-west": 225,
     "southwest": 225,
+    "west-south-west": 247.5,
     "west": 270,
+    "west-north-west": 292.5,
     "north-west": 315,
     "northwest": 315,
+    "north-north-west": 337.5,
+    "nne": 22.5,
+    "ne": 45,
+    "ene": 67.5,
+    "ese": 112.5,
+    "se": 135,
+    "sse": 157.5,
+    "ssw": 202.5,
+    "sw": 225,
+    "wsw": 247.5,
+    "wnw": 292.5,
+    "nw": 315,
+    "nnw": 337.5,
 }
+# "facing east", "point car 3 east", "turn car 2 to the north", "heading due south-west"
 COMPASS_RE = re.compile(
-    r"\b(?:fac(?:e|es|ing)|heading|driving|going|point(?:s|ing)?|towards?)\s+(?:due\s+)?("
+    r"\b(?:(?:fac(?:e|es|ing)|heading|driving|going|point(?:s|ing)?|towards?)"
+    r"|(?:turn|rotate|point|orient)\b(?:\s+[\w#']+){0,3}?)"
+    r"\s+(?:to\s+|towards\s+)?(?:the\s+)?(?:due\s+)?("
     + "|".join(sorted(COMPASS, key=len, reverse=True))
     + r")\b",
+    re.I,
+)
+# "45 degrees west of north" (315), "20° east of south" (160)
+COMPASS_OFFSET_RE = re.compile(rf"({NUM})\s*(?:°|deg(?:rees?)?)?\s+(east|west)\s+of\s+(north|south)\b", re.I)
+# "rotate car 4 to 90 degrees", "orient it to 45°": a heading
+TURN_TO_DEGREES_RE = re.compile(
+    rf"\b(?:turn|rotate|orient|point)\b[^.,;?]*?\bto\s+({NUM})(?![\d.])\s*(?:°|deg(?:rees?)?\b)"
+    r"(?!\s*(?:to\s+)?(?:the\s+|our\s+|its\s+|my\s+)?(?:left|right|clockwise|anti|counter))",
     re.I,
 )
 
 
 def heading_from(text: str) -> float | None:
     """Degrees clockwise from north, in [0, 360): 'heading 92 degrees', '92° heading', 'facing
-    east', 'heading -90' (270)."""
-    match = HEADING_RE.search(text)
+    east', 'heading -90' (270), '45 degrees west of north' (315), 'rotate it to 90 degrees'."""
+    offset = COMPASS_OFFSET_RE.search(text)
+    if offset is not None:
+        degrees, side, base = float(offset.group(1)), offset.group(2).lower(), offset.group(3).lower()
+        clockwise = (side == "east") == (base == "north")
+        return _num(str(((0 if base == "north" else 180) + (degrees if clockwise else -degrees)) % 360))
+    match = HEADING_RE.search(text) or TURN_TO_DEGREES_RE.search(text)
     if match is not None:
-        return _num(str(float(match.group(1) or match.group(2)) % 360))
+        return _num(str(float(next(g for g in match.groups() if g is not None)) % 360))
     compass = COMPASS_RE.search(text)
     return None if compass is None else COMPASS[compass.group(1).lower()]
 
 
 _US = r"(?:us|me|our\s+car|the\s+ego(?:\s+car)?)"
-FACING_WAYS = (  # (pattern, tool arguments, how an instruction says it), the first that matches
+_TURN_WORD = r"(?:fac(?:e|es|ing)|point(?:s|ing)?|turn(?:ed)?|rotate)"
+FACING_WAYS = (  # (pattern, tool arguments or a function of the match, how instructions say it)
     (
         r"\bfac(?:e|es|ing)\s+(?:the\s+)?(?:other|opposite)\s+(?:way|direction)\b|\boncoming\b",
         {"yaw_deg": 180},
-        "facing the opposite way to us",
+        "the opposite way to us",
     ),
     (
         r"\bfac(?:e|es|ing)\s+(?:the\s+)?same\s+(?:way|direction)\b",
         {"yaw_deg": 0},
-        "facing the same way as us",
+        "the same way as us",
+    ),
+    (  # "facing 30 degrees to our left": from our heading (the yaw is anticlockwise)
+        rf"\bfac(?:e|es|ing)\s+({NUM})\s*(?:°|deg(?:rees?)?)?\s+(?:to\s+)?(?:the\s+|our\s+|my\s+)?(left|right)\b",
+        lambda m: {"yaw_deg": _num(m.group(1)) * (1 if m.group(2) == "left" else -1)},
+        None,
     ),
     (
-        rf"\b(?:fac(?:e|es|ing)|point(?:s|ing)?)\s+away\b|\b(?:its|their)\s+back\s+to\s+{_US}",
+        r"\bfac(?:e|es|ing)\s+(?:to\s+)?(?:the\s+|our\s+|my\s+)?(left|right)\b",
+        lambda m: {"yaw_deg": 90 if m.group(1) == "left" else -90},
+        None,
+    ),
+    (
+        rf"\b{_TURN_WORD}\b(?:\s+[\w#']+){{0,3}}?\s+away\b|\b(?:its|their)\s+back\s+to\s+{_US}",
         {"facing": "away"},
-        "facing away from us",
+        "away from us",
     ),
     (
-        rf"\b(?:fac(?:e|es|ing)|point(?:s|ing)?|turned)\s+(?:towards?\s+)?{_US}(?![a-z])"
+        rf"\bfac(?:e|es|ing)\b(?:\s+[\w#']+){{0,3}}?\s+(?:towards?\s+|at\s+)?{_US}(?![a-z])"
+        rf"|\b{_TURN_WORD}\b(?:\s+[\w#']+){{0,3}}?\s+(?:towards?|at)\s+{_US}(?![a-z])"
         rf"|\b(?:driving|coming|heading)\s+towards\s+{_US}(?![a-z])",
         {"facing": "ego"},
-        "facing us",
+        "us",
     ),
 )
 
 
+# "turn car 4 to face car 1", "... to face the building": no way to turn a partner (yet)
+FACE_ANOTHER_RE = re.compile(
+    rf"\bfac(?:e|es|ing)\s+(?:towards?\s+)?(?:the\s+)?(?:{VEHICLE}\s*#?\d+|buildings?|[a-z]+\s+{VEHICLE}\b)",
+    re.I,
+)
+# "does car 1 face north?", "car 3 is facing us, right?": asked, not told
+FACING_ASKED_RE = re.compile(
+    r"\s*(?:does|do|is|are|isn't|aren't|doesn't|don't|has|have)\b"
+    r"|.*,\s*(?:right|correct|isn't it|yes)\s*\??\s*$",
+    re.I,
+)
+
+
+def yaw_words(yaw: float) -> str:
+    """'the same way as us', 'the opposite way to us', '30 degrees to our left' (from our heading)."""
+    yaw = (yaw + 180) % 360 - 180
+    if yaw == 0:
+        return "the same way as us"
+    if abs(yaw) == 180:
+        return "the opposite way to us"
+    return f"{_fmt(abs(yaw))} degrees to our {'left' if yaw > 0 else 'right'}"
+
+
 def facing_from(text: str) -> tuple[dict, str] | None:
-    """(tool arguments, words) for the way a partner faces said against our car: 'facing us',
-    'facing away', 'oncoming' (our heading turned round), 'facing the same way'; None if not said."""
+    """(tool arguments, the words after 'facing') for the way a partner faces said against our car:
+    'facing us', 'facing away', 'oncoming', 'facing the same way', 'facing 30 degrees to our left';
+    None if not said."""
     lowered = text.lower()
     for pattern, args, words in FACING_WAYS:
-        if re.search(pattern, lowered):
-            return args, words
+        found = re.search(pattern, lowered)
+        if found:
+            made = args(found) if callable(args) else dict(args)
+            return made, words or yaw_words(made["yaw_deg"])
     return None
 
 
 def orientation_from(text: str) -> dict:
-    """The orientation arguments of a placement: its heading from north, else its facing ({} if none)."""
-    heading = heading_from(text)
-    if heading is not None:
-        return {"heading_deg": heading}
+    """The orientation arguments of a placement or turn: its facing against our car if said, else its
+    heading from north ({} if neither)."""
     facing = facing_from(text)
-    return dict(facing[0]) if facing else {}
+    if facing:
+        return facing[0]
+    heading = heading_from(text)
+    return {} if heading is None else {"heading_deg": heading}
 
 
 def orientation_words(text: str) -> str:
     """' with heading 90 degrees', ', facing us' or '': the orientation a placement's instruction says."""
-    heading = heading_from(text)
-    if heading is not None:
-        return f" with heading {_fmt(heading)} degrees"
     facing = facing_from(text)
-    return f", {facing[1]}" if facing else ""
+    if facing:
+        return f", facing {facing[1]}"
+    heading = heading_from(text)
+    return "" if heading is None else f" with heading {_fmt(heading)} degrees"
 
 
 def size_from(text: str) -> dict[str, float]:
@@ -1481,7 +1584,15 @@ class _Planner:
             text += " Taken out of the picture: " + "; ".join(self.label(p) for p in taken_out) + "."
         return text
 
-    def about(self, ids: list[str], asked: str, colour: str | None = None) -> str:
+    def about(
+        self,
+        ids: list[str],
+        asked: str,
+        colour: str | None = None,
+        *,
+        facing: tuple[dict, str] | None = None,
+        heading: float | None = None,
+    ) -> str:
         """'is car 5 hidden?', 'where is car 5?', 'what colour is car 2?', 'how far is the van?',
         'is car 5 see-through?', 'is the van in view?', 'is car 3 red?', 'is car 2 a truck?', 'is
         car 4 boxed?', 'what model does car 5 use?', 'which camera sees car 3?' (``asked``: state,
@@ -1497,9 +1608,48 @@ class _Planner:
                 lines.append(f"there is no car {ident}")
                 continue
             verdict, said = self.said(partner, asked, colour, ident in hidden)
+            if asked == "heading":
+                if facing or heading is not None:
+                    verdict = self.facing_verdict(partner, facing, heading)
+                _, yaw, towards = self.orientation_of(partner)
+                if yaw is not None and towards is not None and _off(yaw, towards) <= 30:
+                    said += ", towards us"
+                elif yaw is not None and towards is not None and _off(yaw, towards + 180) <= 30:
+                    said += ", away from us"
             lines.append(f"{verdict}{self.label(partner)} {said}")
         text = "; ".join(lines)
         return text[0].upper() + text[1:] + "."
+
+    def orientation_of(self, partner: dict) -> tuple[float | None, float | None, float | None]:
+        """(heading from north, yaw from our heading, the yaw that would face our car) of a partner,
+        each None when the scene cannot tell."""
+        ego_heading = ((self.ctx.get("scene") or {}).get("ego") or {}).get("heading_deg")
+        heading, yaw, xy = partner.get("heading_deg"), partner.get("yaw_deg"), partner.get("ego_xy")
+        if heading is None and ego_heading is not None and yaw is not None:
+            heading = (ego_heading - yaw) % 360
+        if yaw is None and heading is not None and ego_heading is not None:
+            yaw = ego_heading - heading
+        towards = math.degrees(math.atan2(-xy[1], -xy[0])) if xy and any(xy) else None
+        return heading, yaw, towards
+
+    def facing_verdict(self, partner: dict, facing: tuple[dict, str] | None, heading: float | None) -> str:
+        """'yes: ' or 'no: ' to 'does it face north?' (within 22.5 degrees) or 'is it facing us?' (within
+        30); '' when the scene cannot tell (no ego heading for a partner placed by its yaw)."""
+        own_heading, own_yaw, towards = self.orientation_of(partner)
+        if facing is not None:
+            args = facing[0]
+            if "facing" in args:  # towards our car, or away: from where it is
+                if own_yaw is None or towards is None:
+                    return ""
+                return (
+                    "yes: "
+                    if _off(own_yaw, towards + (180 if args["facing"] == "away" else 0)) <= 30
+                    else "no: "
+                )
+            return "" if own_yaw is None else "yes: " if _off(own_yaw, args["yaw_deg"]) <= 22.5 else "no: "
+        if heading is None or own_heading is None:
+            return ""
+        return "yes: " if _off(own_heading, heading) <= 22.5 else "no: "
 
     @staticmethod
     def said(partner: dict, asked: str, named: str | None, behind: bool) -> tuple[str, str]:
@@ -1684,6 +1834,10 @@ class _Planner:
             return None
         word = asked.group("word")
         kinds = {
+            "how is": "heading",
+            "how are": "heading",
+            "what direction": "heading",
+            "which direction": "heading",
             "how transparent": "opacity",
             "how opaque": "opacity",
             "how see-through": "opacity",
@@ -1709,6 +1863,8 @@ class _Planner:
             "what": "colour",
         }
         kind = next((k for start, k in kinds.items() if word.replace(" 3d", "").startswith(start)), "state")
+        if kind == "where" and re.search(r"\b(?:heading|going|facing|pointing)\W*$", rest):
+            kind = "heading"  # "where is car 4 heading?"
         colour = None
         if kind == "state":  # a yes/no question: about what?
             kind = next((k for k, topic in YES_NO_TOPICS if topic.search(lowered)), "state")
@@ -1718,7 +1874,11 @@ class _Planner:
             kind_asked = KIND_ASKED_RE.search(rest)  # "is car 2 a truck?"
             if kind == "state" and kind_asked and find_category(kind_asked.group(1)):
                 kind, colour = "kind", find_category(kind_asked.group(1))
-        return _reply(self.about(ids, kind, colour), about=[i for i in ids if i in self.ids])
+        aim = {"facing": facing_from(rest), "heading": heading_from(rest)} if kind == "heading" else {}
+        if aim and word in ("is", "are") and aim["heading"] is None:  # "is car 2 heading 90?"
+            number = re.search(rf"\b(?:heading|facing|pointing)\s+({NUM})\b", rest)
+            aim["heading"] = _num(number.group(1)) % 360 if number else None
+        return _reply(self.about(ids, kind, colour, **aim), about=[i for i in ids if i in self.ids])
 
     # -- the intents
     def last_change_words(self) -> str:
@@ -1795,6 +1955,8 @@ class _Planner:
             stripped = f"where is {position.group('who') or position.group('of')}?"
         if opacity := OPACITY_OF_RE.match(stripped):  # "what is car 4's opacity?"
             stripped = f"how transparent is {opacity.group('who')}?"
+        if heading_of := HEADING_OF_RE.match(stripped):  # "what's car 1's heading?"
+            stripped = f"which way is {heading_of.group('who')} facing?"
         if LAST_CHANGE_ASKED_RE.fullmatch(stripped):
             return _reply(self.last_change_words())
         stripped = self.borrowed_colour(metric_distances(stripped))
@@ -1930,6 +2092,8 @@ class _Planner:
                 clause = "add " + clause  # the verb of the command's first new partner
             if colour_list(clause):
                 clause = "make " + clause  # "hide car 5 and car 1 red": car 1 is painted
+            elif index and TURN_VERB_RE.match(clauses[index - 1]) and not STARTS_WITH_VERB.match(clause):
+                clause = "turn " + clause  # "turn car 2 90 degrees left and car 4 90 degrees right"
             clause = pending + clause
             keeps_drawn = KEEP_DRAWN_RE.match(clause) and not any(
                 self.user_hidden(i) for i in explicit_ids(clause)
@@ -2199,7 +2363,7 @@ class _Planner:
                 re.I,
             )
             said = defined.group(2) if defined else (added.group(1) if added else "")
-            description = kind_words(said.strip(" :,;")) or description_after_gps(text) or kind_said(text)
+            description = partner_words(said, text)
             self.define(ident, description, text, lowered)
             self.task(
                 "relative_pose",
@@ -2256,6 +2420,10 @@ class _Planner:
                         "Another what? Say its kind: 'add another white sedan 10 m ahead'. "
                         "Nothing was changed."
                     )
+            elif description.lower() not in GENERIC_WORDS:  # ("an ambulance": the asset agent says no)
+                description = partner_words(description, text) or description
+            else:
+                description = partner_words("", text)
             self.define(ident, description, text, lowered)
             self.task(
                 "relative_pose",
@@ -2272,7 +2440,7 @@ class _Planner:
                 return answer
             handled.add("turn")
         # A partner turned to a heading or towards us: "turn car 4 to face north", "car 4 faces us"
-        aimed = heading_from(lowered) is not None or (facing_from(lowered) or ({},))[0].get("facing")
+        aimed = orientation_from(lowered) or FACE_ANOTHER_RE.search(lowered)
         if aimed and not handled & {"define", "turn"} and offset is None and not re.search(ADD_VERB, lowered):
             answer = self.aim(lowered)
             if answer is not None:
@@ -2449,6 +2617,8 @@ class _Planner:
                     )
             handled.add("asset")
         model = None if "asset" in handled else model_phrase(lowered)
+        if model and model.group(1).strip().removeprefix("the ") in COMPASS:  # "turn car 3 to the north"
+            model = None
         if model and "define" not in handled:
             description = model.group(1).strip()
             # the partner is described outside the model's own words ("use the milk truck model for it")
@@ -2665,16 +2835,29 @@ class _Planner:
     def aim(self, lowered: str) -> AIMessage | None:
         """The tasks of 'turn car 4 to face north' / 'set its heading to 90' (a heading from north)
         and 'make the van face us' / '... face away from us' (towards or away from our car)."""
-        targets = self.resolve(lowered)
+        said_again = re.search(r"[,;]\s*(?:no|sorry|i mean|i meant)[,!]?\s+", lowered)
+        way = lowered[said_again.end() :] if said_again else lowered  # "face north, no, east": east
+        facing = facing_from(way)
+        bare = re.match(rf"\s*(?:the\s+)?({'|'.join(sorted(COMPASS, key=len, reverse=True))})\b", way)
+        heading = heading_from(way) if bare is None else COMPASS[bare.group(1)]
+        if facing is None and heading is None:
+            way, facing, heading = lowered, facing_from(lowered), heading_from(lowered)
+        if facing is None and heading is None:  # "turn car 4 to face car 1"
+            return _reply(
+                "I can turn a partner to a heading ('face north', 'heading 90'), towards or away from our "
+                "car, or by degrees; not to face another partner or a place. Nothing was changed."
+            )
+        if FACING_ASKED_RE.match(lowered):  # "does car 1 face north?": its heading, nothing turned
+            asked = self.resolve(lowered, allow_all=False)
+            if isinstance(asked, AIMessage):
+                return asked
+            return _reply(self.about(asked, "heading", facing=facing, heading=heading), about=asked)
+        targets = self.resolve(lowered[: said_again.start()] if said_again else lowered)
         if isinstance(targets, AIMessage):
             return targets
         if not targets:
             return _reply("There are no partners to turn yet.")
-        heading = heading_from(lowered)
-        if heading is not None:
-            how = f"to heading {_fmt(heading)} degrees"
-        else:
-            how = "to face us" if facing_from(lowered)[0]["facing"] == "ego" else "to face away from us"
+        how = f"to face {facing[1]}" if facing else f"to heading {_fmt(heading)} degrees"
         for ident in self.ids if targets == ["all"] else targets:
             if ident not in self.ids and ident not in self.new_ids:
                 return _reply(f"There is no car {ident} in the scene (partners: {', '.join(self.ids)}).")

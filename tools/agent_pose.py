@@ -135,13 +135,16 @@ class TurnArgs(PartnerRef):
     heading_deg: float | None = Field(
         default=None, ge=-360, le=720, description="or: the heading to turn it to, clockwise from north"
     )
+    yaw_deg: float | None = Field(
+        default=None, ge=-360, le=360, description="or: the yaw to turn it to, anticlockwise from our heading"
+    )
     facing: Facing | None = Field(
         default=None, description="or: 'ego' to face our car, 'away' to turn its back"
     )
 
     @model_validator(mode="after")
     def _a_turn(self) -> TurnArgs:
-        _one_way(self, ("by_deg", "heading_deg", "facing"), required=True)
+        _one_way(self, ("by_deg", "heading_deg", "yaw_deg", "facing"), required=True)
         if self.by_deg == 0:
             raise ValueError("give by_deg, not 0")
         return self
@@ -258,26 +261,34 @@ def orientation(
     return {"yaw_deg": _wrapped_yaw(towards_ego + (180 if facing == "away" else 0)), "heading_deg": None}
 
 
-FACING_WORDS = {"ego": "to face us", "away": "to face away from us"}
-PLACED_FACING_WORDS = {"ego": "facing us", "away": "facing away from us"}
+FACING_WORDS = {"ego": "us", "away": "away from us"}
 
 
-def _orientation_words(
+def _way(
     yaw_deg: float | None = None, heading_deg: float | None = None, facing: Facing | None = None
-) -> str:
-    """', heading 90 degrees' / ', facing us' / '': the orientation a placement was given, as said."""
+) -> tuple[str, str] | None:
+    """('heading', '90 degrees') or ('face', 'us' / 'the same way as us' / '30 degrees to our left'):
+    an orientation as said; None when none is given."""
     if heading_deg is not None:
-        return f", heading {heading_deg % 360:g} degrees"
+        return "heading", f"{heading_deg % 360:g} degrees"
     if facing is not None:
-        return f", {PLACED_FACING_WORDS[facing]}"
-    if yaw_deg is not None and (yaw := _wrapped_yaw(yaw_deg)) != 0:
-        way = (
-            "the opposite way to us"
-            if abs(yaw) == 180
-            else f"{abs(yaw):g} degrees {'left' if yaw > 0 else 'right'} of our way"
-        )
-        return f", facing {way}"
-    return ""
+        return "face", FACING_WORDS[facing]
+    if yaw_deg is None:
+        return None
+    yaw = _wrapped_yaw(yaw_deg)
+    if yaw == 0:
+        return "face", "the same way as us"
+    if abs(yaw) == 180:
+        return "face", "the opposite way to us"
+    return "face", f"{abs(yaw):g} degrees to our {'left' if yaw > 0 else 'right'}"
+
+
+def _placed_facing_words(**turned: Any) -> str:
+    """', heading 90 degrees' / ', facing us' / '': the orientation a placement was given."""
+    way = _way(**turned)
+    if way is None:
+        return ""
+    return f", heading {way[1]}" if way[0] == "heading" else f", facing {way[1]}"
 
 
 def _where(partner: PartnerState) -> str:
@@ -295,7 +306,7 @@ def make_tools(env: Env) -> list:
         existing = scene.partner(ident)
         parsed = PartnerPosition.parse(position)
         facing = orientation(scene, parsed, **turned)
-        facing_said = _orientation_words(**turned)
+        facing_said = _placed_facing_words(**turned)
         if facing is None:
             facing = {} if existing is not None else {"yaw_deg": 0.0, "heading_deg": None}
         fields: dict[str, Any] = {"position": parsed, **facing, **colour_fields(colour)}
@@ -398,16 +409,19 @@ def make_tools(env: Env) -> list:
         partner_id: str,
         by_deg: float | None = None,
         heading_deg: float | None = None,
+        yaw_deg: float | None = None,
         facing: Facing | None = None,
         runtime: Any = None,
     ) -> tuple[str, dict]:
         """In place, about its own centre: by degrees (a heading from north turns with it, or its
-        ego-frame yaw), or to a heading, or towards / away from our car."""
+        ego-frame yaw), or to a heading or a yaw, or towards / away from our car."""
         scene = env.draft(runtime)
         partner = find_partner(scene, partner_id)
         if by_deg is None:
-            fields = orientation(scene, partner.position, heading_deg=heading_deg, facing=facing)
-            how = FACING_WORDS[facing] if facing else f"to heading {heading_deg % 360:g} degrees"
+            aim = {"heading_deg": heading_deg, "yaw_deg": yaw_deg, "facing": facing}
+            fields = orientation(scene, partner.position, **aim)
+            kind, words = _way(**aim)
+            how = f"to {kind} {words}"
         else:
             if partner.heading_deg is not None:
                 fields = {"heading_deg": (partner.heading_deg + by_deg) % 360, "yaw_deg": None}

@@ -604,7 +604,7 @@ def test_two_orientations_for_one_placement_are_refused_by_the_tool():
 
     with pytest.raises(ValidationError, match="at most one of yaw_deg, heading_deg, facing"):
         PlaceRelativeArgs(partner_id="6", ahead_m=20, yaw_deg=10, facing="ego")
-    with pytest.raises(ValidationError, match="exactly one of by_deg, heading_deg, facing"):
+    with pytest.raises(ValidationError, match="exactly one of by_deg, heading_deg, yaw_deg, facing"):
         TurnArgs(partner_id="6")
 
 
@@ -619,3 +619,12 @@ def test_leaving_a_partner_out_of_the_last_change_says_which_part_was_taken_back
     )
     undone = {p.id: p.color for p in _say(graph, "undo", thread="left-out")["scene"].partners}
     assert (undone["2"], undone["4"]) == ("silver", "black"), undone
+
+
+def test_a_question_about_a_partner_s_heading_turns_nothing(graph):
+    before = _loaded(graph, "asked-heading")["scene"].partner("4")
+    out = _say(graph, "does car 4 face north?", thread="asked-heading")
+    assert out["scene"].partner("4").heading_deg == before.heading_deg
+    assert out["messages"][-1].content.startswith("No: car 4 (black truck) faces 277 degrees from north")
+    turned = _say(graph, "make car 4 face the same way as us", thread="asked-heading")["scene"].partner("4")
+    assert (turned.heading_deg, turned.yaw_deg) == (None, 0)

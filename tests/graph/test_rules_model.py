@@ -2966,3 +2966,107 @@ def test_what_the_last_change_was():
         "reply",
         {"text": "Nothing has been changed yet in this session."},
     )
+
+
+FACED = [  # car 3 by its heading from north; the others by their yaw: facing back at us from (10, 5)
+    {
+        **p,
+        "ego_xy": [10.0, 5.0],
+        "heading_deg": 90.0 if p["id"] == "3" else None,
+        "yaw_deg": None if p["id"] == "3" else 180.0,
+    }
+    for p in THREE
+]
+
+
+@pytest.mark.parametrize(
+    ("text", "answer"),
+    [
+        ("does car 3 face north?", "No: car 3 (silver truck) faces 90 degrees from north, clockwise."),
+        ("is car 3 facing east?", "Yes: car 3 (silver truck) faces 90 degrees from north, clockwise."),
+        ("is car 7 facing us?", "Yes: car 7 (red suv) faces the opposite way to us, towards us."),
+        ("car 5 is facing us, right?", "Yes: car 5 (black truck) faces the opposite way to us, towards us."),
+        ("what direction is car 3 facing?", "Car 3 (silver truck) faces 90 degrees from north, clockwise."),
+        ("what's car 3's heading?", "Car 3 (silver truck) faces 90 degrees from north, clockwise."),
+        ("where is car 3 heading?", "Car 3 (silver truck) faces 90 degrees from north, clockwise."),
+        ("how is car 3 oriented?", "Car 3 (silver truck) faces 90 degrees from north, clockwise."),
+    ],
+)
+def test_a_question_about_which_way_a_partner_faces_turns_nothing(text, answer):
+    """'does car 1 face north?' turned car 1 north; 'is car 4 facing us?' said it was 'not hidden'."""
+    name, args = plan(text, partners=FACED, focus="7")
+    assert (name, args["text"]) == ("reply", answer), args
+
+
+@pytest.mark.parametrize(
+    ("text", "turns"),
+    [
+        (
+            "turn car 3 to face us and car 4 to face north",
+            ["Turn partner 3 to face us.", "Turn partner 4 to heading 0 degrees."],
+        ),
+        (
+            "car 3 faces north and car 5 faces south",
+            ["Turn partner 3 to heading 0 degrees.", "Turn partner 5 to heading 180 degrees."],
+        ),
+        (
+            "turn car 3 around and car 4 to face west",
+            ["Turn partner 3 by 180 degrees clockwise.", "Turn partner 4 to heading 270 degrees."],
+        ),
+        (
+            "turn car 2 90 degrees left and car 4 90 degrees right",
+            ["Turn partner 2 by 90 degrees anticlockwise.", "Turn partner 4 by 90 degrees clockwise."],
+        ),
+        ("turn car 4 to face north-north-east", ["Turn partner 4 to heading 22.5 degrees."]),
+        ("turn car 4 to face 45 degrees west of north", ["Turn partner 4 to heading 315 degrees."]),
+        ("turn car 2 to face 30 degrees to our left", ["Turn partner 2 to face 30 degrees to our left."]),
+        ("turn car 4 to face north, no, east", ["Turn partner 4 to heading 90 degrees."]),
+        ("turn car 3 to the north", ["Turn partner 3 to heading 0 degrees."]),
+        ("point car 3 east", ["Turn partner 3 to heading 90 degrees."]),
+        ("rotate car 4 to 90 degrees", ["Turn partner 4 to heading 90 degrees."]),
+        ("face it away from us", ["Turn partner 7 to face away from us."]),
+        ("point the green van towards us", ["Turn partner 2 to face us."]),
+        ("make car 5 face the same way as us", ["Turn partner 5 to face the same way as us."]),
+        ("car 2 is oncoming", ["Turn partner 2 to face the opposite way to us."]),
+    ],
+)
+def test_turns_to_a_way_in_other_words(text, turns):
+    name, args = plan(text, partners=THREE, focus="7")
+    assert name == "plan_tasks" and [t["instruction"] for t in args["tasks"]] == turns, args
+
+
+def test_a_turn_to_face_another_partner_is_refused_not_misread():
+    name, args = plan("turn car 4 to face car 3", partners=THREE)
+    assert name == "reply" and "not to face another partner" in args["text"], args
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "add a car heading 20 m ahead",
+        "add a bus 30 m ahead heading 100m",
+        "add a van 15 m behind us, heading 9 m",
+    ],
+)
+def test_a_length_is_no_heading(text):
+    """'heading 20 m ahead' was read as heading 2 (the number split before its unit)."""
+    from chatstitch.graph.rules_model import heading_from
+
+    assert heading_from(text) is None
+
+
+@pytest.mark.parametrize(
+    ("text", "description"),
+    [
+        ("put a van 10 m behind us, 2 m right, silver", "silver van"),
+        ("add a sedan 12 m behind in red", "red sedan"),
+        ("add a suv 8 m behind facing us, dark grey", "dark grey suv"),
+        ("add one 20 m ahead and 4 m left, a yellow truck", "yellow truck"),
+    ],
+)
+def test_a_new_partner_s_colour_or_kind_said_after_its_place(text, description):
+    """The colour after the place was dropped; 'add one ..., a yellow truck' failed at the asset agent."""
+    name, args = plan(text, partners=THREE)
+    assert ("asset_management", f"Choose the 3D asset for partner 8 matching '{description}'.") in _tasks(
+        args
+    )
