@@ -217,6 +217,12 @@ def context_block(ctx: Context, scene: Scene, history: History) -> str:
     return "<context>\n" + json.dumps(data, separators=(",", ":")) + "\n</context>"
 
 
+def _changes_words(count: int) -> str:
+    """'the last change', 'the last 3 changes': what an undo or redo says it went through (the
+    changes' own words follow in brackets: what they did, not what the scene is now)."""
+    return "the last change" if count == 1 else f"the last {count} changes"
+
+
 def taken_back_words(history: History, tasks: list[Task]) -> str:
     """What a correction says it took back: the whole last change, or (when it plans the rest of it
     again, as 'not car 4' after a change to two partners does) the part for some partners."""
@@ -585,7 +591,7 @@ class Agents:
             lineage, redo = lineage[:-steps], redo + undone[::-1]
             target = lineage[-1]
             described = [history.notes.get(r, f"revision {r}") for r in undone[::-1]]
-            change = "undid: " + "; ".join(described)
+            change = f"undid {_changes_words(len(described))} ({'; '.join(described)})"
         else:
             steps = min(steps, len(redo))
             if steps <= 0:
@@ -593,7 +599,8 @@ class Agents:
             again = redo[-steps:][::-1]
             lineage, redo = lineage + again, redo[:-steps]
             target = lineage[-1]
-            change = "redid: " + "; ".join(history.notes.get(r, f"revision {r}") for r in again)
+            done = [history.notes.get(r, f"revision {r}") for r in again]
+            change = f"redid {_changes_words(len(done))} ({'; '.join(done)})"
         # revision 0 is the empty scene a session starts from: no checkpoint holds it (one per turn)
         found = (Scene(), {}) if target == 0 else self._revision(config, target)
         if found is None:

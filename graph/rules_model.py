@@ -499,10 +499,22 @@ CORRECTING_WORD = re.compile(
 )
 # the last change again, for one more partner: "and car 4 too", "also the van", "same for car 3"
 ALSO_RE = re.compile(
-    r"\s*(?:(?:and|also|plus|now|ok|okay)[,]?\s+)*(?:(?:do\s+)?(?:the\s+)?same\s+(?:for|with)\s+)?"
+    r"\s*(?:(?:and|also|plus|now|ok|okay)[,]?\s+)*(?:(?:do\s+)?(?:the\s+)?same\s+(?:for|with|to)\s+)?"
     rf"(?:{VEHICLE}s?\s*#?\s*\d+|#\d+|the\s+(?:other\s+)?[a-z]+(?:\s+[a-z]+)?)"
     r"(?:[,\s]+(?:too|as well|also|please))*\s*[.!]*\s*",
     re.I,
+)
+# the last change once more: "again", "do it again", "once more", "even more"
+REPEAT_RE = re.compile(
+    r"\s*(?:(?:and|now|ok|okay|please|yes|yeah)[,!]?\s+)*"
+    r"(?:(?:do\s+(?:it|that|this)\s+|that\s+)?again|once\s+more|one\s+more\s+time"
+    r"|(?:even|a\s+bit|a\s+little|some)\s+more|more)"
+    r"(?:[,\s]+please)?[.!]*\s*",
+    re.I,
+)
+# the instructions of steps that add up (a move, a turn by degrees, an opacity step): what "again" repeats
+STEP_INSTRUCTION_RE = re.compile(
+    r"(?:Move partner \S+ (?:by|\S+ m (?:closer|further))|Turn partner \S+ by|Make partner \S+ more)\b"
 )
 ONLY_RE = re.compile(r"\b(?:just|only)\b")
 ALSO_WORD = re.compile(r"\b(?:also|too|as well|same)\b")
@@ -1102,6 +1114,26 @@ def offset_from(text: str) -> tuple[float, float] | None:
     if ahead_m is None and left_m is None:
         return None
     return _num(ahead_m or 0.0), _num(left_m or 0.0)
+
+
+PLACE_WORDS = r"\b(?:ahead|in front|behind|left|right|next to|beside|alongside)\b"
+UNITLESS_LENGTH_RE = re.compile(
+    rf"(?<![\w#.,])({NUM})"
+    r"(?=\s+(?:(?:to|on)\s+(?:the|our|my)\s+)?(?:ahead|in front|behind|left|right|forwards?|back)\b)",
+    re.I,
+)
+
+
+def metres_said(text: str) -> str:
+    """'a white suv 15 ahead and 3 left' -> '... 15 m ahead and 3 m left': numbers before a way, when
+    no partner's number ('car 9 ahead')."""
+    out, last = [], 0
+    for found in UNITLESS_LENGTH_RE.finditer(text):
+        if re.search(r"\b(?:partner|car|vehicle|id|number)\s*$", text[: found.start()], re.I):
+            continue
+        out += [text[last : found.end()], " m"]
+        last = found.end()
+    return "".join(out) + text[last:]
 
 
 def ego_place(ahead_m: float | None, left_m: float | None) -> str:
@@ -1824,7 +1856,7 @@ class _Planner:
         if not ids:
             described = self.described(rest)
             if described is None and self.by_place(rest, self.partners) is None:
-                if not PRONOUN_RE.search(rest):
+                if not PRONOUN_RE.search(rest) and not HIDDEN_RE.search(rest):
                     return None  # "is there anything new?": not about a partner
             found = self.resolve(rest, allow_all=False)
             if isinstance(found, AIMessage):
@@ -1881,6 +1913,22 @@ class _Planner:
         return _reply(self.about(ids, kind, colour, **aim), about=[i for i in ids if i in self.ids])
 
     # -- the intents
+    def repeated(self) -> AIMessage:
+        """'again', 'once more', 'even more': the last change's steps again, when they add up (a move,
+        a turn, an opacity step); a change to a value done again changes nothing, and says so."""
+        last = self.ctx.get("last_tasks") or []
+        if not last:
+            return _reply("There is no change to do again yet. Nothing was changed.")
+        if self.ctx.get("last_change_correctable") is False:
+            return _reply("The last step was an undo or redo; say what to do again. Nothing was changed.")
+        steps = [t for t in last if STEP_INSTRUCTION_RE.match(t["instruction"])]
+        if not steps:
+            return _reply(
+                "Doing the last change again would change nothing: it set things to a value. 'Again' "
+                "repeats a move, a turn or a transparency step. Nothing was changed."
+            )
+        return _answer("plan_tasks", {"tasks": steps})
+
     def last_change_words(self) -> str:
         """The answer to 'what did you just do?': the newest change, from the session's history."""
         said = self.ctx.get("last_change")
@@ -2065,6 +2113,8 @@ class _Planner:
             return self.correct(lowered)
         if CORRECTION_RE.fullmatch(lowered) and CORRECTING_WORD.search(lowered):
             return self.correct(lowered)
+        if REPEAT_RE.fullmatch(lowered):  # "again", "even more": the last step once more
+            return self.repeated()
         if ALSO_RE.fullmatch(lowered) and ALSO_WORD.search(lowered):
             return self.correct(lowered, keep_last=True)
         if TAKE_BACK_RE.fullmatch(lowered):  # "hide car 5", "actually, don't": the change just made
@@ -2374,6 +2424,15 @@ class _Planner:
             handled.add("define")
         # A partner added by its offset from the ego -----------------------------------------
         offset = offset_from(text)
+        adding = re.search(rf"\b{ADD_VERB}\b", lowered) and "define" not in handled
+        if offset is None and adding:  # "add a white suv 15 ahead and 3 left": metres
+            offset = offset_from(text := metres_said(text))
+            lowered = text.lower()
+        if offset is None and adding and re.search(PLACE_WORDS, lowered) and not re.search(r"\d", lowered):
+            return _reply(
+                "How far, and which way? Say it in metres: 'add a red car 8 m behind us' or 'add a white "
+                "sedan 30 m ahead and 5 m to the left' (or give its GPS position). Nothing was changed."
+            )
         stated = rf"\b{VEHICLE}\s*(?:car\s*|vehicle\s*)?#?\s*\d+\s+is"  # "car 9 is a blue bus 15 m behind us"
         relative_to = re.search(
             rf"\b(?:of|from|next to|beside|near|behind)\s+"
@@ -2392,7 +2451,9 @@ class _Planner:
             and "define" not in handled
             and (re.search(rf"\b{ADD_VERB}\b|{stated}", lowered) or verbless_another)
         ):
-            side_only = SIDE_ONLY_RE.search(lowered) if offset_axes(text)[1] is None else None
+            facing_said = facing_from(lowered)  # "facing 90 degrees to our right" is no place
+            place_words = re.sub(r"\bfac(?:e|es|ing)\b.*", "", lowered) if facing_said else lowered
+            side_only = SIDE_ONLY_RE.search(place_words) if offset_axes(text)[1] is None else None
             if side_only:  # "25 m ahead on the left": how far to the left?
                 side = side_only.group(1) or side_only.group(2)
                 return _reply(

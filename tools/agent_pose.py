@@ -39,6 +39,8 @@ from chatstitch.tools.pose import PartnerPosition, partner_to_ego
 AGENT = "relative_pose"
 GROUND_TRUTH_MATCH_M = 2.0
 """A partner is matched to a ground-truth car whose centre is this close (horizontally)."""
+OVERLAP_M = 3.0
+"""A partner whose centre is this close to our car's (or another partner's) overlaps it: said."""
 
 
 Facing = Literal["ego", "away"]
@@ -234,6 +236,23 @@ def _ego_point(scene: Scene, partner: PartnerState) -> tuple[float, float, float
     return partner.ego_xyz or partner_to_ego(scene.ego, partner.position)
 
 
+def _overlaps(scene: Scene, partner: PartnerState) -> list[str]:
+    """What a partner placed this close to our car or to another partner overlaps (a likely typo)."""
+    x, y, _ = _ego_point(scene, partner)
+    near = [
+        other.label()
+        for other in scene.partners
+        if other.id != partner.id
+        and math.hypot(x - (point := _ego_point(scene, other))[0], y - point[1]) < OVERLAP_M
+    ]
+    if math.hypot(x, y) < OVERLAP_M:
+        near.insert(0, "our car")
+    if not near:
+        return []
+    where = " and ".join(near)
+    return [f"{partner.label()} is within {OVERLAP_M:g} m of {where}, so they overlap (check its place)"]
+
+
 def _wrapped_yaw(yaw_deg: float) -> float:
     return (yaw_deg + 180) % 360 - 180
 
@@ -329,6 +348,7 @@ def make_tools(env: Env) -> list:
         return summary, patch(
             put_partner(partner),
             focus_op(ident),
+            notes=_overlaps(scene, partner),
             changes=[
                 f"{verb} and marked {partner.label()} {partner.distance_m:.0f} m away{facing_said}, "
                 f"{_where(partner)}"

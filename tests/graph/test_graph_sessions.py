@@ -466,7 +466,7 @@ def test_undo_says_how_many_changes_it_did_not_name(graph):
     _loaded(graph, "undo-count")
     _say(graph, "make cars 1, 3, 4 and 5 red", thread="undo-count")
     answer = _say(graph, "undo", thread="undo-count")["messages"][-1].content
-    assert answer == "Undid: car 1 is now red; car 3 is now red; and 2 more.", answer
+    assert answer == "Undid the last change (car 1 is now red; car 3 is now red; and 2 more).", answer
 
 
 def test_them_after_undo_and_redo_and_a_correction_after_redo(graph):
@@ -628,3 +628,11 @@ def test_a_question_about_a_partner_s_heading_turns_nothing(graph):
     assert out["messages"][-1].content.startswith("No: car 4 (black truck) faces 277 degrees from north")
     turned = _say(graph, "make car 4 face the same way as us", thread="asked-heading")["scene"].partner("4")
     assert (turned.heading_deg, turned.yaw_deg) == (None, 0)
+
+
+def test_a_partner_placed_on_our_car_or_another_partner_is_said_to_overlap(graph):
+    _loaded(graph, "overlap")
+    ours = _say(graph, "add a sedan 1 m ahead", thread="overlap")["messages"][-1].content
+    assert "Car 6 (sedan) is within 3 m of our car, so they overlap (check its place)." in ours, ours
+    again = _say(graph, "move car 6 30 m forward", thread="overlap")["messages"][-1].content
+    assert "overlap" not in again, again

@@ -3070,3 +3070,69 @@ def test_a_new_partner_s_colour_or_kind_said_after_its_place(text, description):
     assert ("asset_management", f"Choose the 3D asset for partner 8 matching '{description}'.") in _tasks(
         args
     )
+
+
+STEP_7 = [
+    {
+        "agent": "foreground_rendering",
+        "instruction": "Make partner 7 more transparent by 0.2.",
+        "partner_id": "7",
+    }
+]
+
+
+@pytest.mark.parametrize("text", ["again", "do it again", "once more", "even more", "a bit more please"])
+def test_again_repeats_a_step(text):
+    name, args = plan(text, partners=THREE, focus="7", last_tasks=STEP_7, last_change_correctable=True)
+    assert _tasks(args) == [("foreground_rendering", "Make partner 7 more transparent by 0.2.")], args
+    assert "revert_last" not in args
+
+
+def test_again_after_a_change_to_a_value_or_an_undo_changes_nothing():
+    name, args = plan(
+        "again", partners=THREE, focus="7", last_tasks=_painted_red("7"), last_change_correctable=True
+    )
+    assert name == "reply" and args["text"].startswith("Doing the last change again would change nothing"), (
+        args
+    )
+    name, args = plan("again", partners=THREE, focus="7", last_tasks=STEP_7, last_change_correctable=False)
+    assert name == "reply" and args["text"].startswith("The last step was an undo or redo"), args
+
+
+def test_do_the_same_to_another_partner():
+    name, args = plan("do the same to car 3", partners=THREE, last_tasks=STEP_7, last_change_correctable=True)
+    assert _tasks(args) == [("foreground_rendering", "Make partner 3 more transparent by 0.2.")], args
+
+
+@pytest.mark.parametrize(
+    ("text", "instruction"),
+    [
+        (
+            "add a sedan 10 m ahead facing 90 degrees to our right",
+            "Place partner 8 (sedan) 10 m ahead and 0 m to the left of the ego, facing 90 degrees to our "
+            "right.",
+        ),
+        (
+            "add a white suv 15 ahead and 3 left",
+            "Place partner 8 (suv, white) 15 m ahead and 3 m to the left of the ego.",
+        ),
+    ],
+)
+def test_a_facing_s_side_is_no_place_and_plain_numbers_before_a_way_are_metres(text, instruction):
+    name, args = plan(text, partners=THREE)
+    assert args["tasks"][0]["instruction"] == instruction, args
+
+
+@pytest.mark.parametrize(
+    "text", ["add a red car just behind us", "add a white car in front of us", "add a blue sedan on the left"]
+)
+def test_a_new_partner_without_how_far_is_asked_how_far(text):
+    name, args = plan(text, partners=THREE)
+    assert name == "reply" and args["text"].startswith("How far, and which way?"), args
+
+
+def test_the_colour_of_the_hidden_one():
+    assert plan("what colour is the hidden one?", partners=THREE, hidden=HIDDEN_5) == (
+        "reply",
+        {"text": "Car 5 (black truck) is black.", "about": ["5"]},
+    )
