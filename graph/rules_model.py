@@ -1605,15 +1605,22 @@ class _Planner:
             f"car {p['id']} ({' '.join(w for w in (p.get('color'), p.get('category')) if w) or 'vehicle'}"
             + (", behind a building" if p["id"] in hidden_ids and not hidden_only else "")
             + (", shown through buildings" if p.get("see_through") else "")
-            + (", hidden from the picture" if p.get("shown") is False else "")
+            + (", hidden from the picture" if p.get("shown") is False and not hidden_only else "")
             + ")"
             for p in chosen
         )
-        what = "hidden partner" if hidden_only else "partner"
-        text = f"{len(chosen)} {what}{'s' if len(chosen) != 1 else ''}: {listed}."
+        what = "partner" if len(chosen) == 1 else "partners"
+        text = f"{len(chosen)} {what}{' behind a building' if hidden_only else ''}: {listed}."
         taken_out = [p for p in self.partners if hidden_only and p.get("shown") is False]
         if taken_out:  # the other meaning of hidden: "hide car 1" took it out of the picture
-            text += " Taken out of the picture: " + "; ".join(self.label(p) for p in taken_out) + "."
+            text += (
+                " Taken out of the picture: "
+                + "; ".join(
+                    self.label(p) + (", also behind a building" if p["id"] in hidden_ids else "")
+                    for p in taken_out
+                )
+                + "."
+            )
         return text
 
     def about(

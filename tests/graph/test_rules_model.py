@@ -266,7 +266,7 @@ PLANS = [
         "which cars are hidden?",
         {"partners": TWO, "hidden": {"ids": ["12"], "definition": "x"}},
         "reply",
-        {"text": "1 hidden partner: car 12 (black van)."},
+        {"text": "1 partner behind a building: car 12 (black van)."},
     ),
     ("how many cars are there", {}, "reply", {"text": "~no partners yet"}),
     (  # a partner stated by its offset, as by GPS
@@ -571,7 +571,7 @@ PLANS = [
         "are any partners hidden?",
         {"partners": THREE, "hidden": {"ids": ["5"], "definition": "x"}},
         "reply",
-        {"text": "1 hidden partner: car 5 (black truck)."},
+        {"text": "1 partner behind a building: car 5 (black truck)."},
     ),
     (  # the colour that picks the partner is no paint job
         "make the black truck 50 percent transparent",
@@ -2089,7 +2089,10 @@ def test_what_cannot_be_done_as_asked_is_said(text, answer):
 def test_hidden_lists_both_meanings():
     partners = [{**TWO[0], "shown": False}, TWO[1]]
     name, args = plan("which cars are hidden?", partners=partners, hidden={"ids": ["12"], "definition": "x"})
-    assert args["text"] == "1 hidden partner: car 12 (black van). Taken out of the picture: car 7 (red suv)."
+    assert (
+        args["text"]
+        == "1 partner behind a building: car 12 (black van). Taken out of the picture: car 7 (red suv)."
+    )
     assert args["about"] == ["12", "7"]
 
 
@@ -3136,3 +3139,14 @@ def test_the_colour_of_the_hidden_one():
         "reply",
         {"text": "Car 5 (black truck) is black.", "about": ["5"]},
     )
+
+
+def test_which_are_hidden_keeps_the_two_meanings_apart():
+    """A partner behind a building that the user also took out of the picture was listed twice, once
+    as 'hidden from the picture' under 'hidden partner'."""
+    both = [{**p, "shown": p["id"] != "5"} for p in THREE]
+    name, args = plan("which cars are hidden?", partners=both, hidden=HIDDEN_5)
+    assert args["text"] == (
+        "1 partner behind a building: car 5 (black truck). Taken out of the picture: car 5 (black truck), "
+        "also behind a building."
+    ), args
