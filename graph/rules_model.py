@@ -1446,6 +1446,8 @@ class _Planner:
         group = asked or named
         if re.search(r"\b(?:them|both|those|these|the two)\b", lowered) and len(group) > 1:
             return group
+        if re.search(r"\b(?:both|the two)\b", lowered) and len(self.partners) > 2:  # two of which?
+            return self.ask_which()
         if len(group) > 1 and (asked or self.focus not in group or not PRONOUN_RE.search(lowered)):
             # "make it red" after a change to two: the last one ("it"); "hide" alone: which?
             return self.ask_which([known[i] for i in group])

@@ -3150,3 +3150,23 @@ def test_which_are_hidden_keeps_the_two_meanings_apart():
         "1 partner behind a building: car 5 (black truck). Taken out of the picture: car 5 (black truck), "
         "also behind a building."
     ), args
+
+
+def test_both_when_the_last_change_was_to_one_partner_asks_which():
+    """'make both red' after a change to car 7 alone painted car 7 only."""
+    name, args = plan(
+        "make both red", partners=THREE, focus="7", last_tasks=_painted_red("7"), last_change_correctable=True
+    )
+    assert name == "ask_user" and len(args["options"]) == len(THREE), args
+    name, args = _answered(
+        "make both red",
+        "car 2 and car 4",
+        partners=THREE,
+        focus="7",
+        last_tasks=_painted_red("7"),
+        last_change_correctable=True,
+    )
+    assert _tasks(args) == [
+        ("asset_management", "Paint partner 2 red."),
+        ("asset_management", "Paint partner 4 red."),
+    ]
