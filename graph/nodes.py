@@ -211,10 +211,42 @@ def context_block(ctx: Context, scene: Scene, history: History) -> str:
         # after an undo (or a redo to another revision) the last change is no longer the newest one
         "last_change_correctable": correctable(history),
         "last_change": history.notes.get(history.lineage[-1]),
+        "last_step": history.last_step,
     }
     if history.asked_about:
         data["asked_about"] = history.asked_about
     return "<context>\n" + json.dumps(data, separators=(",", ":")) + "\n</context>"
+
+
+def returned_words(before: Scene, after: Scene, only: set[str] | None = None) -> list[str]:
+    """What an undo, a redo or a correction gave back, said against the scene it left ('car 6 is white
+    again', 'car 2 is back'); ``only``: about those partners alone."""
+    old = {p.id: p for p in before.partners}
+    out = []
+    for partner in after.partners:
+        if only is not None and partner.id not in only:
+            continue
+        was = old.pop(partner.id, None)
+        name = f"car {partner.id}"
+        if was is None:
+            out.append(f"{partner.label()} is back")
+            continue
+        if partner.color != was.color:
+            out.append(f"{name} is {partner.color or 'of no set colour'} again")
+        if partner.asset != was.asset:
+            out.append(f"{name} uses {'the ' + partner.asset if partner.asset else 'no'} model again")
+        if partner.opacity != was.opacity:
+            out.append(f"{name} has opacity {partner.opacity:.2f} again")
+        if partner.shown != was.shown:
+            out.append(f"{name} is {'in the picture' if partner.shown else 'out of the picture'} again")
+        if partner.see_through != was.see_through:
+            out.append(f"{name} is {'' if partner.see_through else 'no longer '}shown through the buildings")
+        if partner.position != was.position:
+            out.append(f"{name} is back where it was ({partner.distance_m or 0:.0f} m away)")
+        elif (partner.heading_deg, partner.yaw_deg) != (was.heading_deg, was.yaw_deg):
+            out.append(f"{name} faces the way it did")
+    out += [f"{p.label()} is gone" for i, p in old.items() if only is None or i in only]
+    return out
 
 
 def _changes_words(count: int) -> str:
@@ -486,7 +518,10 @@ class Agents:
                 error = "the previous scene is not in this session's history (no checkpointer?)"
                 return {**update, "turn": turn.model_copy(update={"error": error}), "route": "respond"}
             draft, draft_artifacts = found
-            turn = turn.model_copy(update={"changes": [taken_back_words(history, tasks)]})
+            untouched = {p.id for p in scene.partners} - {t.partner_id for t in tasks}
+            back = returned_words(scene, draft, only=untouched if "all" not in untouched else None)
+            said = taken_back_words(history, tasks) + ("; now " + "; ".join(back) if back else "")
+            turn = turn.model_copy(update={"changes": [said]})
         writer(
             {
                 "agent": "task_management",
@@ -612,6 +647,9 @@ class Agents:
             return {"turn": turn.model_copy(update={"error": error})}
         scene, artifacts = found
         current: Scene = state.get("scene") or Scene()
+        now = returned_words(current, scene)
+        if now:
+            change += "; now " + "; ".join(now)
         before = {p.id: p for p in current.partners}
         touched = [p.id for p in scene.partners if before.get(p.id) != p]
         if len(touched) == 1:  # "it" is now the partner the undo or redo gave back or changed
@@ -620,7 +658,7 @@ class Agents:
         return {
             "scene": scene,
             "artifacts": artifacts,
-            "history": history.model_copy(update={"lineage": lineage, "redo": redo}),
+            "history": history.model_copy(update={"lineage": lineage, "redo": redo, "last_step": change}),
             "turn": turn.model_copy(update={"changes": [change]}),
         }
 
@@ -958,6 +996,7 @@ class Agents:
                     "last_tasks": [t for t in turn.tasks if not t.derived],
                     "last_tasks_revision": revision,
                     "notes": {**history.notes, revision: summary},
+                    "last_step": None,
                 }
             )
         elif draft.focus != scene.focus:  # only what "it" means changed: no new revision to undo

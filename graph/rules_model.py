@@ -256,9 +256,12 @@ TURN_RE = re.compile(
     r"\s+(?:(?P<around>(?:a)?round|the other way)\b"
     rf"|(?:by\s+)?(?P<deg>{NUM})\s*(?:°|deg(?:rees?)?\b)?(?:\s*(?:to\s+(?:the|its)\s+)?"
     r"(?P<way>left|right|clockwise|anti-?clockwise|counter-?clockwise|ccw|cw)\b)?"
-    r"|(?:to\s+(?:the|its)\s+)?(?P<side>left|right)\b)",
+    r"|(?:to\s+(?:the|its)\s+)?(?P<side>left|right)\b"
+    r"|(?P<bit>a\s+(?:little\s+)?bit|slightly|a\s+little|a\s+touch)\s+(?:to\s+(?:the|its)\s+)?(?P<bitway>left|right)\b)",
     re.I,
 )
+SLIGHT_TURN_DEG = 15.0
+"""A turn "a bit to the left", in degrees."""
 TURN_VERB_RE = re.compile(r"\s*(?:please\s+)?(?:turn|rotate|spin)\b", re.I)
 # "turn 90 left", "rotate by 45 degrees": what "it" is
 TURN_IT_RE = re.compile(
@@ -349,6 +352,11 @@ BEHIND_AS_DESCRIPTION_RE = re.compile(
 WHICH_RE = re.compile(
     r"^\s*(?:which|what)\s+(?:of\s+the\s+)?(?:(?:cars?|partners?|vehicles?|ones?)\s+)?(?:is|are)\s+"
     r"(?:the\s+)?(?P<what>.+)$"
+)
+# "which cars face us?", "how many partners are facing north?"
+WHICH_WAY_RE = re.compile(
+    r"^\s*(?:which|what|(?P<how_many>how\s+many))\s+(?:of\s+the\s+)?(?:cars?|partners?|vehicles?|ones?)\s+"
+    r"(?:are\s+)?(?P<what>(?:fac|head|point|oncoming|oriented|turned)\w*\b.*)$"
 )
 DESCRIPTION_RE = re.compile(
     r"\b(?:the|both|either|an?|one|every|each|all(?:\s+the)?)\s+(?:other\s+)?(?!of\b)([a-z]+)(?:\s+([a-z]+))?"
@@ -500,7 +508,8 @@ CORRECTING_WORD = re.compile(
 # the last change again, for one more partner: "and car 4 too", "also the van", "same for car 3"
 ALSO_RE = re.compile(
     r"\s*(?:(?:and|also|plus|now|ok|okay)[,]?\s+)*(?:(?:do\s+)?(?:the\s+)?same\s+(?:for|with|to)\s+)?"
-    rf"(?:{VEHICLE}s?\s*#?\s*\d+|#\d+|the\s+(?:other\s+)?[a-z]+(?:\s+[a-z]+)?)"
+    rf"(?:{VEHICLE}s?\s*#?\s*\d+(?:\s*(?:,\s*and|,|and|&)\s*(?:{VEHICLE}\s*)?#?\d+)*|#\d+"
+    r"|the\s+(?:other\s+)?[a-z]+(?:\s+[a-z]+)?)"
     r"(?:[,\s]+(?:too|as well|also|please))*\s*[.!]*\s*",
     re.I,
 )
@@ -948,7 +957,7 @@ COMPASS = {
 # "facing east", "point car 3 east", "turn car 2 to the north", "heading due south-west"
 COMPASS_RE = re.compile(
     r"\b(?:(?:fac(?:e|es|ing)|heading|driving|going|point(?:s|ing)?|towards?)"
-    r"|(?:turn|rotate|point|orient)\b(?:\s+[\w#']+){0,3}?)"
+    r"|(?:turn|rotate|point|orient|face)\b(?:\s+[\w#']+){0,3}?)"
     r"\s+(?:to\s+|towards\s+)?(?:the\s+)?(?:due\s+)?("
     + "|".join(sorted(COMPASS, key=len, reverse=True))
     + r")\b",
@@ -1025,7 +1034,11 @@ FACE_ANOTHER_RE = re.compile(
 # "does car 1 face north?", "car 3 is facing us, right?": asked, not told
 FACING_ASKED_RE = re.compile(
     r"\s*(?:does|do|is|are|isn't|aren't|doesn't|don't|has|have)\b"
-    r"|.*,\s*(?:right|correct|isn't it|yes)\s*\??\s*$",
+    r"|\s*(?:(?:please|can you|could you)\s+)?(?:tell me|check|let me know|i wonder|do you know|see)"
+    r"\s+(?:if|whether)\b"
+    r"|.*,\s*(?:right|correct|isn't it|yes)\s*\??\s*$"
+    # "car 2 faces north?" (a request, "can you make it face north?", is no question)
+    r"|(?!\s*(?:can|could|would|will|please|let's|lets)\b).*\?\s*$",
     re.I,
 )
 
@@ -1116,6 +1129,10 @@ def offset_from(text: str) -> tuple[float, float] | None:
     return _num(ahead_m or 0.0), _num(left_m or 0.0)
 
 
+ONE_AT_A_TIME = (
+    "I add one partner at a time, each with its own place: 'add a white sedan 30 m ahead and a red suv 40 m "
+    "ahead'. Nothing was changed."
+)
 PLACE_WORDS = r"\b(?:ahead|in front|behind|left|right|next to|beside|alongside)\b"
 UNITLESS_LENGTH_RE = re.compile(
     rf"(?<![\w#.,])({NUM})"
@@ -1760,9 +1777,15 @@ class _Planner:
         """The answer to a question about the partners ('where is car 3?', 'which cars are silver?'),
         or None when ``text`` is no question this can answer."""
         answer = self.question(text)
-        which = WHICH_RE.match(text.lower()) or EXTREME_RE.match(text.lower())
+        lowered = text.lower()
+        which = WHICH_RE.match(lowered) or EXTREME_RE.match(lowered) or WHICH_WAY_RE.match(lowered)
         if answer is None and which:
             answer = self.which(which.group("what"))
+            args = answer.tool_calls[0]["args"] if answer is not None and answer.tool_calls else {}
+            if "about" in args and which.groupdict().get("how_many"):
+                count = f"{len(args['about'])} of the {len(self.partners)} partners"
+                listed = args["text"][:1].lower() + args["text"][1:]
+                answer = _reply(f"{count}: {listed}", about=args["about"])
         return answer
 
     def ids_in(self, text: str) -> list[str]:
@@ -1813,6 +1836,7 @@ class _Planner:
             singular = " ".join(w.removesuffix("es" if w.endswith("ses") else "s") for w in words)
             colour, category = find_colour(what), find_category(what) or find_category(singular)
             hidden = set(self.hidden_ids())
+            facing, heading = facing_from(what), heading_from(what)
             tests = [
                 (colour, lambda p: p.get("color") == colour),
                 (category not in (None, "car"), lambda p: p.get("category") == category),
@@ -1823,6 +1847,7 @@ class _Planner:
                 ),
                 (re.search(r"\bboxed\b", what), lambda p: bool(p.get("boxed"))),
                 (HIDDEN_RE.search(what), lambda p: p["id"] in hidden),
+                (facing or heading is not None, lambda p: self.facing_verdict(p, facing, heading) == "yes: "),
             ]
             chosen = [test for asked, test in tests if asked]
             if not chosen:
@@ -1940,6 +1965,8 @@ class _Planner:
 
     def last_change_words(self) -> str:
         """The answer to 'what did you just do?': the newest change, from the session's history."""
+        if step := self.ctx.get("last_step"):  # an undo or redo
+            return f"The last step: I {step}."
         said = self.ctx.get("last_change")
         if not said:
             return "Nothing has been changed yet in this session."
@@ -2272,6 +2299,16 @@ class _Planner:
         """'not car 4', 'except the suv' right after a change to several partners: that change
         without them (None when ``who`` names none of its partners)."""
         last = self.ctx.get("last_tasks") or []
+        # "make all partners blue", "except the suv": the change to every partner, one by one
+        last = [
+            each
+            for task in last
+            for each in (
+                [self.retargeted([task], "all", i)[0] for i in self.ids]
+                if task.get("partner_id") == "all"
+                else [task]
+            )
+        ]
         touched = {t.get("partner_id") for t in last} - {None}
         dropped = set(self.ids_in(who))
         if not (
@@ -2349,15 +2386,31 @@ class _Planner:
             if len(others) > 1:
                 return self.ask_which(others)
             wanted = [others[0]["id"]]
-        old, new = (replaced or previous)[0], wanted[0]
-        tasks = []
-        for item in last:
-            pid = item.get("partner_id")
+        old = (replaced or previous)[0]
+        if keep_last:  # only what the last change did to the one partner, now for each other one
+            tasks = [
+                task
+                for new in wanted
+                for task in self.retargeted(last, old, new)
+                if task.get("partner_id") == new
+            ]
+            return _answer("plan_tasks", {"tasks": tasks, "revert_last": False})
+        return _answer("plan_tasks", {"tasks": self.retargeted(last, old, wanted[0]), "revert_last": True})
+
+    @staticmethod
+    def retargeted(tasks: list[dict], old: str, new: str) -> list[dict]:
+        """``tasks`` with partner ``old``'s made partner ``new``'s."""
+        out = []
+        for item in tasks:
             instruction = re.sub(rf"\bpartner {re.escape(old)}\b", f"partner {new}", item["instruction"])
-            tasks.append({**item, "instruction": instruction, "partner_id": new if pid == old else pid})
-        if keep_last:  # only what the last change did to the one partner, now for the other
-            tasks = [t for t in tasks if t.get("partner_id") == new]
-        return _answer("plan_tasks", {"tasks": tasks, "revert_last": not keep_last})
+            out.append(
+                {
+                    **item,
+                    "instruction": instruction,
+                    "partner_id": new if item.get("partner_id") == old else item.get("partner_id"),
+                }
+            )
+        return out
 
     def command(self, text: str, lowered: str) -> AIMessage:
         """The plan for one command (or one clause of it); ``self.understood`` says whether any part
@@ -2393,10 +2446,7 @@ class _Planner:
             lowered,
         )
         if several:  # "add two white sedans 30 m ahead": where would each one go?
-            return _reply(
-                "I add one partner at a time, each with its own place: 'add a white sedan 30 m ahead and "
-                "a white sedan 40 m ahead'. Nothing was changed."
-            )
+            return _reply(ONE_AT_A_TIME)
         # A partner defined by GPS ------------------------------------------------------------
         gps = gps_from(text)
         defined = re.search(
@@ -2483,6 +2533,10 @@ class _Planner:
             )
             description = re.sub(r"\s+", " ", added.group(1)).strip() if added else ""
             description = re.sub(rf"\b(?:as\s+)?{VEHICLE}\s*#?\d+\b", "", description, flags=re.I).strip()
+            if re.search(
+                rf"\b{VEHICLE}\b.*\band\b.*\b{VEHICLE}\b", description, re.I
+            ):  # "a suv and a van 20 m"
+                return _reply(ONE_AT_A_TIME)
             if SAME_AGAIN_RE.fullmatch(description.lower()):  # "add another one 10 m behind"
                 description = self.last_described()
                 if not description:
@@ -2874,7 +2928,9 @@ class _Planner:
         right' (90): clockwise seen from above unless it says left or anticlockwise."""
         groups = turn.groupdict()
         degrees = 180.0 if groups.get("around") or "deg" not in groups else _num(groups["deg"] or "90")
-        way = groups.get("way") or groups.get("side") or "clockwise"
+        if groups.get("bit"):
+            degrees = SLIGHT_TURN_DEG
+        way = groups.get("way") or groups.get("side") or groups.get("bitway") or "clockwise"
         anticlockwise = (way == "left" or way.startswith(("anti", "counter", "ccw"))) != (degrees < 0)
         degrees = abs(degrees)
         if not 0 < degrees <= 360:
@@ -2912,10 +2968,13 @@ class _Planner:
         heading = heading_from(way) if bare is None else COMPASS[bare.group(1)]
         if facing is None and heading is None:
             way, facing, heading = lowered, facing_from(lowered), heading_from(lowered)
-        if facing is None and heading is None:  # "turn car 4 to face car 1"
+        as_another = re.search(
+            r"\bsame\s+(?:way|direction|heading)\s+as\s+(?!us\b|me\b|our\b|the\s+ego\b)", way
+        )
+        if (facing is None and heading is None) or as_another:  # "turn car 4 to face car 1"
             return _reply(
                 "I can turn a partner to a heading ('face north', 'heading 90'), towards or away from our "
-                "car, or by degrees; not to face another partner or a place. Nothing was changed."
+                "car, or by degrees; not to face or match another partner or a place. Nothing was changed."
             )
         if FACING_ASKED_RE.match(lowered):  # "does car 1 face north?": its heading, nothing turned
             asked = self.resolve(lowered, allow_all=False)
@@ -2928,6 +2987,10 @@ class _Planner:
         if not targets:
             return _reply("There are no partners to turn yet.")
         how = f"to face {facing[1]}" if facing else f"to heading {_fmt(heading)} degrees"
+        if re.search(
+            r"\b(?:other|opposite|wrong)\s+(?:way|direction)\b(?!\s+(?:to|from|as)\s+(?:us|me|our))", way
+        ):
+            how = "by 180 degrees clockwise"  # "make car 3 face the other way": turned round
         for ident in self.ids if targets == ["all"] else targets:
             if ident not in self.ids and ident not in self.new_ids:
                 return _reply(f"There is no car {ident} in the scene (partners: {', '.join(self.ids)}).")

@@ -105,6 +105,9 @@ class History(BaseModel):
         default=None, description="the revision the last tasks made; a correction needs it to be current"
     )
     notes: dict[int, str] = Field(default_factory=dict, description="revision -> what that change did")
+    last_step: str | None = Field(
+        default=None, description="what the last undo or redo did; None when the last step was a change"
+    )
     asked_about: list[str] = Field(
         default_factory=list,
         description="the partners the answer to the last command, a question, was about: 'it' or 'them' next",

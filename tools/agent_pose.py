@@ -39,8 +39,8 @@ from chatstitch.tools.pose import PartnerPosition, partner_to_ego
 AGENT = "relative_pose"
 GROUND_TRUTH_MATCH_M = 2.0
 """A partner is matched to a ground-truth car whose centre is this close (horizontally)."""
-OVERLAP_M = 3.0
-"""A partner whose centre is this close to our car's (or another partner's) overlaps it: said."""
+EGO_SIZE_M = (4.7, 1.9)
+"""Our car's footprint (length, width) for the overlap check; the rig does not say it."""
 
 
 Facing = Literal["ego", "away"]
@@ -236,21 +236,32 @@ def _ego_point(scene: Scene, partner: PartnerState) -> tuple[float, float, float
     return partner.ego_xyz or partner_to_ego(scene.ego, partner.position)
 
 
+def _reach(length_m: float, width_m: float, yaw_deg: float) -> tuple[float, float]:
+    """Half the extent of a turned footprint along the ego's x and y axes."""
+    along, across = abs(math.cos(math.radians(yaw_deg))), abs(math.sin(math.radians(yaw_deg)))
+    return (along * length_m + across * width_m) / 2, (across * length_m + along * width_m) / 2
+
+
 def _overlaps(scene: Scene, partner: PartnerState) -> list[str]:
-    """What a partner placed this close to our car or to another partner overlaps (a likely typo)."""
-    x, y, _ = _ego_point(scene, partner)
-    near = [
-        other.label()
-        for other in scene.partners
-        if other.id != partner.id
-        and math.hypot(x - (point := _ego_point(scene, other))[0], y - point[1]) < OVERLAP_M
-    ]
-    if math.hypot(x, y) < OVERLAP_M:
-        near.insert(0, "our car")
+    """What a partner's footprint overlaps, our car's or another partner's (a likely typo): said.
+    Footprints are compared by their extents along the ego's axes, each turned by its yaw."""
+    box = as_partner(partner).box(scene.ego)
+    reach = _reach(box.length_m, box.width_m, box.yaw_deg)
+    x, y = box.center[0], box.center[1]
+    near = []
+    if abs(x) < reach[0] + EGO_SIZE_M[0] / 2 and abs(y) < reach[1] + EGO_SIZE_M[1] / 2:
+        near.append("our car")
+    for other in scene.partners:
+        if other.id == partner.id:
+            continue
+        other_box = as_partner(other).box(scene.ego)
+        other_reach = _reach(other_box.length_m, other_box.width_m, other_box.yaw_deg)
+        dx, dy = abs(x - other_box.center[0]), abs(y - other_box.center[1])
+        if dx < reach[0] + other_reach[0] and dy < reach[1] + other_reach[1]:
+            near.append(other.label())
     if not near:
         return []
-    where = " and ".join(near)
-    return [f"{partner.label()} is within {OVERLAP_M:g} m of {where}, so they overlap (check its place)"]
+    return [f"{partner.label()} overlaps {' and '.join(near)} (check its place)"]
 
 
 def _wrapped_yaw(yaw_deg: float) -> float:

@@ -326,9 +326,13 @@ def test_chained_corrections_name_only_what_each_took_back(graph):
     _say(graph, "make car 2 red", thread="chain")
     first = _say(graph, "hmm, car 3 instead", thread="chain")["messages"][-1].content
     second = _say(graph, "actually car 4", thread="chain")
-    assert first.startswith("Took back the last change (car 2 is now red); car 3 is now red."), first
+    assert first.startswith(
+        "Took back the last change (car 2 is now red); now car 2 is silver again; car 3 is now red."
+    ), first
     answer = second["messages"][-1].content
-    assert answer.startswith("Took back the last change (car 3 is now red); car 4 is now red."), answer
+    assert answer.startswith(
+        "Took back the last change (car 3 is now red); now car 3 is silver again; car 4 is now red."
+    ), answer
     colours = {p.id: p.color for p in second["scene"].partners}
     assert (colours["2"], colours["3"], colours["4"]) == ("silver", "silver", "red")
 
@@ -466,7 +470,10 @@ def test_undo_says_how_many_changes_it_did_not_name(graph):
     _loaded(graph, "undo-count")
     _say(graph, "make cars 1, 3, 4 and 5 red", thread="undo-count")
     answer = _say(graph, "undo", thread="undo-count")["messages"][-1].content
-    assert answer == "Undid the last change (car 1 is now red; car 3 is now red; and 2 more).", answer
+    assert answer == (
+        "Undid the last change (car 1 is now red; car 3 is now red; and 2 more); now car 1 is green again; "
+        "car 3 is silver again; car 4 is black again; car 5 is silver again."
+    ), answer
 
 
 def test_them_after_undo_and_redo_and_a_correction_after_redo(graph):
@@ -633,6 +640,25 @@ def test_a_question_about_a_partner_s_heading_turns_nothing(graph):
 def test_a_partner_placed_on_our_car_or_another_partner_is_said_to_overlap(graph):
     _loaded(graph, "overlap")
     ours = _say(graph, "add a sedan 1 m ahead", thread="overlap")["messages"][-1].content
-    assert "Car 6 (sedan) is within 3 m of our car, so they overlap (check its place)." in ours, ours
-    again = _say(graph, "move car 6 30 m forward", thread="overlap")["messages"][-1].content
+    assert "Car 6 (sedan) overlaps our car (check its place)." in ours, ours
+    bus = _say(graph, "add a bus 12 m ahead", thread="overlap")["messages"][-1].content
+    assert "Car 7 (bus) overlaps car 1 (green van) (check its place)." in bus, bus  # the van: 15.5-20.5 m
+    again = _say(graph, "move car 6 30 m forward and 5 m to the left", thread="overlap")["messages"][
+        -1
+    ].content
     assert "overlap" not in again, again
+
+
+def test_undo_redo_and_a_correction_say_what_came_back_and_what_the_last_step_was(graph):
+    _loaded(graph, "came-back")
+    _say(graph, "make car 1 and car 3 yellow", thread="came-back")
+    corrected = _say(graph, "no, just make car 3 orange", thread="came-back")["messages"][-1].content
+    assert "now car 1 is green again; car 3 is now orange" in corrected, corrected
+    moved = _say(graph, "move car 3 5 m forward", thread="came-back")["scene"].partner("3")
+    undone = _say(graph, "undo", thread="came-back")
+    assert undone["scene"].partner("3").distance_m < moved.distance_m
+    assert undone["messages"][-1].content.endswith(
+        f"; now car 3 is back where it was ({undone['scene'].partner('3').distance_m:.0f} m away)."
+    )
+    asked = _say(graph, "what did you just do?", thread="came-back")["messages"][-1].content
+    assert asked.startswith("The last step: I undid the last change (moved and marked car 3"), asked

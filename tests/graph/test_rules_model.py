@@ -3040,7 +3040,7 @@ def test_turns_to_a_way_in_other_words(text, turns):
 
 def test_a_turn_to_face_another_partner_is_refused_not_misread():
     name, args = plan("turn car 4 to face car 3", partners=THREE)
-    assert name == "reply" and "not to face another partner" in args["text"], args
+    assert name == "reply" and "not to face or match another partner" in args["text"], args
 
 
 @pytest.mark.parametrize(
@@ -3170,3 +3170,85 @@ def test_both_when_the_last_change_was_to_one_partner_asks_which():
         ("asset_management", "Paint partner 2 red."),
         ("asset_management", "Paint partner 4 red."),
     ]
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "tell me if car 5 is oncoming",
+        "car 3 faces north?",
+        "I wonder whether car 2 is facing us",
+        "check if car 3 faces north",
+    ],
+)
+def test_a_question_about_a_way_in_other_words_turns_nothing(text):
+    name, args = plan(text, partners=FACED, focus="7")
+    assert name == "reply" and args["text"].startswith(("Yes: ", "No: ")), args
+
+
+def test_a_request_with_a_question_mark_is_still_a_request():
+    name, args = plan("can you make car 3 face west?", partners=FACED)
+    assert _tasks(args) == [("relative_pose", "Turn partner 3 to heading 270 degrees.")], args
+
+
+@pytest.mark.parametrize(
+    ("text", "answer"),
+    [
+        ("which partners face east?", "Car 3 (silver truck)."),
+        (
+            "how many partners are facing us?",
+            "4 of the 5 partners: car 5 (black truck); car 7 (red suv); car 2 (green van); car 4 (white "
+            "hatchback).",
+        ),
+    ],
+)
+def test_which_partners_face_a_way(text, answer):
+    name, args = plan(text, partners=FACED)
+    assert args["text"] == answer, args
+
+
+@pytest.mark.parametrize(
+    ("text", "turns"),
+    [
+        ("make car 3 face the other way", ["Turn partner 3 by 180 degrees clockwise."]),
+        ("face car 4 west", ["Turn partner 4 to heading 270 degrees."]),
+        ("turn car 4 a bit to the left", ["Turn partner 4 by 15 degrees anticlockwise."]),
+    ],
+)
+def test_turns_found_in_the_second_round(text, turns):
+    name, args = plan(text, partners=THREE, focus="7")
+    assert [t["instruction"] for t in args["tasks"]] == turns, args
+
+
+def test_the_same_way_as_another_partner_is_refused():
+    name, args = plan("turn the van so it faces the same way as car 3", partners=THREE)
+    assert name == "reply" and "not to face or match another partner" in args["text"], args
+
+
+def test_the_same_to_several_partners_and_a_partner_left_out_of_a_change_to_all():
+    name, args = plan(
+        "do the same to car 4 and car 5", partners=THREE, last_tasks=STEP_7, last_change_correctable=True
+    )
+    assert [t["partner_id"] for t in args["tasks"]] == ["4", "5"], args
+    to_all = [{"agent": "asset_management", "instruction": "Paint partner all blue.", "partner_id": "all"}]
+    name, args = plan("except the suv", partners=THREE, last_tasks=to_all, last_change_correctable=True)
+    assert args.get("revert_last") and [t["partner_id"] for t in args["tasks"]] == ["3", "5", "2", "4"], args
+
+
+def test_two_kinds_at_one_place_are_refused_not_merged():
+    """'add a red suv and a blue van 20 m behind us' added one partner, described 'red suv and add a
+    blue van'."""
+    name, args = plan("add a red suv and a blue van 20 m behind us", partners=THREE)
+    assert name == "reply" and args["text"].startswith("I add one partner at a time"), args
+
+
+def test_what_the_last_step_was_after_an_undo():
+    name, args = plan(
+        "what did you just do?", partners=THREE, last_change="car 1 is now red", last_change_correctable=False
+    )
+    assert args["text"].startswith("The last step was an undo or redo"), args
+    step = "undid the last change (car 1 is now red); now car 1 is green again"
+    model = RulesChatModel().bind_tools(planner_tools())
+    context = _context(partners=THREE).replace('"last_tasks"', f'"last_step": "{step}", "last_tasks"')
+    message = model.invoke([SystemMessage("prompt\n" + context), HumanMessage("what did you just do?")])
+    assert message.tool_calls[0]["args"]["text"] == f"The last step: I {step}."
