@@ -518,8 +518,9 @@ class Agents:
                 error = "the previous scene is not in this session's history (no checkpointer?)"
                 return {**update, "turn": turn.model_copy(update={"error": error}), "route": "respond"}
             draft, draft_artifacts = found
-            untouched = {p.id for p in scene.partners} - {t.partner_id for t in tasks}
-            back = returned_words(scene, draft, only=untouched if "all" not in untouched else None)
+            named = {t.partner_id for t in tasks}  # what came back for the partners the tasks leave alone
+            untouched = set() if "all" in named else {p.id for p in scene.partners} - named
+            back = returned_words(scene, draft, only=untouched)
             said = taken_back_words(history, tasks) + ("; now " + "; ".join(back) if back else "")
             turn = turn.model_copy(update={"changes": [said]})
         writer(

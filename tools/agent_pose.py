@@ -335,11 +335,10 @@ def make_tools(env: Env) -> list:
         require_panorama(env, runtime, scene)
         existing = scene.partner(ident)
         parsed = PartnerPosition.parse(position)
-        facing = orientation(scene, parsed, **turned)
-        facing_said = _placed_facing_words(**turned)
-        if facing is None:
-            facing = {} if existing is not None else {"yaw_deg": 0.0, "heading_deg": None}
-        fields: dict[str, Any] = {"position": parsed, **facing, **colour_fields(colour)}
+        oriented = orientation(scene, parsed, **turned)
+        if oriented is None:
+            oriented = {} if existing is not None else {"yaw_deg": 0.0, "heading_deg": None}
+        fields: dict[str, Any] = {"position": parsed, **oriented, **colour_fields(colour)}
         if category:
             fields["category"] = category.strip().lower()
         if existing is None:
@@ -361,7 +360,8 @@ def make_tools(env: Env) -> list:
             focus_op(ident),
             notes=_overlaps(scene, partner),
             changes=[
-                f"{verb} and marked {partner.label()} {partner.distance_m:.0f} m away{facing_said}, "
+                f"{verb} and marked {partner.label()} {partner.distance_m:.0f} m away"
+                f"{_placed_facing_words(**turned)}, "
                 f"{_where(partner)}"
             ],
         )
