@@ -1312,6 +1312,12 @@ class _Planner:
             return  # said twice, done once ("show the hidden car again"); a move or turn adds up
         self.tasks.append(item)
 
+    def no_such(self, ids: Sequence[str], tail: str = ".") -> AIMessage:
+        """'There is no car 9 in the scene (partners: 1, 2, 3).' (``tail`` ends it)."""
+        return _reply(
+            f"There is no car {', '.join(ids)} in the scene (partners: {', '.join(self.ids) or 'none'}){tail}"
+        )
+
     def label(self, partner: dict) -> str:
         words = " ".join(w for w in (partner.get("color"), partner.get("category")) if w)
         return f"car {partner['id']} ({words})" if words else f"car {partner['id']}"
@@ -1389,10 +1395,7 @@ class _Planner:
                 kept = [p["id"] for p in self.partners]
             absent = sorted(i for i in dropped if i.isdigit() and i not in self.ids)
             if absent:  # "hide all but 9": there is no car 9 to leave out
-                known = ", ".join(self.ids)
-                return _reply(
-                    f"There is no car {absent[0]} in the scene (partners: {known}). Nothing was changed."
-                )
+                return self.no_such(absent[:1], ". Nothing was changed.")
             left = [i for i in kept if i not in dropped]
             return (
                 left
@@ -2105,8 +2108,7 @@ class _Planner:
         if re.match(r"^\s*(?:what|which|who|why)\b", lowered):  # a question changes nothing
             unknown = [i for i in explicit_ids(lowered) if i not in self.ids]
             if unknown:
-                known = ", ".join(self.ids) or "none"
-                return _reply(f"There is no car {', '.join(unknown)} in the scene (partners: {known}).")
+                return self.no_such(unknown)
             return _reply(
                 "I cannot answer that exactly. What I know: "
                 + self.inventory(bool(HIDDEN_RE.search(lowered)))
@@ -2634,10 +2636,7 @@ class _Planner:
                 return _reply("There are no partners yet.")
             gone = [i for i in targets if i != "all" and i not in self.ids]
             if gone:
-                return _reply(
-                    f"There is no car {', '.join(gone)} in the scene (partners: "
-                    f"{', '.join(self.ids) or 'none'}); if you removed it, 'undo' brings it back."
-                )
+                return self.no_such(gone, "; if you removed it, 'undo' brings it back.")
             for ident in targets:
                 if hide:
                     self.task("foreground_rendering", f"Hide partner {ident} from the picture.", ident)
@@ -2953,7 +2952,7 @@ class _Planner:
             targets = list(self.ids)
         for ident in targets:
             if ident not in self.ids and ident not in self.new_ids:  # "add a van ... and turn it around"
-                return _reply(f"There is no car {ident} in the scene (partners: {', '.join(self.ids)}).")
+                return self.no_such([ident])
             how = f"{_fmt(degrees)} degrees {'anticlockwise' if anticlockwise else 'clockwise'}"
             self.task("relative_pose", f"Turn partner {ident} by {how}.", ident)
         return None
@@ -2993,7 +2992,7 @@ class _Planner:
             how = "by 180 degrees clockwise"  # "make car 3 face the other way": turned round
         for ident in self.ids if targets == ["all"] else targets:
             if ident not in self.ids and ident not in self.new_ids:
-                return _reply(f"There is no car {ident} in the scene (partners: {', '.join(self.ids)}).")
+                return self.no_such([ident])
             self.task("relative_pose", f"Turn partner {ident} {how}.", ident)
         return None
 
@@ -3045,7 +3044,7 @@ class _Planner:
             )
         for ident in targets:
             if ident not in known:
-                return _reply(f"There is no car {ident} in the scene (partners: {', '.join(known)}).")
+                return self.no_such([ident])
             self.task("relative_pose", f"{verb} partner {ident} {how}", ident)
         return None
 
