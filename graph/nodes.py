@@ -51,7 +51,7 @@ from chatstitch.errors import ChatStitchError, validation_message
 from chatstitch.graph.compose import compose
 from chatstitch.graph.context import Context
 from chatstitch.graph.rules_model import RulesChatModel
-from chatstitch.graph.scene import Scene
+from chatstitch.graph.scene import PartnerState, Scene
 from chatstitch.graph.state import (
     STAGE,
     CallRecord,
@@ -241,12 +241,22 @@ def returned_words(before: Scene, after: Scene, only: set[str] | None = None) ->
             out.append(f"{name} is {'in the picture' if partner.shown else 'out of the picture'} again")
         if partner.see_through != was.see_through:
             out.append(f"{name} is {'' if partner.see_through else 'no longer '}shown through the buildings")
-        if partner.position != was.position:
-            out.append(f"{name} is back where it was ({partner.distance_m or 0:.0f} m away)")
-        elif (partner.heading_deg, partner.yaw_deg) != (was.heading_deg, was.yaw_deg):
-            out.append(f"{name} faces the way it did")
+        if partner.position != was.position:  # where it is now (a redo of one of several moves: not "back")
+            out.append(f"{name} is {partner.distance_m or 0:.0f} m away")
+        if (partner.heading_deg, partner.yaw_deg) != (was.heading_deg, was.yaw_deg):
+            out.append(f"{name} {_facing_words(partner)}")
     out += [f"{p.label()} is gone" for i, p in old.items() if only is None or i in only]
     return out
+
+
+def _facing_words(partner: PartnerState) -> str:
+    """'faces 75 degrees from north' / 'faces 30 degrees left of our heading': its orientation now."""
+    if partner.heading_deg is not None:
+        return f"faces {partner.heading_deg % 360:.0f} degrees from north"
+    yaw = ((partner.yaw_deg or 0.0) + 180) % 360 - 180
+    if abs(yaw) < 0.5:
+        return "faces the way we do"
+    return f"faces {abs(yaw):.0f} degrees {'left' if yaw > 0 else 'right'} of our heading"
 
 
 def _changes_words(count: int) -> str:
@@ -973,6 +983,20 @@ class Agents:
                     f"{cars_phrase(plain)} {'is' if len(plain) == 1 else 'are'} drawn as a box; the 3D "
                     "model, colour and opacity show when shown through the buildings"
                 )
+        taken_out = [  # changed while out of the picture: the user would see nothing change
+            p.id
+            for p in draft.partners
+            if not p.shown
+            and any(
+                c.ok and str(c.args.get("partner_id")) == p.id and "shown" not in c.args for c in turn.calls
+            )
+        ]
+        if taken_out:
+            verb = "is" if len(taken_out) == 1 else "are"
+            notes.append(
+                f"{cars_phrase(taken_out)} {verb} out of the picture, so this does not show; 'show car "
+                f"{taken_out[0]} again' draws it"
+            )
         named = {t.partner_id for t in turn.tasks if t.partner_id and t.partner_id != "all"}
         if len(named) == 1 and draft.partner(next(iter(named))) is not None:
             draft = draft.model_copy(update={"focus": next(iter(named))})  # "it" is now that partner
@@ -1060,11 +1084,12 @@ def answer_text(turn: TurnReport) -> str:
     if turn.error:
         return f"That did not work: {turn.error.rstrip('.')}. Nothing was changed."
     if turn.changes:
-        # four are said in full: "and 1 more change" would hide one that fits in the same words
+        # five are said in full: "and 1 more change" would hide one that fits in the same words; of
+        # more, the first two and the last two (the see-through and render a command ends with)
         shown = (
             turn.changes
-            if len(turn.changes) <= 4
-            else [*turn.changes[:3], f"and {len(turn.changes) - 3} more changes"]
+            if len(turn.changes) <= 5
+            else [*turn.changes[:2], *turn.changes[-2:], f"and {len(turn.changes) - 4} more changes"]
         )
         first = _sentence(shown)
         return first if not turn.notes else f"{first} {_sentence(turn.notes[:1])}"

@@ -52,10 +52,11 @@ NUMBER_WORDS = (
 _TENS = "twenty thirty forty fifty sixty seventy eighty ninety".split()
 _IMPERIAL_UNIT = r"(?:feet|foot|ft|yards?|yds?)"
 _ANY_LENGTH = rf"(?:m|metres?|meters?|{_IMPERIAL_UNIT})"  # a distance's unit, metric or imperial
-# "ten metres", "twenty-five meters", "30 feet": distances as the tools take them (metres, digits)
+# "ten metres", "twenty-five meters", "30 feet": distances as the tools take them (metres, digits);
+# and "ninety degrees", "fifty percent"
 DISTANCE_WORDS_RE = re.compile(
     rf"\b((?:{'|'.join(_TENS)})(?:[- ](?:{'|'.join(NUMBER_WORDS[1:10])}))?|{'|'.join(NUMBER_WORDS)})"
-    rf"(?=\s+{_ANY_LENGTH}\b)",
+    rf"(?=\s+(?:{_ANY_LENGTH}|degrees?|deg|percent|per\s+cent|%)(?![a-z]))",
     re.I,
 )
 IMPERIAL_RE = re.compile(rf"({NUM})\s*({_IMPERIAL_UNIT})(?![a-z])", re.I)
@@ -678,7 +679,8 @@ def _word_number(words: str) -> int:
 
 def metric_distances(text: str) -> str:
     """Distances in digits and metres: 'ten metres' -> '10 metres', '30 feet' -> '9.1 m', '0.5 km' ->
-    '500 m', '1,200 m' -> '1200 m', '2,5 m' -> '2.5 m'."""
+    '500 m', '1,200 m' -> '1200 m', '2,5 m' -> '2.5 m'; angles and shares in digits ('forty five
+    degrees' -> '45 degrees', 'fifty percent' -> '50 percent')."""
     text = re.sub(r"\bhalf an?\s+(?:metre|meter)\b", "0.5 m", text, flags=re.I)
     text = re.sub(r"\b(?:a|one)\s+(?:metre|meter)\b", "1 m", text, flags=re.I)
     text = re.sub(
@@ -687,6 +689,7 @@ def metric_distances(text: str) -> str:
         text,
         flags=re.I,
     )
+    text = re.sub(r"\b(?:a|one)\s+hundred\s+(?:and\s+)?eighty(?=\s+deg)", "180", text, flags=re.I)
     text = DISTANCE_WORDS_RE.sub(lambda m: str(_word_number(m.group(1))), text)
     text = THOUSANDS_RE.sub(lambda m: m.group(0).replace(",", ""), text)
     text = DECIMAL_COMMA_RE.sub(r"\1.\2", text)

@@ -279,7 +279,11 @@ def test_answer_counts_the_changes_it_does_not_list():
     four = TurnReport(changes=[f"car {i} is now red" for i in range(4)])
     assert answer_text(four) == "Car 0 is now red; car 1 is now red; car 2 is now red; car 3 is now red."
     five = TurnReport(changes=[f"car {i} is now red" for i in range(5)])
-    assert answer_text(five).endswith("and 2 more changes.")
+    assert answer_text(five).endswith("car 3 is now red; car 4 is now red.")
+    six = TurnReport(changes=[f"car {i} is now red" for i in range(6)])
+    assert answer_text(six) == (
+        "Car 0 is now red; car 1 is now red; car 4 is now red; car 5 is now red; and 2 more changes."
+    )
     assert answer_text(TurnReport(notes=["car 2 already looks that way"])) == "Car 2 already looks that way."
     assert answer_text(TurnReport(notes=["Which rig? Allowed: street."])) == "Which rig? Allowed: street."
 
@@ -658,7 +662,18 @@ def test_undo_redo_and_a_correction_say_what_came_back_and_what_the_last_step_wa
     undone = _say(graph, "undo", thread="came-back")
     assert undone["scene"].partner("3").distance_m < moved.distance_m
     assert undone["messages"][-1].content.endswith(
-        f"; now car 3 is back where it was ({undone['scene'].partner('3').distance_m:.0f} m away)."
+        f"; now car 3 is {undone['scene'].partner('3').distance_m:.0f} m away."
     )
     asked = _say(graph, "what did you just do?", thread="came-back")["messages"][-1].content
     assert asked.startswith("The last step: I undid the last change (moved and marked car 3"), asked
+
+
+def test_a_redo_says_where_a_partner_faces_now_and_a_change_out_of_the_picture_is_said(graph):
+    _loaded(graph, "redo-facing")
+    for command in ("turn car 4 to face north-east", "turn car 4 30 degrees right", "again", "undo 2"):
+        _say(graph, command, thread="redo-facing")
+    redone = _say(graph, "redo", thread="redo-facing")["messages"][-1].content
+    assert redone.endswith("; now car 4 faces 75 degrees from north."), redone
+    _say(graph, "hide car 3", thread="redo-facing")
+    painted = _say(graph, "make car 3 red", thread="redo-facing")["messages"][-1].content
+    assert "Car 3 is out of the picture, so this does not show; 'show car 3 again' draws it." in painted

@@ -3252,3 +3252,26 @@ def test_what_the_last_step_was_after_an_undo():
     context = _context(partners=THREE).replace('"last_tasks"', f'"last_step": "{step}", "last_tasks"')
     message = model.invoke([SystemMessage("prompt\n" + context), HumanMessage("what did you just do?")])
     assert message.tool_calls[0]["args"]["text"] == f"The last step: I {step}."
+
+
+@pytest.mark.parametrize(
+    ("text", "task"),
+    [
+        ("rotate car 4 ninety degrees right", ("relative_pose", "Turn partner 4 by 90 degrees clockwise.")),
+        (
+            "turn car 4 forty five degrees to the left",
+            ("relative_pose", "Turn partner 4 by 45 degrees anticlockwise."),
+        ),
+        (
+            "turn car 4 a hundred and eighty degrees",
+            ("relative_pose", "Turn partner 4 by 180 degrees clockwise."),
+        ),
+        (
+            "set car 7 opacity to fifty percent",
+            ("foreground_rendering", "Set the opacity of partner 7 to 0.5."),
+        ),
+    ],
+)
+def test_angles_and_shares_in_words(text, task):
+    """'rotate car 4 ninety degrees right' was not understood (distances in words were)."""
+    assert _tasks(plan(text, partners=THREE, focus="7")[1]) == [task]
