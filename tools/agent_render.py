@@ -347,6 +347,12 @@ def make_tools(env: Env) -> list:
             if untracked
             else []
         )
+        moved = [p.id for p in wanted if p.source == "relative"]  # moved (or placed) by an offset from us
+        if moved:
+            left_out.append(
+                f"car(s) {', '.join(moved)} follow their recorded GPS tracks in the video, not the place "
+                "given in this session"
+            )
         bank = env.bank(runtime)
         assets = {p.id: _asset_and_colour(bank, p, renderer) for p in wanted}
         store = env.store(runtime)
@@ -367,7 +373,7 @@ def make_tools(env: Env) -> list:
         )
         return report.summary(), patch(
             changes=[f"wrote a {report.frames}-frame video ({report.fps:g} fps)"],
-            notes=(left_out + report.notes)[:1],
+            notes=(["; ".join(left_out)] if left_out else report.notes)[:1],
             video=report.out,
         )
 

@@ -251,12 +251,14 @@ def test_video_over_a_synthetic_sequence(tmp_path, artifact_dir):
         f"car 1 is a {car['colour']} {car['category']} at {car['lat']}, {car['lon']}, "
         f"heading {car['heading_deg']}",
         "car 99 is a white sedan 30 m ahead and 5 m to the left",  # placed by hand: no GPS track over time
+        "move car 1 2 m to the left",  # its track over time wins in the video: said
         "make a video of the sequence",
     ]:
         out = _say(graph, text, thread="video")
         assert out["turn"].error is None, (text, out["turn"].error)
     assert "make_video" in out["turn"].tool_names()
     assert "car(s) 99 have no gps track in the sequence" in out["messages"][-1].content.lower()
+    assert "car(s) 1 follow their recorded gps tracks in the video" in out["messages"][-1].content.lower()
     capture = cv2.VideoCapture(out["artifacts"]["video"])
     assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 3
     capture.release()
