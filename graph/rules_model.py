@@ -1895,6 +1895,9 @@ class _Planner:
             ids = list(self.ids)
         if not ids:
             described = self.described(rest)
+            if described and len(described) > 1 and not ONE_OF_RE.search(rest):  # "where is the truck?"
+                ids = [p["id"] for p in described]  # a question changes nothing: all that fit are answered
+        if not ids:
             if described is None and self.by_place(rest, self.partners) is None:
                 if not PRONOUN_RE.search(rest) and not HIDDEN_RE.search(rest):
                     return None  # "is there anything new?": not about a partner

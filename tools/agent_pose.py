@@ -487,6 +487,8 @@ def make_tools(env: Env) -> list:
             ops.append(put_partner(located))
             seen.append(located)
         visible = sum(p.visible for p in seen)
+        behind = sum(bool(p.visible and p.hidden) for p in seen)
+        in_view = f"{visible} in view" + (f", {behind} of them behind a building" if behind else "")
         ids = ", ".join(p.id for p in seen)
         replaced = [  # loading again puts back what the file says: say so, not silently
             p.id
@@ -503,7 +505,7 @@ def make_tools(env: Env) -> list:
         return f"loaded {len(seen)} partners ({ids}) from {entry.id}; {visible} in view", patch(
             *ops,
             focus_op(None),
-            changes=[f"loaded {len(seen)} partners from {entry.id} ({visible} in view)"],
+            changes=[f"loaded {len(seen)} partners from {entry.id} ({in_view})"],
             notes=notes,
         )
 

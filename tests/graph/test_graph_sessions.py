@@ -679,3 +679,11 @@ def test_a_redo_says_where_a_partner_faces_now_and_a_change_out_of_the_picture_i
     _say(graph, "hide car 3", thread="redo-facing")
     painted = _say(graph, "make car 3 red", thread="redo-facing")["messages"][-1].content
     assert "Car 3 is out of the picture, so this does not show; 'show car 3 again' draws it." in painted
+
+
+def test_loading_says_how_many_in_view_are_behind_a_building(graph):
+    """'(5 in view)' read as if car 5, behind a building, could be seen."""
+    answer = _loaded(graph, "load-words")["messages"][-1].content
+    assert answer.startswith(
+        "Loaded 5 partners from street-partners (5 in view, 1 of them behind a building)"
+    ), answer

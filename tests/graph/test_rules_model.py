@@ -1617,8 +1617,13 @@ def test_a_question_names_the_partner_it_is_about(text, answer, about):
     assert args["about"] == about
 
 
-def test_a_question_that_could_mean_two_partners_asks_which():
-    assert plan("where is the truck?", partners=PLACED)[0] == "ask_user"
+def test_a_question_that_could_mean_two_partners_answers_for_both():
+    """It asked which truck; a question changes nothing, so both are answered ('one of the trucks'
+    still asks)."""
+    name, args = plan("where is the truck?", partners=PLACED)
+    assert name == "reply" and args["about"] == ["4", "6"], args
+    assert args["text"].startswith("Car 4 (black truck) is 6 m ahead"), args
+    assert plan("what colour is one of the trucks?", partners=PLACED)[0] == "ask_user"
 
 
 @pytest.mark.parametrize(
