@@ -252,7 +252,7 @@ def select_asset(bank: AssetBank, description: str) -> Selection:
                 f"({explain(entries[best_index], best_matches)}), below {MIN_SCORE}"
             )
         else:
-            why = "no word of it names a vehicle, category or model in the bank"
+            why = "none of its words names a category or a model in the bank"
         categories = sorted({e.category for e in entries})
         return Selection(
             description=description,

@@ -1132,6 +1132,71 @@ def offset_from(text: str) -> tuple[float, float] | None:
     return _num(ahead_m or 0.0), _num(left_m or 0.0)
 
 
+PLACE_QUESTION_RE = re.compile(r"(?:How far|Where is it)\b")
+"""The start of the planner's question back when a place was asked for without its metres."""
+MOVE_QUESTION = (
+    "How far, and which way? For example '5 m forward', '2 m to the left', '4 m closer' or 'to 20 m ahead'."
+)
+ADDED_NOWHERE_RE = re.compile(
+    rf"\s*(?:please\s+)?(?:add|place|spawn|insert|create)\s+(?:an?|another|one more)\s+(?:[a-z]+\s+){{0,3}}?"
+    rf"{VEHICLE}s?\s*[.!]?\s*"
+)
+"""A new partner with no place at all: 'add a white sedan'."""
+WAY_RE = re.compile(
+    r"(?:\b(?:to|on)\s+(?:the|our|my)\s+)?\b(?P<way>ahead|in front|behind|left|right|forwards?|backwards?"
+    r"|back|closer|nearer|further away|farther away|next to|beside|alongside)\b(?:\s+(?:of\s+)?(?:us|me))?",
+    re.I,
+)
+"""A way from our car ('ahead', 'to the left', 'behind us', 'closer'), with or without its metres."""
+CANONICAL_WAY = {
+    "in front": "ahead",
+    "forwards": "forward",
+    "backwards": "back",
+    "left": "to the left",
+    "right": "to the right",
+    "nearer": "closer",
+    "farther away": "further away",
+}
+SIDE_UNSAID = ("next to", "beside", "alongside")  # a distance alone does not say which side
+
+
+def ask_place(question: str) -> AIMessage:
+    """Ask back how far and which way (an interrupt); the answer completes the command
+    (:func:`with_place`)."""
+    return _answer("ask_user", {"question": question, "options": []})
+
+
+def with_place(command: str, answer: str) -> str | None:
+    """The command the planner asked 'How far, and which way?' about, completed by the answer:
+    ('add a white sedan ahead', '20 m') -> 'add a white sedan 20 m ahead'; ('add a red car', '30 m
+    ahead, 5 to the right') -> 'add a red car 30 m ahead, 5 m to the right'; ('add a red car 25 m
+    ahead on the left', '3 m') -> '... 25 m ahead and 3 m to the left'. None when the answer says
+    neither a way nor a distance for the one way the command left open."""
+    said = metres_said(metric_distances(answer.strip().rstrip(".!")))
+    said = re.sub(r"^\s*(?:it\s+is\s+|it's\s+|about\s+|around\s+|roughly\s+)+", "", said, flags=re.I)
+    if re.fullmatch(rf"{NUM}", said.strip()):
+        said = f"{said.strip()} m"
+    text = metres_said(metric_distances(command.strip().rstrip(".!")))
+    ways = list(WAY_RE.finditer(text))
+    numbered = [bool(re.search(rf"{NUM}\s*{LENGTH_UNIT}\s*$", text[: m.start()], re.I)) for m in ways]
+    open_ways = [m for m, has in zip(ways, numbered, strict=True) if not has]
+    and_more = " and " if any(numbered) else " "
+    if WAY_RE.search(said) or gps_from(said) is not None:  # the answer says where: it replaces the open ways
+        for found in reversed(open_ways):
+            text = text[: found.start()] + text[found.end() :]
+        where = f"at {said}" if gps_from(said) is not None and not re.match(r"\s*at\b", said) else said
+        kept = re.sub(r"(?:\s*(?:,|\band\b))+\s*$", "", text.rstrip())
+        return f"{kept}{and_more}{where}"
+    distance = re.fullmatch(rf"({NUM}\s*{LENGTH_UNIT})", said.strip(), re.I)
+    if distance is None or len(open_ways) != 1 or open_ways[0].group("way").lower() in SIDE_UNSAID:
+        return None
+    found = open_ways[0]
+    way = found.group("way").lower()
+    joiner = "and " if any(numbered) and not re.search(r"\band\s*$", text[: found.start()]) else ""
+    placed = f"{joiner}{distance.group(1)} {CANONICAL_WAY.get(way, way)}"
+    return f"{text[: found.start()]}{placed}{text[found.end() :]}"
+
+
 ONE_AT_A_TIME = (
     "I add one partner at a time, each with its own place: 'add a white sedan 30 m ahead and a red suv 40 m "
     "ahead'. Nothing was changed."
@@ -2176,6 +2241,11 @@ class _Planner:
             return self.nothing_for(stripped) or _reply("OK, nothing was changed.")
         if len(clauses) == 1 and VERBLESS_MOVE_RE.fullmatch(stripped):
             stripped, lowered = f"move it {stripped}", f"move it {lowered}"
+        if len(clauses) == 1 and ADDED_NOWHERE_RE.fullmatch(lowered):  # "add a white sedan": where?
+            return ask_place(
+                "Where is it? Say how far and which way from us, in metres: '20 m ahead' or '30 m ahead and "
+                "5 m to the left' (or its GPS position)."
+            )
         if len(clauses) == 1:
             return self.command(stripped, lowered)
         pending = ""
@@ -2496,9 +2566,9 @@ class _Planner:
             offset = offset_from(text := metres_said(text))
             lowered = text.lower()
         if offset is None and adding and re.search(PLACE_WORDS, lowered) and not re.search(r"\d", lowered):
-            return _reply(
-                "How far, and which way? Say it in metres: 'add a red car 8 m behind us' or 'add a white "
-                "sedan 30 m ahead and 5 m to the left' (or give its GPS position). Nothing was changed."
+            return ask_place(
+                "How far, and which way? Say it in metres: '20 m ahead', '8 m behind us' or '30 m ahead and "
+                "5 m to the left' (or its GPS position)."
             )
         stated = rf"\b{VEHICLE}\s*(?:car\s*|vehicle\s*)?#?\s*\d+\s+is"  # "car 9 is a blue bus 15 m behind us"
         relative_to = re.search(
@@ -2523,10 +2593,7 @@ class _Planner:
             side_only = SIDE_ONLY_RE.search(place_words) if offset_axes(text)[1] is None else None
             if side_only:  # "25 m ahead on the left": how far to the left?
                 side = side_only.group(1) or side_only.group(2)
-                return _reply(
-                    f"How far to the {side}? Say it in metres: '{ego_place(offset[0], None)} and 3 m to "
-                    f"the {side}'. Nothing was changed."
-                )
+                return ask_place(f"How far to the {side}? Say it in metres: '3 m'.")
             ids = explicit_ids(text)
             ident = ids[0] if ids else self.next_id()
             existing = None if re.search(stated, lowered) else self.added_again(ident, lowered)
@@ -2919,10 +2986,7 @@ class _Planner:
                     self.task("relative_pose", f"Re-measure partner {ident} on the panorama.", ident)
             handled.add("mark")
         if not handled and re.search(MOVE_VERB, lowered):
-            return _reply(
-                "How far, and which way? For example 'move car 3 5 m forward', 'move it 2 m to the left', "
-                "'move the truck 4 m closer' or 'move car 3 to 20 m ahead'. Nothing was changed."
-            )
+            return ask_place(MOVE_QUESTION)
         self.understood = bool(handled)
         if not self.tasks:
             return _reply(f"I did not understand {text[:80]!r}. {HELP}")
@@ -3044,10 +3108,7 @@ class _Planner:
         elif (offset := offset_from(lowered)) is not None:
             verb, how = "Move", f"by {ego_place(*offset)}."
         else:
-            return _reply(
-                "How far, and which way? For example 'move car 3 5 m forward', 'move it 2 m to the left' "
-                "or 'move it 4 m closer'. Nothing was changed."
-            )
+            return ask_place(MOVE_QUESTION)
         for ident in targets:
             if ident not in known:
                 return self.no_such([ident])
@@ -3103,6 +3164,27 @@ class _Planner:
     def next_id(self) -> str:
         numbers = [int(i) for i in self.ids + self.new_ids if i.isdigit()]
         return str(max(numbers, default=0) + 1)
+
+
+NOTHING_RE = re.compile(r"\W*(?:neither|none|cancel|never ?mind|forget it|nothing|no)\b", re.I)
+"""An answer to a question back that calls the command off."""
+
+
+def placed_by_answer(ctx: dict, command: str, answer: str) -> AIMessage:
+    """The plan of a command whose place the planner asked for, completed by the user's answer; a
+    reply when the answer still does not say where (asking again would loop)."""
+    completed = with_place(command, answer)
+    if completed is None and NOTHING_RE.match(answer):
+        return _reply("OK, nothing was changed.")
+    planned = None if completed is None else _Planner(ctx).plan(completed)
+    if planned is None or (
+        _called(planned) == "ask_user" and PLACE_QUESTION_RE.match(planned.tool_calls[0]["args"]["question"])
+    ):
+        return _reply(
+            f"I still do not know how far and which way from {answer!r}; nothing was changed. Say the whole "
+            "command with its metres, for example 'add a white sedan 20 m ahead' or 'move car 3 5 m forward'."
+        )
+    return planned
 
 
 def resolve_answer(answer: str, ctx: dict, question: str = "") -> list[str]:
@@ -3348,10 +3430,11 @@ class RulesChatModel(BaseChatModel):
                     if _called(fresh) == "plan_tasks":
                         return fresh  # (else the answer names the partner: "paint car 2")
                 asked = [m for m in conversation if isinstance(m, AIMessage)]
-                forced = resolve_answer(answer, ctx, str(asked[-1].content) if asked else "")
-                if not forced and re.match(
-                    r"\W*(?:neither|none|cancel|never ?mind|forget it|nothing)\b", answer, re.I
-                ):
+                question = str(asked[-1].content) if asked else ""
+                if PLACE_QUESTION_RE.match(question):  # "How far, and which way?" -> "20 m ahead"
+                    return placed_by_answer(ctx, command, answer)
+                forced = resolve_answer(answer, ctx, question)
+                if not forced and NOTHING_RE.match(answer):
                     return _reply("OK, nothing was changed.")
                 if not forced:
                     return _reply(

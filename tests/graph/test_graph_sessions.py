@@ -687,3 +687,21 @@ def test_loading_says_how_many_in_view_are_behind_a_building(graph):
     assert answer.startswith(
         "Loaded 5 partners from street-partners (5 in view, 1 of them behind a building)"
     ), answer
+
+
+def test_how_far_is_asked_back_and_the_answer_places_the_partner(graph):
+    """'add a white sedan ahead' answered 'How far?' as a plain reply; the next turn, '20 m', was
+    'not understood'. Now the question is an interrupt and the answer completes the command."""
+    _say(graph, "Stitch the surround view from the sample street", thread="far")
+    out = _say(graph, "add a white sedan ahead", thread="far")
+    config = {"configurable": {"thread_id": "far"}}
+    (asked,) = graph.get_state(config).interrupts
+    assert asked.value["question"].startswith("How far, and which way?") and not out["scene"].partners
+    out = graph.invoke(Command(resume="20 m"), config)
+    (sedan,) = out["scene"].partners
+    assert out["turn"].error is None, out["turn"].error
+    assert (sedan.category, sedan.color) == ("sedan", "white")
+    assert sedan.ego_xyz[:2] == pytest.approx((20, 0), abs=0.05)
+    _say(graph, "move it", thread="far")
+    out = graph.invoke(Command(resume="5 m to the left"), config)
+    assert out["scene"].partner(sedan.id).ego_xyz[:2] == pytest.approx((20, 5), abs=0.05)

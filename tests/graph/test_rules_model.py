@@ -877,7 +877,7 @@ PLANS = [
         "plan_tasks",
         {"tasks": [{"instruction": "Move partner 7 by 0 m ahead and 0.5 m to the right."}]},
     ),
-    ("move it", {"partners": TWO, "focus": "7"}, "reply", {"text": "~How far, and which way?"}),
+    ("move it", {"partners": TWO, "focus": "7"}, "ask_user", {"question": "~How far, and which way?"}),
     # a description that fits no partner acts on none (not on the one "it" means)
     ("delete the white sedan", {"partners": TWO, "focus": "7"}, "reply", {"text": "~No partner fits"}),
     ("make the green suv blue", {"partners": THREE, "focus": "4"}, "reply", {"text": "~No partner fits"}),
@@ -1855,7 +1855,7 @@ def test_two_moves_in_one_command_keep_their_own_directions(text, expected):
 
 def test_a_move_with_no_way_or_distance_asks_how():
     name, args = plan("move the van backwards", partners=TWO)
-    assert name == "reply" and args["text"].startswith("How far, and which way?")
+    assert name == "ask_user" and args["question"].startswith("How far, and which way?")
 
 
 @pytest.mark.parametrize(
@@ -2767,7 +2767,7 @@ def test_an_offset_placement_keeps_its_heading_and_a_side_said_without_its_unit(
 
 def test_a_side_without_how_far_is_asked_not_dropped():
     name, args = plan("add a green suv 25 m ahead on the left", partners=THREE)
-    assert name == "reply" and args["text"].startswith("How far to the left?"), args
+    assert name == "ask_user" and args["question"].startswith("How far to the left?"), args
 
 
 @pytest.mark.parametrize(
@@ -3136,7 +3136,7 @@ def test_a_facing_s_side_is_no_place_and_plain_numbers_before_a_way_are_metres(t
 )
 def test_a_new_partner_without_how_far_is_asked_how_far(text):
     name, args = plan(text, partners=THREE)
-    assert name == "reply" and args["text"].startswith("How far, and which way?"), args
+    assert name == "ask_user" and args["question"].startswith("How far, and which way?"), args
 
 
 def test_the_colour_of_the_hidden_one():
@@ -3280,3 +3280,46 @@ def test_what_the_last_step_was_after_an_undo():
 def test_angles_and_shares_in_words(text, task):
     """'rotate car 4 ninety degrees right' was not understood (distances in words were)."""
     assert _tasks(plan(text, partners=THREE, focus="7")[1]) == [task]
+
+
+@pytest.mark.parametrize(
+    ("command", "answer", "instruction"),
+    [
+        (
+            "add a white sedan ahead",
+            "20 m",
+            "Place partner 8 (sedan, white) 20 m ahead and 0 m to the left of the ego.",
+        ),
+        ("add a red car just behind us", "ten metres", " 10 m behind and 0 m to the left"),
+        ("add a white sedan", "30 m ahead, 5 to the right", " 30 m ahead and 5 m to the right"),
+        ("add a green suv 25 m ahead on the left", "3 m", " 25 m ahead and 3 m to the left"),
+        ("add a blue sedan on the left", "about 5", " 0 m ahead and 5 m to the left"),
+        ("add a white sedan", "39.95712, 116.31071", "at GPS 39.95712, 116.31071"),
+        ("move car 3", "2 m to the left", "Move partner 3 by 0 m ahead and 2 m to the left."),
+        ("move the van backwards", "2 m", "Move partner 2 by 2 m behind and 0 m to the left."),
+    ],
+)
+def test_a_place_asked_for_is_completed_by_the_answer(command, answer, instruction):
+    """'add a white sedan ahead' asked how far; the answer '20 m' was then 'not understood'."""
+    name, question = plan(command, partners=THREE)
+    assert name == "ask_user" and question["options"] == [], question
+    name, args = _answered(command, answer, question=question["question"], partners=THREE)
+    assert name == "plan_tasks", args
+    assert instruction in args["tasks"][0]["instruction"], args["tasks"][0]
+
+
+@pytest.mark.parametrize(
+    ("answer", "words"),
+    [
+        ("hmm", "I still do not know how far and which way from 'hmm'"),
+        ("never mind", "OK, nothing was changed."),
+    ],
+)
+def test_an_answer_that_says_no_place_changes_nothing_and_does_not_ask_again(answer, words):
+    command = "add a red car next to us"
+    name, question = plan(command, partners=THREE)
+    name, args = _answered(command, answer, question=question["question"], partners=THREE)
+    assert name == "reply" and args["text"].startswith(words), args
+    # next to us: a distance alone names no side
+    name, args = _answered(command, "2 m", question=question["question"], partners=THREE)
+    assert name == "reply" and args["text"].startswith("I still do not know"), args
