@@ -131,7 +131,13 @@ DIRECTION_RE = re.compile(
 CLOSER_BY_RE = re.compile(
     rf"\b(closer|nearer|further|farther)(\s+away)?\s+by\s+({NUM}\s*{LENGTH_UNIT})\b", re.I
 )
-RADIAL_RE = re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(closer|nearer|further|farther)\b", re.I)
+RADIAL_RE = re.compile(  # "4 m closer", "3 m towards us", "5 m away from us" (not "5 m further back")
+    rf"({NUM})\s*{LENGTH_UNIT}\s+(closer|nearer|towards?(?=\s+(?:us|me|our car)\b)|further|farther"
+    r"|away(?=\s+from\s+(?:us|me|our car)\b))\b"
+    r"(?!\s+(?:back|backwards?|forwards?|ahead|behind|left|right)\b)",
+    re.I,
+)
+CLOSER_WORDS = ("closer", "nearer", "toward")
 SIDE_RE = re.compile(rf"({NUM})\s*{LENGTH_UNIT}\s+(?:to\s+(?:the|our|my)\s+|on\s+the\s+)?(left|right)", re.I)
 # "30 m ahead, 5 to the right": a side's number without its unit, after a length with one
 UNITLESS_SIDE_RE = re.compile(
@@ -359,6 +365,11 @@ WHICH_WAY_RE = re.compile(
     r"^\s*(?:which|what|(?P<how_many>how\s+many))\s+(?:of\s+the\s+)?(?:cars?|partners?|vehicles?|ones?)\s+"
     r"(?:are\s+)?(?P<what>(?:fac|head|point|oncoming|oriented|turned)\w*\b.*)$"
 )
+# "how many cars are behind us?", "how many partners are silver?"
+HOW_MANY_RE = re.compile(
+    r"^\s*(?P<how_many>how\s+many)\s+(?:of\s+the\s+)?(?:[a-z]+\s+)?(?:cars?|partners?|vehicles?|ones?)\s+"
+    r"(?:are|is)\s+(?:there\s+)?(?P<what>.+)$"
+)
 DESCRIPTION_RE = re.compile(
     r"\b(?:the|both|either|an?|one|every|each|all(?:\s+the)?)\s+(?:other\s+)?(?!of\b)([a-z]+)(?:\s+([a-z]+))?"
 )
@@ -578,12 +589,20 @@ MODEL_PHRASES = tuple(
         rf"([a-z][a-z ]*?)(?:\s+model)?{_TO_END}",
     )
 )
+KIND_WORD = r"(?:truck|van|suv|sedan|bus|hatchback|pickup|jeep|lorry|lorrie|coach|taxi|cab)"
+"""A kind of partner ('vans', 'buses', 'lorries' with their plural ending)."""
+# "how many trucks are there?", "how many red vans do we have?"
+HOW_MANY_KIND_RE = re.compile(
+    rf"^\s*(?P<how_many>how\s+many)\s+(?P<what>(?:[a-z]+\s+)?{KIND_WORD}\w*)\s+"
+    r"(?:are\s+there|do\s+we\s+have|are\s+in\s+the\s+(?:scene|picture))\b"
+)
 ALL_RE = re.compile(
     r"\b(all|every|each)\b\s*(?:the\s+)?(?:partners?|cars?|vehicles?|of them)|\bthem all\b"
     r"|\beverything\b|\beveryone\b|\beverybody\b|\b(?:for|on|to)\s+(?:them\s+)?all\b(?!\s+(?:but|except)\b)"
     r"(?!\s+(?!(?:the|of|partners?|cars?|vehicles?|please|pls)\b)[a-z]{3,})"  # "for all trucks": a kind
     # "hide all", "colour all red" (not "make all trucks red": that is a description)
-    r"|\b(?:hide|unhide|show|box|mark|remove|delete|colou?r|paint|make)\s+all\b(?=\s*(?:[a-z]+\s*)?[.!?]*\s*$)",
+    r"|\b(?:hide|unhide|show|box|mark|remove|delete|colou?r|paint|make)\s+all\b(?=\s*(?:[a-z]+\s*)?[.!?]*\s*$)"
+    rf"(?!\s+{KIND_WORD}(?:e?s)?\b)",  # "remove all vans": a kind, not every partner
     re.I,
 )
 # how users name a method: "with udis", "using calibration", "the sv-udis method"
@@ -677,10 +696,18 @@ def _word_number(words: str) -> int:
     return NUMBER_WORDS.index(tens)
 
 
+FURTHER_WAY_RE = re.compile(
+    r"\b(?:further|farther)\s+"
+    r"(?=(?:back|backwards?|forwards?|ahead|behind|to the left|to the right|left|right)\b)",
+    re.I,
+)
+
+
 def metric_distances(text: str) -> str:
     """Distances in digits and metres: 'ten metres' -> '10 metres', '30 feet' -> '9.1 m', '0.5 km' ->
     '500 m', '1,200 m' -> '1200 m', '2,5 m' -> '2.5 m'; angles and shares in digits ('forty five
     degrees' -> '45 degrees', 'fifty percent' -> '50 percent')."""
+    text = FURTHER_WAY_RE.sub("", text)  # "5 m further back" is 5 m back, not 5 m further away
     text = re.sub(r"\bhalf an?\s+(?:metre|meter)\b", "0.5 m", text, flags=re.I)
     text = re.sub(r"\b(?:a|one)\s+(?:metre|meter)\b", "1 m", text, flags=re.I)
     text = re.sub(
@@ -1158,6 +1185,8 @@ CANONICAL_WAY = {
     "farther away": "further away",
 }
 SIDE_UNSAID = ("next to", "beside", "alongside")  # a distance alone does not say which side
+AXIS_OF_WAY = {"left": "side", "right": "side", **dict.fromkeys(SIDE_UNSAID, "side")}
+RADIAL_WORD_RE = re.compile(r"\b(?:closer|nearer|further|farther|towards?\s+us)\b|\bto\s+[-+\d]", re.I)
 
 
 def ask_place(question: str) -> AIMessage:
@@ -1181,6 +1210,11 @@ def with_place(command: str, answer: str) -> str | None:
     numbered = [bool(re.search(rf"{NUM}\s*{LENGTH_UNIT}\s*$", text[: m.start()], re.I)) for m in ways]
     open_ways = [m for m, has in zip(ways, numbered, strict=True) if not has]
     and_more = " and " if any(numbered) else " "
+    if gps_from(said) is None and WAY_RE.search(said):
+        ahead_m, left_m = offset_axes(said)
+        given = {"ahead": ahead_m is not None or RADIAL_WORD_RE.search(said), "side": left_m is not None}
+        if any(not given[AXIS_OF_WAY.get(found.group("way").lower(), "ahead")] for found in open_ways):
+            return None  # "add a white sedan ahead" -> "3 m to the right": how far ahead is still unsaid
     if WAY_RE.search(said) or gps_from(said) is not None:  # the answer says where: it replaces the open ways
         for found in reversed(open_ways):
             text = text[: found.start()] + text[found.end() :]
@@ -1542,9 +1576,11 @@ class _Planner:
         about = [i for i in dict.fromkeys(last) if i not in (None, "all")]
         if about and not named and not asked and PRONOUN_RE.search(lowered):  # "remove car 4", "make it blue"
             verb = "was" if len(about) == 1 else "were"
+            undone = str(self.ctx.get("last_step") or "").startswith("undid")  # the undo of an add
+            how = "taken away by the undo ('redo'" if undone else "removed in the last change ('undo'"
             return _reply(
-                f"{cars_words(about).capitalize()} {verb} removed in the last change ('undo' brings it "
-                "back); say which partner you mean. Nothing was changed."
+                f"{cars_words(about).capitalize()} {verb} {how} brings it back); say which partner you "
+                "mean. Nothing was changed."
             )
         if self.focus in known:
             return [self.focus]
@@ -1651,9 +1687,11 @@ class _Planner:
         the first phrase that describes a partner counts ('use the milk truck model for the van')."""
         lowered = text.lower()
 
-        def kind(word: str) -> str | None:  # "trucks" -> "truck"; "ones", "cars": any partner
-            if word.endswith("s") and find_category(word[:-1]):
-                word = word[:-1]
+        def kind(word: str) -> str | None:  # "trucks" -> "truck", "buses", "lorries"; "ones", "cars": any
+            for plural, single in (("ies", "y"), ("es", ""), ("s", "")):
+                if word.endswith(plural) and find_category(word[: -len(plural)] + single):
+                    word = word[: -len(plural)] + single
+                    break
             close = difflib.get_close_matches(word, CATEGORY_WORDS, n=1, cutoff=0.8) if len(word) >= 5 else []
             return find_category(word) or (find_category(close[0]) if close else None)  # "hatchbak"
 
@@ -1849,7 +1887,13 @@ class _Planner:
         or None when ``text`` is no question this can answer."""
         answer = self.question(text)
         lowered = text.lower()
-        which = WHICH_RE.match(lowered) or EXTREME_RE.match(lowered) or WHICH_WAY_RE.match(lowered)
+        which = (
+            WHICH_RE.match(lowered)
+            or EXTREME_RE.match(lowered)
+            or WHICH_WAY_RE.match(lowered)
+            or HOW_MANY_RE.match(lowered)
+            or HOW_MANY_KIND_RE.match(lowered)
+        )
         if answer is None and which:
             answer = self.which(which.group("what"))
             args = answer.tool_calls[0]["args"] if answer is not None and answer.tool_calls else {}
@@ -2095,6 +2139,26 @@ class _Planner:
         return text
 
     def plan(self, text: str) -> AIMessage:
+        """The planner's answer to a command: a plan, a question back, undo/redo or a reply."""
+        return self.of_known_partners(self.read(text))
+
+    def of_known_partners(self, answer: AIMessage) -> AIMessage:
+        """A plan whose tasks name a partner that is not in the scene, and that no task of the plan
+        places or loads, is refused before any tool runs ('remove car 9', 'make car 9 red')."""
+        if _called(answer) != "plan_tasks" or answer.tool_calls[0]["args"].get("revert_last"):
+            return answer
+        tasks = answer.tool_calls[0]["args"]["tasks"]
+        if any(t["instruction"].startswith("Load partners") for t in tasks):
+            return answer  # the file says which partners come
+        placed = {t.get("partner_id") for t in tasks if t["instruction"].startswith("Place partner")}
+        missing = [
+            i
+            for i in dict.fromkeys(t.get("partner_id") for t in tasks)
+            if i not in (None, "all") and i not in self.ids and i not in placed
+        ]
+        return self.no_such(missing, ". Nothing was changed.") if missing else answer
+
+    def read(self, text: str) -> AIMessage:
         stripped = POSSIBLE_RE.sub("", shorthand(text.strip()))  # "is it possible to ..."
         second = SECOND_THOUGHT_RE.search(stripped)
         if second and second.start() > 0:  # "hide car 1, actually no, hide car 3": the second thought
@@ -3103,7 +3167,7 @@ class _Planner:
         if to_place:
             verb, how = "Place", f"{ego_place(*offset_axes(lowered))} of the ego."
         elif radial:
-            way = "closer" if radial.group(2) in ("closer", "nearer") else "further away"
+            way = "closer" if radial.group(2).lower().startswith(CLOSER_WORDS) else "further away"
             verb, how = "Move", f"{_fmt(float(radial.group(1)))} m {way}."
         elif (offset := offset_from(lowered)) is not None:
             verb, how = "Move", f"by {ego_place(*offset)}."
@@ -3171,20 +3235,33 @@ NOTHING_RE = re.compile(r"\W*(?:neither|none|cancel|never ?mind|forget it|nothin
 
 
 def placed_by_answer(ctx: dict, command: str, answer: str) -> AIMessage:
-    """The plan of a command whose place the planner asked for, completed by the user's answer; a
-    reply when the answer still does not say where (asking again would loop)."""
-    completed = with_place(command, answer)
-    if completed is None and NOTHING_RE.match(answer):
-        return _reply("OK, nothing was changed.")
-    planned = None if completed is None else _Planner(ctx).plan(completed)
-    if planned is None or (
-        _called(planned) == "ask_user" and PLACE_QUESTION_RE.match(planned.tool_calls[0]["args"]["question"])
-    ):
-        return _reply(
-            f"I still do not know how far and which way from {answer!r}; nothing was changed. Say the whole "
-            "command with its metres, for example 'add a white sedan 20 m ahead' or 'move car 3 5 m forward'."
+    """The plan of a command whose place the planner asked for, completed by the user's answer. An
+    answer that names a partner or reads as a command or question of its own ('car 2 should be 5 m
+    back', 'where is car 3?', 'undo') is planned on its own, and the asking command is dropped; an
+    answer that says neither gets a reply (asking again would loop), about the partner the command
+    named, so that 'it' stays that one."""
+    completed = None if explicit_ids(answer) else with_place(command, answer)
+    if completed is not None:
+        planned = _Planner(ctx).plan(completed)
+        asks_again = _called(planned) == "ask_user" and PLACE_QUESTION_RE.match(
+            planned.tool_calls[0]["args"]["question"]
         )
-    return planned
+        if not asks_again:
+            return planned
+    elif NOTHING_RE.match(answer):
+        return _reply("OK, nothing was changed.")
+    elif explicit_ids(answer) or not (WAY_RE.search(answer) or DISTANCE_RE.search(answer)):
+        own = _Planner(ctx)  # (a place that does not complete the command is no command of its own)
+        planned = own.plan(answer)
+        if own.understood:
+            return planned
+    planner = _Planner(ctx)
+    named = [i for i in explicit_ids(command) if i in planner.ids]
+    return _reply(
+        f"I still do not know how far and which way from {answer!r}; nothing was changed. Say the whole "
+        "command with its metres, for example 'add a white sedan 20 m ahead' or 'move car 3 5 m forward'.",
+        about=named[:1],
+    )
 
 
 def resolve_answer(answer: str, ctx: dict, question: str = "") -> list[str]:
@@ -3308,7 +3385,7 @@ def specialist_call(agent: str, instruction: str, ctx: dict) -> tuple[str, dict]
             step = _num(radial.group(1))
             return "move_partner", {
                 "partner_id": pid,
-                "closer_m": step if radial.group(2) in ("closer", "nearer") else -step,
+                "closer_m": step if radial.group(2).lower().startswith(CLOSER_WORDS) else -step,
             }
         offset = offset_from(text)
         if offset is not None and re.match(r"\s*move\b.*\bby\b", lowered):

@@ -13,6 +13,13 @@ turns:
       error: true
       error_contains: [no partner 99]
       scene_unchanged: true
+    rules:  # the offline planner refuses the unknown id itself, before any tool runs
+      calls:
+        - {tool: reply, args: {text: "There is no car 99 in the scene (partners: none). Nothing was changed."}}
+      expect:
+        error: false
+        reply: [no car 99]
+        scene_unchanged: true
   - user: "Partner car 7 is a red SUV at 95.0, 116.3, heading 92 degrees: mark it"
     calls:
       - {tool: plan_tasks, args: {tasks: [{agent: relative_pose}, {agent: perspective}, {agent: asset_management}]}}
@@ -51,6 +58,13 @@ turns:
       error: true
       error_contains: [no partner 12]
       scene_unchanged: true
+    rules:
+      calls:
+        - {tool: reply, args: {text: "~There is no car 12 in the scene"}}
+      expect:
+        error: false
+        reply: [no car 12]
+        scene_unchanged: true
   - user: stitch the sample street with the homography method
     calls:
       - {tool: plan_tasks, args: {tasks: [{agent: background_stitching}]}}

@@ -9,7 +9,9 @@ A dialogue is a list of turns. Each turn is one of
 
 with ``calls`` (the tool calls the models make in this turn, in order: ``{tool, args}``,
 ``{text}``, and for the scripted model only ``{malformed, raw}`` / ``{sleep}``) and ``expect``
-(what the turn must do; see :func:`check_turn`).
+(what the turn must do; see :func:`check_turn`). A turn's ``rules: {calls, expect}`` replaces them
+for the rules model where it rightly does otherwise than the script (it refuses an unknown partner
+id itself, where the script shows the tool refusing it).
 
 ``mode="fake"`` replays ``calls`` through :class:`ScriptedToolModel` (graph wiring: routing,
 ToolNodes, state updates, errors); ``mode="openai"`` replays them through a real provider's client
@@ -291,6 +293,8 @@ class Replay:
         seen_calls = 0
         for index, turn in enumerate(self.dialogue["turns"]):
             where = f"{self.dialogue['file']} turn {index} ({self.mode})"
+            if self.mode == "rules" and "rules" in turn:
+                turn = {**turn, **turn["rules"]}
             if turn.get("restart"):
                 before = self.graph.get_state(self.config).values
                 self.graph = self._build()

@@ -112,9 +112,12 @@ def test_errors_are_plain_words(demo_url):
     from gradio_client import Client
 
     client = Client(demo_url[0], verbose=False)
-    chat, _, _, _ = send(client, "box car 99")
+    chat, _, _, _ = send(client, "Partner car 7 is a red SUV at 95.0, 116.3, heading 92 degrees: mark it")
+    answer = str(chat[-1]["content"])  # the tool refuses the latitude
+    assert "did not work" in answer and "Traceback" not in answer and 'File "' not in answer, answer
+    chat, _, _, _ = send(client, "box car 99")  # the planner refuses the unknown partner
     answer = str(chat[-1]["content"])
-    assert "did not work" in answer and "Traceback" not in answer and 'File "' not in answer
+    assert "There is no car 99 in the scene" in answer and "Traceback" not in answer, answer
 
 
 def test_models_offered(monkeypatch):

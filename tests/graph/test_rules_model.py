@@ -66,6 +66,7 @@ def _context(
     last_change_correctable=None,
     asked_about=(),
     last_change=None,
+    last_step=None,
 ) -> str:
     data = {
         "scene": {
@@ -85,6 +86,8 @@ def _context(
         data["asked_about"] = list(asked_about)
     if last_change is not None:
         data["last_change"] = last_change
+    if last_step is not None:
+        data["last_step"] = last_step
     return "<context>\n" + json.dumps(data) + "\n</context>"
 
 
@@ -3253,10 +3256,8 @@ def test_what_the_last_step_was_after_an_undo():
     )
     assert args["text"].startswith("The last step was an undo or redo"), args
     step = "undid the last change (car 1 is now red); now car 1 is green again"
-    model = RulesChatModel().bind_tools(planner_tools())
-    context = _context(partners=THREE).replace('"last_tasks"', f'"last_step": "{step}", "last_tasks"')
-    message = model.invoke([SystemMessage("prompt\n" + context), HumanMessage("what did you just do?")])
-    assert message.tool_calls[0]["args"]["text"] == f"The last step: I {step}."
+    name, args = plan("what did you just do?", partners=THREE, last_step=step)
+    assert args["text"] == f"The last step: I {step}."
 
 
 @pytest.mark.parametrize(
@@ -3323,3 +3324,136 @@ def test_an_answer_that_says_no_place_changes_nothing_and_does_not_ask_again(ans
     # next to us: a distance alone names no side
     name, args = _answered(command, "2 m", question=question["question"], partners=THREE)
     assert name == "reply" and args["text"].startswith("I still do not know"), args
+
+
+@pytest.mark.parametrize(
+    ("command", "answer", "named"),
+    [  # an answer that names a partner is a command of its own: the asking command is dropped
+        ("add a white sedan ahead", "car 3 is 25 m ahead", "3"),
+        ("move car 3", "car 2 should be 5 m back", "2"),
+        ("move car 3", "move car 2 5 m back", "2"),
+    ],
+)
+def test_an_answer_naming_a_partner_is_planned_on_its_own(command, answer, named):
+    """'add a white sedan ahead' -> how far? -> 'car 3 is 25 m ahead' made car 3 a white sedan;
+    'move car 3' -> 'car 2 should be 5 m back' moved car 3 as well."""
+    _, question = plan(command, partners=THREE)
+    name, args = _answered(command, answer, question=question["question"], partners=THREE)
+    alone = plan(answer, partners=THREE)
+    if not alone[1].get("text", "").startswith("I did not understand"):
+        assert (name, args) == alone, (args, alone)  # as if typed on its own
+    assert all(t["partner_id"] == named for t in args.get("tasks", [])), args
+    assert "sedan" not in str(args.get("tasks")), args
+
+
+def test_a_question_or_undo_asked_back_instead_of_a_place_is_done():
+    question = plan("add a white sedan ahead", partners=THREE)[1]["question"]
+    name, args = _answered("add a white sedan ahead", "where is car 3?", question=question, partners=THREE)
+    assert name == "reply" and args["text"].startswith("Car 3"), args
+    name, args = _answered("add a white sedan ahead", "undo", question=question, partners=THREE)
+    assert (name, args) == ("undo", {"steps": 1})
+
+
+def test_a_side_alone_for_a_way_ahead_is_not_enough_and_it_stays_the_partner_asked_about():
+    """'add a white sedan ahead' -> '3 m to the right' dropped 'ahead' (the car was put beside us)."""
+    question = plan("add a white sedan ahead", partners=THREE)[1]["question"]
+    name, args = _answered("add a white sedan ahead", "3 m to the right", question=question, partners=THREE)
+    assert name == "reply" and args["text"].startswith("I still do not know"), args
+    question = plan("move car 4", partners=THREE)[1]["question"]
+    name, args = _answered("move car 4", "nonsense words", question=question, partners=THREE)
+    assert name == "reply" and args.get("about") == ["4"], args  # 'it' is car 4 next
+
+
+@pytest.mark.parametrize(
+    ("text", "ids"),
+    [
+        ("delete all trucks", ["3", "5"]),
+        ("remove all vans", ["2"]),
+        ("hide all suvs", ["7"]),
+        ("hide all lorries", ["3", "5"]),
+    ],
+)
+def test_all_of_a_kind_is_that_kind_not_every_partner(text, ids):
+    """'delete all trucks' removed all five partners ('remove all the trucks' did not)."""
+    name, args = plan(text, partners=THREE)
+    assert [t["partner_id"] for t in args["tasks"]] == ids, args
+
+
+def test_all_of_a_kind_that_is_not_there_changes_nothing():
+    for text in ["remove all sedans", "hide all buses"]:
+        name, args = plan(text, partners=THREE)
+        assert name == "reply" and args["text"].startswith("No partner fits"), args
+
+
+@pytest.mark.parametrize(
+    ("text", "instruction"),
+    [
+        ("move car 4 3 m towards us", "Move partner 4 3 m closer."),
+        ("move car 4 3 m away from us", "Move partner 4 3 m further away."),
+        ("move car 5 5 m further back", "Move partner 5 by 5 m behind and 0 m to the left."),
+    ],
+)
+def test_towards_us_and_further_back(text, instruction):
+    """'3 m towards us' asked how far; '5 m further back' moved the car away from us, not back."""
+    name, args = plan(text, partners=THREE)
+    assert args["tasks"][0]["instruction"] == instruction, args
+
+
+def test_a_partner_gone_by_an_undo_is_brought_back_by_redo():
+    last = [{"agent": "relative_pose", "instruction": "Place partner 6 ...", "partner_id": "6"}]
+    name, args = plan(
+        "make it blue", partners=THREE, last_tasks=last, last_step="undid the last change (...)"
+    )
+    assert "taken away by the undo ('redo' brings it back)" in args["text"], args
+    name, args = plan("make it blue", partners=THREE, last_tasks=last)
+    assert "removed in the last change ('undo' brings it back)" in args["text"], args
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "remove car 9",
+        "make car 9 red",
+        "box car 9",
+        "show car 9 through the building",
+        "make car 3 red and car 9 blue",
+    ],
+)
+def test_a_partner_that_is_not_there_is_refused_by_the_planner(text):
+    """'remove car 9' reached the tool, and the user read 'Relative Pose Measurement: there is no
+    partner 9'; a plan that names a partner not in the scene is refused whole, before any tool."""
+    name, args = plan(text, partners=THREE)
+    assert (name, args["text"]) == (
+        "reply",
+        "There is no car 9 in the scene (partners: 3, 5, 7, 2, 4). Nothing was changed.",
+    )
+
+
+def test_a_partner_the_plan_places_is_no_unknown_partner():
+    name, args = plan("car 9 is a red suv at 39.95712, 116.31071", partners=THREE)
+    assert name == "plan_tasks" and {t["partner_id"] for t in args["tasks"]} == {"9"}, args
+
+
+PLACED_FIVE = [
+    {**THREE[0], "ego_xy": [-12, 1]},
+    {**THREE[1], "ego_xy": [20, -3]},
+    {**THREE[2], "ego_xy": [-5, 4]},
+    {**THREE[3], "ego_xy": [10, 2]},
+    {**THREE[4], "ego_xy": [30, 0]},
+]
+
+
+@pytest.mark.parametrize(
+    ("text", "ids"),
+    [
+        ("how many cars are behind us?", ["3", "7"]),
+        ("how many cars are ahead of us?", ["5", "2", "4"]),
+        ("how many partners are silver?", ["3"]),
+        ("how many trucks are there?", ["3", "5"]),
+        ("how many vans do we have?", ["2"]),
+    ],
+)
+def test_how_many_counts_the_partners_that_fit(text, ids):
+    """'how many cars are behind us?' listed all five partners."""
+    name, args = plan(text, partners=PLACED_FIVE)
+    assert args["about"] == ids and args["text"].startswith(f"{len(ids)} of the 5 partners"), args
