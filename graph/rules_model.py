@@ -54,8 +54,10 @@ _IMPERIAL_UNIT = r"(?:feet|foot|ft|yards?|yds?)"
 _ANY_LENGTH = rf"(?:m|metres?|meters?|{_IMPERIAL_UNIT})"  # a distance's unit, metric or imperial
 # "ten metres", "twenty-five meters", "30 feet": distances as the tools take them (metres, digits);
 # and "ninety degrees", "fifty percent"
+NUMBER_PHRASE = rf"(?:{'|'.join(_TENS)})(?:[- ](?:{'|'.join(NUMBER_WORDS[1:10])}))?|{'|'.join(NUMBER_WORDS)}"
+"""'fifteen', 'twenty-five', 'forty two'."""
 DISTANCE_WORDS_RE = re.compile(
-    rf"\b((?:{'|'.join(_TENS)})(?:[- ](?:{'|'.join(NUMBER_WORDS[1:10])}))?|{'|'.join(NUMBER_WORDS)})"
+    rf"\b({NUMBER_PHRASE})"
     rf"(?=\s+(?:{_ANY_LENGTH}|degrees?|deg|percent|per\s+cent|%)(?![a-z]))",
     re.I,
 )
@@ -258,8 +260,9 @@ PAINT_VERB = re.compile(r"\b(?:make|paint|colou?r|turn|change|set|recolou?r)\b")
 MOVE_VERB = r"\b(?:move|shift|push|nudge|slide|bring|pull|drive|reposition|relocate)\b"  # one that exists
 # a partner turned in place: "turn car 2 around", "rotate it 90 degrees to the left", "spin the van 45"
 TURN_RE = re.compile(
-    rf"\b(?:turn|rotate|spin|flip)\s+(?P<who>it|them|all(?:\s+(?:of\s+them|partners|cars))?"
-    rf"|{VEHICLE}s?\s*#?\s*\d+(?:\s*(?:,|and|&)\s*(?:{VEHICLE}\s*)?#?\d+)*|#\d+|the\s+[a-z]+(?:\s+[a-z]+)?)"
+    rf"\b(?:turn|rotate|spin|flip)\s+(?P<who>it|them(?:\s+all)?|all(?:\s+(?:of\s+them|partners|cars))?"
+    rf"|{VEHICLE}s?\s*#?\s*\d+(?:\s*(?:,|and|&)\s*(?:{VEHICLE}\s*)?#?\d+)*|#\d+|the\s+[a-z]+(?:\s+[a-z]+)?"
+    r"|(?:all|every|each|both)(?:\s+(?:of\s+)?the)?\s+[a-z]+(?:\s+[a-z]+)??)"  # "all trucks", "both vans"
     r"\s+(?:(?P<around>(?:a)?round|the other way)\b"
     rf"|(?:by\s+)?(?P<deg>{NUM})\s*(?:°|deg(?:rees?)?\b)?(?:\s*(?:to\s+(?:the|its)\s+)?"
     r"(?P<way>left|right|clockwise|anti-?clockwise|counter-?clockwise|ccw|cw)\b)?"
@@ -1195,20 +1198,46 @@ def ask_place(question: str) -> AIMessage:
     return _answer("ask_user", {"question": question, "options": []})
 
 
+BARE_DISTANCE_RE = re.compile(
+    r"\W*(?:(?:no|nope|actually|sorry|oops|hmm|i\s+meant|i\s+mean|make\s+(?:it|that)|rather)[,!]?\s+)+"
+    rf"(?:more\s+like\s+|about\s+)?(?P<length>{NUM})\s*{LENGTH_UNIT}"
+    r"(?:\s+(?P<way>ahead|behind|back|forward|to\s+the\s+left|to\s+the\s+right|left|right))?"
+    r"(?:\s*,?\s*(?:instead|not\s+[-+\d.]+\s*(?:m|metres|meters)?))?\s*[.!]*\s*",
+    re.I,
+)
+"""A distance alone after a correcting word: 'no, 30 m', 'actually 25 m ahead', 'sorry, 3 m to the left'."""
+OFFSET_TASK_RE = re.compile(  # the distances of a placement or move the planner wrote
+    rf"(?P<ahead>{NUM}) m (?P<back>ahead|behind) and (?P<left>{NUM}) m to the (?P<side>left|right)"
+    rf"|(?P<length>{NUM}) m (?P<radial>closer|further away)"
+)
+
+
 def with_place(command: str, answer: str) -> str | None:
     """The command the planner asked 'How far, and which way?' about, completed by the answer:
     ('add a white sedan ahead', '20 m') -> 'add a white sedan 20 m ahead'; ('add a red car', '30 m
     ahead, 5 to the right') -> 'add a red car 30 m ahead, 5 m to the right'; ('add a red car 25 m
     ahead on the left', '3 m') -> '... 25 m ahead and 3 m to the left'. None when the answer says
     neither a way nor a distance for the one way the command left open."""
-    said = metres_said(metric_distances(answer.strip().rstrip(".!")))
-    said = re.sub(r"^\s*(?:it\s+is\s+|it's\s+|about\s+|around\s+|roughly\s+)+", "", said, flags=re.I)
-    if re.fullmatch(rf"{NUM}", said.strip()):
+    said = re.sub(
+        r"^\s*(?:it\s+is\s+|it's\s+|about\s+|around\s+|roughly\s+)+",
+        "",
+        answer.strip().rstrip(".!"),
+        flags=re.I,
+    )
+    if re.fullmatch(rf"{NUM}|{NUMBER_PHRASE}", said.strip(), re.I):  # "15", "fifteen": metres
         said = f"{said.strip()} m"
+    said = metres_said(metric_distances(said))
+    said_ways, said_numbered = _open_ways(said)
+    lengths = DISTANCE_RE.findall(said)
+    if (
+        len(said_ways) == 1
+        and not any(said_numbered)
+        and len(lengths) == 1
+        and said_ways[0].group("way").lower() not in SIDE_UNSAID
+    ):  # "in front of us, 25 m"
+        said = f"{lengths[0]} {_canonical_way(said_ways[0])}"
     text = metres_said(metric_distances(command.strip().rstrip(".!")))
-    ways = list(WAY_RE.finditer(text))
-    numbered = [bool(re.search(rf"{NUM}\s*{LENGTH_UNIT}\s*$", text[: m.start()], re.I)) for m in ways]
-    open_ways = [m for m, has in zip(ways, numbered, strict=True) if not has]
+    open_ways, numbered = _open_ways(text)
     and_more = " and " if any(numbered) else " "
     if gps_from(said) is None and WAY_RE.search(said):
         ahead_m, left_m = offset_axes(said)
@@ -1225,10 +1254,22 @@ def with_place(command: str, answer: str) -> str | None:
     if distance is None or len(open_ways) != 1 or open_ways[0].group("way").lower() in SIDE_UNSAID:
         return None
     found = open_ways[0]
-    way = found.group("way").lower()
     joiner = "and " if any(numbered) and not re.search(r"\band\s*$", text[: found.start()]) else ""
-    placed = f"{joiner}{distance.group(1)} {CANONICAL_WAY.get(way, way)}"
+    placed = f"{joiner}{distance.group(1)} {_canonical_way(found)}"
     return f"{text[: found.start()]}{placed}{text[found.end() :]}"
+
+
+def _open_ways(text: str) -> tuple[list[re.Match], list[bool]]:
+    """The ways ``text`` says without their metres ('ahead' in 'add a car ahead'), and for every
+    way it says whether its metres come with it."""
+    ways = list(WAY_RE.finditer(text))
+    numbered = [bool(re.search(rf"{NUM}\s*{LENGTH_UNIT}\s*$", text[: m.start()], re.I)) for m in ways]
+    return [m for m, has in zip(ways, numbered, strict=True) if not has], numbered
+
+
+def _canonical_way(found: re.Match) -> str:
+    way = found.group("way").lower()
+    return CANONICAL_WAY.get(way, way)
 
 
 ONE_AT_A_TIME = (
@@ -2270,6 +2311,9 @@ class _Planner:
         recoloured = self.bare_colour(lowered)
         if recoloured is not None:
             return recoloured
+        replaced = self.bare_distance(lowered)  # "no, 30 m" after "add a white sedan 20 m ahead"
+        if replaced is not None:
+            return replaced
         if colour_list(lowered):  # "car 1 yellow, car 3 black"
             return self.command("make " + stripped, "make " + lowered)
         left_out = LEFT_OUT_RE.fullmatch(lowered)
@@ -2386,6 +2430,47 @@ class _Planner:
         if correcting and painted_only and self.ctx.get("last_change_correctable"):
             return self.instead(f"no, make it {colour} instead")
         return self.command(f"make it {colour}", f"make it {colour}")
+
+    def bare_distance(self, lowered: str) -> AIMessage | None:
+        """'no, 30 m', 'actually 25 m ahead', 'sorry, 3 m to the left': right after a partner was placed
+        or moved by metres, that change again with this distance in place of the one said (the axis
+        named, else the one the change used); None when the text is no such correction."""
+        match = BARE_DISTANCE_RE.fullmatch(lowered)
+        if match is None:
+            return None
+        last = list(self.ctx.get("last_tasks") or [])
+        found = [(i, OFFSET_TASK_RE.search(t.get("instruction", ""))) for i, t in enumerate(last)]
+        found = [(i, m) for i, m in found if m is not None]
+        if len(found) != 1 or not self.ctx.get("last_change_correctable"):
+            return _reply(
+                "I can change a distance right after placing or moving a partner by metres ('add a white "
+                "sedan 20 m ahead', then 'no, 30 m'). Nothing was changed."
+            )
+        index, offset = found[0]
+        length, way = float(match.group("length")), (match.group("way") or "").lower()
+        if offset.group("radial"):
+            new = f"{_fmt(length)} m {offset.group('radial')}"
+        else:
+            ahead = float(offset.group("ahead")) * (-1 if offset.group("back") == "behind" else 1)
+            left = float(offset.group("left")) * (-1 if offset.group("side") == "right" else 1)
+            if way in ("left", "right", "to the left", "to the right"):
+                left = length if way.endswith("left") else -length
+            elif way:
+                ahead = -length if way in ("behind", "back") else length
+            elif ahead and left:
+                return _reply(
+                    "Which distance: ahead or to the side? Say 'no, 30 m ahead' or 'no, 3 m to the left'. "
+                    "Nothing was changed."
+                )
+            elif left:
+                left = math.copysign(length, left)
+            else:
+                ahead = math.copysign(length, ahead or 1.0)
+            new = ego_place(ahead, left)
+        task = last[index]
+        instruction = task["instruction"][: offset.start()] + new + task["instruction"][offset.end() :]
+        last[index] = {**task, "instruction": instruction}
+        return _answer("plan_tasks", {"tasks": last, "revert_last": True})
 
     def own_command(self, clause: str) -> bool:
         """Whether a clause is a command of its own (a verb, or partners with their colours), not the

@@ -3296,6 +3296,8 @@ def test_angles_and_shares_in_words(text, task):
         ("add a green suv 25 m ahead on the left", "3 m", " 25 m ahead and 3 m to the left"),
         ("add a blue sedan on the left", "about 5", " 0 m ahead and 5 m to the left"),
         ("add a white sedan", "39.95712, 116.31071", "at GPS 39.95712, 116.31071"),
+        ("add a black suv ahead", "fifteen", " 15 m ahead and 0 m to the left"),
+        ("add a blue van", "in front of us, 25 meters", " 25 m ahead and 0 m to the left"),
         ("move car 3", "2 m to the left", "Move partner 3 by 0 m ahead and 2 m to the left."),
         ("move the van backwards", "2 m", "Move partner 2 by 2 m behind and 0 m to the left."),
     ],
@@ -3457,3 +3459,77 @@ def test_how_many_counts_the_partners_that_fit(text, ids):
     """'how many cars are behind us?' listed all five partners."""
     name, args = plan(text, partners=PLACED_FIVE)
     assert args["about"] == ids and args["text"].startswith(f"{len(ids)} of the 5 partners"), args
+
+
+@pytest.mark.parametrize(
+    ("text", "ids"),
+    [
+        ("turn all trucks around", ["3", "5"]),
+        ("turn every truck around", ["3", "5"]),
+        ("rotate all the trucks 90 degrees left", ["3", "5"]),
+        ("turn all black trucks around", ["5"]),
+        ("turn them all around", ["3", "5", "7", "2", "4"]),
+    ],
+)
+def test_turning_all_of_a_kind(text, ids):
+    """'turn all trucks around' was not understood ('turn the trucks around' was)."""
+    name, args = plan(text, partners=THREE)
+    assert [t["partner_id"] for t in args["tasks"]] == ids, args
+
+
+PLACED_8 = [
+    {
+        "agent": "relative_pose",
+        "instruction": "Place partner 8 (sedan, white) 20 m ahead and 0 m to the left of the ego.",
+        "partner_id": "8",
+    },
+    {"agent": "perspective", "instruction": "Box partner 8.", "partner_id": "8"},
+]
+
+
+@pytest.mark.parametrize(
+    ("text", "last", "instruction"),
+    [
+        ("no, 30 m", PLACED_8, "Place partner 8 (sedan, white) 30 m ahead and 0 m to the left of the ego."),
+        (
+            "actually thirty metres",
+            PLACED_8,
+            "Place partner 8 (sedan, white) 30 m ahead and 0 m to the left of the ego.",
+        ),
+        (
+            "sorry, 3 m to the left",
+            PLACED_8,
+            "Place partner 8 (sedan, white) 20 m ahead and 3 m to the left of the ego.",
+        ),
+        (
+            "no, 5 m",
+            [{"agent": "relative_pose", "instruction": "Move partner 4 3 m closer.", "partner_id": "4"}],
+            "Move partner 4 5 m closer.",
+        ),
+        (
+            "no, 4 m",
+            [
+                {
+                    "agent": "relative_pose",
+                    "instruction": "Move partner 4 by 0 m ahead and 2 m to the right.",
+                    "partner_id": "4",
+                }
+            ],
+            "Move partner 4 by 0 m ahead and 4 m to the right.",
+        ),
+    ],
+)
+def test_a_distance_alone_corrects_the_last_placement_or_move(text, last, instruction):
+    """'add a white sedan 20 m ahead', 'no, 30 m' was 'not understood'."""
+    partners = [*THREE, {"id": "8", "category": "sedan", "color": "white"}]
+    name, args = plan(text, partners=partners, last_tasks=last, last_change_correctable=True)
+    assert name == "plan_tasks" and args["revert_last"] is True, args
+    assert args["tasks"][0]["instruction"] == instruction and args["tasks"][1:] == last[1:], args
+
+
+def test_a_distance_alone_with_nothing_to_correct_says_so():
+    name, args = plan("no, 30 m", partners=THREE, last_tasks=STEP_7, last_change_correctable=True)
+    assert name == "reply" and args["text"].startswith("I can change a distance right after"), args
+    both = [{**PLACED_8[0], "instruction": "Place partner 8 20 m ahead and 5 m to the right of the ego."}]
+    name, args = plan("no, 30 m", partners=THREE, last_tasks=both, last_change_correctable=True)
+    assert name == "reply" and args["text"].startswith("Which distance: ahead or to the side?"), args
