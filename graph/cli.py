@@ -20,6 +20,7 @@ from typing import Annotated, Any
 import typer
 
 from chatstitch.cli_errors import user_errors
+from chatstitch.errors import InputError
 
 EXIT_WORDS = {"quit", "exit", ":q", "bye"}
 
@@ -94,6 +95,8 @@ def chat(
     from chatstitch.graph.context import Context, FileRegistry
     from chatstitch.graph.graph import build_graph, sqlite_checkpointer
 
+    if artifacts is not None and artifacts.exists() and not artifacts.is_dir():
+        raise InputError(f"--artifacts {artifacts}: a file, not a folder")
     registry = FileRegistry.with_samples(list(file or []))
     context = Context(files=registry, **({"artifact_dir": artifacts} if artifacts else {}))
     saver = sqlite_checkpointer(db or default_db())
@@ -110,6 +113,8 @@ def chat(
         )
     if pending and not message:
         typer.echo(f"chatstitch> {pending.get('question')}")
+    elif pending:  # the first message below is taken as the answer: say so
+        typer.echo(f"waiting for an answer to: {pending.get('question')}", err=True)
     interactive = not message and sys.stdin.isatty()
     if interactive:
         typer.echo(

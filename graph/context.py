@@ -85,7 +85,7 @@ class FileRegistry:
         """Register a file the user handed over; returns its entry (id from its folder and name)."""
         resolved = Path(path).expanduser().resolve()
         if not resolved.is_file():
-            raise InputError(f"{path}: file not found")
+            raise InputError(f"{path}: {'a folder, not a file' if resolved.is_dir() else 'file not found'}")
         kind = kind or _kind_of(resolved)
         for existing in self._files.values():
             if Path(existing.path) == resolved:

@@ -24,6 +24,7 @@ import difflib
 import json
 import math
 import re
+import unicodedata
 from collections.abc import Sequence
 from typing import Any
 
@@ -32,6 +33,8 @@ from langchain_core.language_models import BaseChatModel
 from langchain_core.messages import AIMessage, BaseMessage, HumanMessage, SystemMessage, ToolMessage
 from langchain_core.outputs import ChatGeneration, ChatResult
 from langchain_core.utils.function_calling import convert_to_openai_tool
+
+from chatstitch.tools.agent_pose import MAX_OFFSET_M
 
 CONTEXT_RE = re.compile(r"<context>\s*(\{.*\})\s*</context>", re.S)
 NUM = r"[-+]?\d+(?:\.\d+)?"
@@ -219,6 +222,7 @@ CLAUSE_RE = re.compile(
 VERBLESS_MOVE_RE = re.compile(
     rf"\s*(?:(?:and|then|now|ok|okay|another|also)[,]?\s+)*{NUM}\s*{LENGTH_UNIT}\s+"
     r"(?:closer|nearer|further(?:\s+away)?|farther(?:\s+away)?|forwards?|ahead|back(?:wards?)?"
+    r"|towards?\s+(?:us|me)|away\s+from\s+(?:us|me)"
     r"|(?:to\s+the\s+)?(?:left|right))(?:\s+(?:please|too|more))?\s*[.!]*\s*",
     re.I,
 )
@@ -1206,6 +1210,8 @@ BARE_DISTANCE_RE = re.compile(
     re.I,
 )
 """A distance alone after a correcting word: 'no, 30 m', 'actually 25 m ahead', 'sorry, 3 m to the left'."""
+TASK_LENGTH_RE = re.compile(rf"({NUM}) m (?:ahead|behind|to the left|to the right|closer|further away)\b")
+"""A length in a Relative Pose instruction the planner wrote."""
 OFFSET_TASK_RE = re.compile(  # the distances of a placement or move the planner wrote
     rf"(?P<ahead>{NUM}) m (?P<back>ahead|behind) and (?P<left>{NUM}) m to the (?P<side>left|right)"
     rf"|(?P<length>{NUM}) m (?P<radial>closer|further away)"
@@ -1963,6 +1969,13 @@ class _Planner:
         if len(between) != 2:
             return None
         first, second = self.one(between[0]), self.one(between[1])
+        unfit = [part for part in between if not self.ids_in(part) and DESCRIPTION_RE.search(part)]
+        if unfit and self.partners:  # "is the van closer than the black truck?" with no black truck
+            words = re.sub(
+                r"^\W*(?:is|are)\s+|\s+(?:closer|nearer|further|farther)(?:\s+away)?\s*$", "", unfit[0]
+            )
+            listed = ", ".join(self.label(p) for p in self.partners)
+            return _reply(f"No partner fits '{words.strip(' ?.!')}' (partners: {listed}).")
         if first is None or second is None or first is second:
             return None
         a, b = (math.hypot(*p["ego_xy"]) for p in (first, second))
@@ -2181,7 +2194,34 @@ class _Planner:
 
     def plan(self, text: str) -> AIMessage:
         """The planner's answer to a command: a plan, a question back, undo/redo or a reply."""
-        return self.of_known_partners(self.read(text))
+        text = unicodedata.normalize("NFKC", text)  # "car ３" (a full-width digit) is car 3
+        answer = self.read(text)
+        if _called(answer) == "ask_user" and re.search(MOVE_VERB, text, re.I):
+            unknown = [i for i in explicit_ids(text) if i not in self.ids]
+            if unknown:  # "move car 9": how far is no question for a car not there
+                return self.no_such(unknown, ". Nothing was changed.")
+            if not self.partners:
+                return _reply("There are no partners yet to move. Nothing was changed.")
+        return self.within_reach(self.of_known_partners(answer))
+
+    @staticmethod
+    def within_reach(answer: AIMessage) -> AIMessage:
+        """A plan that places or moves a partner farther than the tools take ('add a blue car 1,200
+        m ahead') is refused in words, not by the tool's argument check."""
+        if _called(answer) != "plan_tasks":
+            return answer
+        lengths = [
+            float(found.group(1))
+            for task in answer.tool_calls[0]["args"]["tasks"]
+            if task["agent"] == "relative_pose"
+            for found in TASK_LENGTH_RE.finditer(task["instruction"])
+        ]
+        if lengths and max(lengths) > MAX_OFFSET_M:
+            return _reply(
+                f"{_fmt(max(lengths))} m is too far: I place and move partners at most {MAX_OFFSET_M:g} m "
+                "from our car (or from where they are). Nothing was changed."
+            )
+        return answer
 
     def of_known_partners(self, answer: AIMessage) -> AIMessage:
         """A plan whose tasks name a partner that is not in the scene, and that no task of the plan
@@ -3586,11 +3626,13 @@ class RulesChatModel(BaseChatModel):
             forced: list[str] = []
             command = str(humans[0].content)
             if len(humans) > 1:  # [command, question, answer]: the answer names the partner
-                answer = str(humans[-1].content)
+                answer = unicodedata.normalize("NFKC", str(humans[-1].content))
                 if NEW_COMMAND_RE.match(answer):  # "make it red" -> which? -> "remove car 1": a new command
                     fresh = _Planner(ctx).plan(answer)
                     if _called(fresh) == "plan_tasks":
                         return fresh  # (else the answer names the partner: "paint car 2")
+                if HISTORY_RE.fullmatch(answer.lower()) or QUESTION_START_RE.match(answer):
+                    return _Planner(ctx).plan(answer)  # "undo", "what partners are there?": not an answer
                 asked = [m for m in conversation if isinstance(m, AIMessage)]
                 question = str(asked[-1].content) if asked else ""
                 if PLACE_QUESTION_RE.match(question):  # "How far, and which way?" -> "20 m ahead"

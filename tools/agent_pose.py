@@ -81,12 +81,22 @@ class PlaceGpsArgs(PartnerRef):
         return self
 
 
+MAX_OFFSET_M = 1000.0
+"""The farthest, in metres along each axis, that a partner is placed from our car or moved in one step."""
+
+
 class PlaceRelativeArgs(PartnerRef):
     ahead_m: float | None = Field(
-        default=None, ge=-1000, le=1000, description="metres in front of the ego (negative: behind)"
+        default=None,
+        ge=-MAX_OFFSET_M,
+        le=MAX_OFFSET_M,
+        description="metres in front of the ego (negative: behind)",
     )
     left_m: float | None = Field(
-        default=None, ge=-1000, le=1000, description="metres to the ego's left (negative: right)"
+        default=None,
+        ge=-MAX_OFFSET_M,
+        le=MAX_OFFSET_M,
+        description="metres to the ego's left (negative: right)",
     )
     yaw_deg: float | None = Field(
         default=None,
@@ -111,13 +121,22 @@ class PlaceRelativeArgs(PartnerRef):
 
 class MoveArgs(PartnerRef):
     ahead_m: float = Field(
-        default=0.0, ge=-1000, le=1000, description="metres further ahead of where it is (negative: back)"
+        default=0.0,
+        ge=-MAX_OFFSET_M,
+        le=MAX_OFFSET_M,
+        description="metres further ahead of where it is (negative: back)",
     )
     left_m: float = Field(
-        default=0.0, ge=-1000, le=1000, description="metres further to the left (negative: right)"
+        default=0.0,
+        ge=-MAX_OFFSET_M,
+        le=MAX_OFFSET_M,
+        description="metres further to the left (negative: right)",
     )
     closer_m: float = Field(
-        default=0.0, ge=-1000, le=1000, description="then metres closer to the ego (negative: further away)"
+        default=0.0,
+        ge=-MAX_OFFSET_M,
+        le=MAX_OFFSET_M,
+        description="then metres closer to the ego (negative: further away)",
     )
 
     @model_validator(mode="after")

@@ -204,6 +204,7 @@ def test_chat_command(tmp_path, artifact_dir, stitched_store):
     second = runner.invoke(app, [*common, "-m", "car 7", "-q"])
     assert second.exit_code == 0, second.output
     assert "resumed thread 'cli'" in second.stderr
+    assert "waiting for an answer to: Which partner do you mean" in second.stderr  # "car 7" answers it
     assert "Car 7 is now green" in second.stdout
     bad = runner.invoke(app, ["chat", "--db", str(db), "--model", "nope:model", "-m", "hi"])
     assert bad.exit_code == 2 and bad.stderr.startswith("error:") and "Traceback" not in bad.output
@@ -705,3 +706,25 @@ def test_how_far_is_asked_back_and_the_answer_places_the_partner(graph):
     _say(graph, "move it", thread="far")
     out = graph.invoke(Command(resume="5 m to the left"), config)
     assert out["scene"].partner(sedan.id).ego_xyz[:2] == pytest.approx((20, 5), abs=0.05)
+
+
+def test_the_chat_command_refuses_bad_places_in_one_line(tmp_path):
+    """A file or an unwritable path as --db, a file as --artifacts, a folder as --file: one line on
+    stderr and exit code 2 (a SQLite file that is not a database was a 41-line traceback)."""
+    from chatstitch.graph.cli import chat
+
+    app = typer.Typer()
+    app.command("chat")(chat)
+    app.command("other")(lambda: None)
+    not_a_db = tmp_path / "notes.txt"
+    not_a_db.write_text("hello")
+    for args in (
+        ["--db", str(not_a_db)],
+        ["--db", str(tmp_path)],
+        ["--db", "/proc/nonexistent/sessions.sqlite"],
+        ["--db", str(tmp_path / "s.sqlite"), "--artifacts", str(not_a_db)],
+        ["--db", str(tmp_path / "s.sqlite"), "--file", str(tmp_path)],
+    ):
+        result = CliRunner().invoke(app, ["chat", *args, "-q", "-m", "hi"])
+        assert result.exit_code == 2, (args, result.output)
+        assert result.stderr.startswith("error: ") and len(result.stderr.splitlines()) == 1, result.output

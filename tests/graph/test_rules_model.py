@@ -2634,9 +2634,9 @@ def test_lengths_with_separators_exponents_and_metric_units_are_metres(text, met
 
 def test_a_number_with_a_comma_is_no_partner_id_and_an_existing_id_is_not_added_again():
     """'1,200 m ahead' moved car 1 to 200 m; 'add car 3, a red sedan, ...' overwrote car 3."""
-    name, args = plan("add a blue sedan 1,200 m ahead", partners=THREE)
+    name, args = plan("add a blue sedan 1,000 m ahead", partners=THREE)
     assert _tasks(args) == [
-        ("relative_pose", "Place partner 8 (sedan, blue) 1200 m ahead and 0 m to the left of the ego."),
+        ("relative_pose", "Place partner 8 (sedan, blue) 1000 m ahead and 0 m to the left of the ego."),
         ("perspective", "Box partner 8."),
         ("asset_management", "Choose the 3D asset for partner 8 matching 'blue sedan'."),
     ]
@@ -3533,3 +3533,57 @@ def test_a_distance_alone_with_nothing_to_correct_says_so():
     both = [{**PLACED_8[0], "instruction": "Place partner 8 20 m ahead and 5 m to the right of the ego."}]
     name, args = plan("no, 30 m", partners=THREE, last_tasks=both, last_change_correctable=True)
     assert name == "reply" and args["text"].startswith("Which distance: ahead or to the side?"), args
+
+
+def test_a_comparison_with_a_partner_that_fits_nothing_says_so():
+    """'is the van closer than the black truck?' after the black truck was repainted answered 'No: car
+    1 (green van) is green.'"""
+    partners = [{**p, "color": "white"} if p["id"] == "5" else p for p in PLACED_FIVE]
+    for text in ["is the van closer than the black truck?", "is the motorbike closer than the van?"]:
+        name, args = plan(text, partners=partners)
+        assert name == "reply" and args["text"].startswith("No partner fits 'the "), args
+
+
+@pytest.mark.parametrize("answer", ["undo", "what partners are there?"])
+def test_undo_or_a_question_for_an_answer_to_which_partner_is_done(answer):
+    """They were 'I still do not know which partner you mean by 'undo''."""
+    question = "Which partner do you mean: car 3 (silver truck), car 5 (black truck)?"
+    name, args = _answered("make the truck red", answer, question=question, partners=THREE)
+    assert (name, args) == plan(answer, partners=THREE), args
+
+
+@pytest.mark.parametrize(
+    "text", ["add a blue car 1,200 m ahead", "move car 3 2000 m forward", "move car 3 1500 m closer"]
+)
+def test_a_place_farther_than_the_tools_take_is_refused_in_words(text):
+    """'1,200 m' reached the tool and the user read 'invalid arguments for place_partner_relative:
+    ahead_m = 1200: Input should be less than or equal to 1000'."""
+    name, args = plan(text, partners=THREE)
+    assert name == "reply" and "m is too far: I place and move partners at most 1000 m" in args["text"], args
+
+
+def test_a_move_asks_how_far_only_for_a_partner_that_is_there():
+    name, args = plan("move car 9", partners=THREE)
+    assert (name, args["text"]) == (
+        "reply",
+        "There is no car 9 in the scene (partners: 3, 5, 7, 2, 4). Nothing was changed.",
+    )
+    name, args = plan("move it", partners=[])
+    assert (name, args["text"]) == ("reply", "There are no partners yet to move. Nothing was changed.")
+
+
+@pytest.mark.parametrize(
+    ("text", "instruction"),
+    [
+        ("3 m towards us", "Move partner 3 3 m closer."),
+        ("2 m away from us", "Move partner 3 2 m further away."),
+    ],
+)
+def test_a_verbless_move_towards_or_away_from_us(text, instruction):
+    name, args = plan(text, partners=THREE, focus="3")
+    assert [t["instruction"] for t in args["tasks"]] == [instruction], args
+
+
+def test_full_width_digits_are_digits():
+    name, args = plan("make car ３ red", partners=THREE)
+    assert [t["instruction"] for t in args["tasks"]] == ["Paint partner 3 red."], args
