@@ -539,7 +539,9 @@ class Agents:
                 "message": "plan: " + " | ".join(f"{t.agent}: {t.instruction}" for t in tasks),
             }
         )
-        turn = turn.model_copy(update={"tasks": tasks, "revert_last": args_model.revert_last})
+        turn = turn.model_copy(
+            update={"tasks": tasks, "revert_last": args_model.revert_last, "answer": args_model.answer}
+        )
         return {
             **update,
             "turn": turn,
@@ -1092,6 +1094,8 @@ def answer_text(turn: TurnReport) -> str:
             else [*turn.changes[:2], *turn.changes[-2:], f"and {len(turn.changes) - 4} more changes"]
         )
         first = _sentence(shown)
+        if turn.answer:  # "what colour is car 2? make it red": the question's answer, then the change
+            first = f"{turn.answer.rstrip()} {first}"
         return first if not turn.notes else f"{first} {_sentence(turn.notes[:1])}"
     if turn.notes:
         if len(turn.notes) > 1:

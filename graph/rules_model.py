@@ -34,7 +34,7 @@ from langchain_core.messages import AIMessage, BaseMessage, HumanMessage, System
 from langchain_core.outputs import ChatGeneration, ChatResult
 from langchain_core.utils.function_calling import convert_to_openai_tool
 
-from chatstitch.tools.agent_pose import MAX_OFFSET_M
+from chatstitch.tools.agent_pose import FACING_TOLERANCE_DEG, MAX_OFFSET_M
 
 CONTEXT_RE = re.compile(r"<context>\s*(\{.*\})\s*</context>", re.S)
 NUM = r"[-+]?\d+(?:\.\d+)?"
@@ -1826,9 +1826,13 @@ class _Planner:
                 if facing or heading is not None:
                     verdict = self.facing_verdict(partner, facing, heading)
                 _, yaw, towards = self.orientation_of(partner)
-                if yaw is not None and towards is not None and _off(yaw, towards) <= 30:
+                if yaw is not None and towards is not None and _off(yaw, towards) <= FACING_TOLERANCE_DEG:
                     said += ", towards us"
-                elif yaw is not None and towards is not None and _off(yaw, towards + 180) <= 30:
+                elif (
+                    yaw is not None
+                    and towards is not None
+                    and _off(yaw, towards + 180) <= FACING_TOLERANCE_DEG
+                ):
                     said += ", away from us"
             lines.append(f"{verdict}{self.label(partner)} {said}")
         text = "; ".join(lines)
@@ -1857,7 +1861,8 @@ class _Planner:
                     return ""
                 return (
                     "yes: "
-                    if _off(own_yaw, towards + (180 if args["facing"] == "away" else 0)) <= 30
+                    if _off(own_yaw, towards + (180 if args["facing"] == "away" else 0))
+                    <= FACING_TOLERANCE_DEG
                     else "no: "
                 )
             return "" if own_yaw is None else "yes: " if _off(own_yaw, args["yaw_deg"]) <= 22.5 else "no: "
@@ -2303,7 +2308,11 @@ class _Planner:
             asked = self.asked(both.group("question"))
             about = asked.tool_calls[0]["args"].get("about", []) if asked is not None else []
             self.clause_ids = [i for i in about if i in self.ids] or self.clause_ids
-            return self.plan(both.group("command"))
+            planned = self.plan(both.group("command"))
+            if asked is not None and _called(planned) == "plan_tasks":
+                args = planned.tool_calls[0]["args"]
+                planned = _answer("plan_tasks", {**args, "answer": asked.tool_calls[0]["args"]["text"]})
+            return planned
         answer = self.asked(stripped)
         if answer is not None:
             return answer

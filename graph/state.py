@@ -82,6 +82,9 @@ class TurnReport(BaseModel):
     history: str | None = Field(default=None, description="'undo N' / 'redo N' when the turn did that")
     revert_last: bool = False
     tasks: list[Task] = Field(default_factory=list, description="the tasks the planner made")
+    answer: str | None = Field(
+        default=None, description="the planner's answer to a question asked with the command"
+    )
 
     def tool_names(self, *, executed_only: bool = True) -> list[str]:
         """Names of the specialist tools run this turn (successful ones unless told otherwise)."""

@@ -34,7 +34,7 @@ from chatstitch.tools.agent_common import (
     updated,
 )
 from chatstitch.tools.partners import load_partners
-from chatstitch.tools.pose import PartnerPosition, partner_to_ego
+from chatstitch.tools.pose import PartnerPosition, heading_to_ego_yaw, partner_to_ego
 
 AGENT = "relative_pose"
 GROUND_TRUTH_MATCH_M = 2.0
@@ -311,6 +311,18 @@ def orientation(
 
 
 FACING_WORDS = {"ego": "us", "away": "away from us"}
+FACING_TOLERANCE_DEG = 30.0
+"""A partner whose yaw is within this of pointing at our car (or straight away) faces us (away):
+the answers say so, and turning it to face that way leaves it as it is."""
+
+
+def yaw_now(scene: Scene, partner: PartnerState) -> float:
+    """The partner's yaw in the ego frame (degrees, counter-clockwise from our heading)."""
+    if partner.yaw_deg is not None:
+        return partner.yaw_deg
+    if partner.heading_deg is not None:
+        return heading_to_ego_yaw(scene.ego.heading_deg, partner.heading_deg)
+    return 0.0  # a partner given no orientation faces the way we do
 
 
 def _way(
@@ -472,6 +484,14 @@ def make_tools(env: Env) -> list:
             fields = orientation(scene, partner.position, **aim)
             kind, words = _way(**aim)
             how = f"to {kind} {words}"
+            off = abs((yaw_now(scene, partner) - fields["yaw_deg"] + 180) % 360 - 180) if facing else 180.0
+            if off <= FACING_TOLERANCE_DEG:  # it does already: a turn would put it across its road
+                said = (
+                    f"{partner.label()} already faces {words} (within {off:.0f} degrees); it was not turned"
+                )
+                return f"partner {partner.id} already faces {words}", patch(
+                    focus_op(partner.id), notes=[said]
+                )
         else:
             if partner.heading_deg is not None:
                 fields = {"heading_deg": (partner.heading_deg + by_deg) % 360, "yaw_deg": None}

@@ -288,6 +288,8 @@ def test_answer_counts_the_changes_it_does_not_list():
         "Car 0 is now red; car 1 is now red; car 4 is now red; car 5 is now red; and 2 more changes."
     )
     assert answer_text(TurnReport(notes=["car 2 already looks that way"])) == "Car 2 already looks that way."
+    asked = TurnReport(answer="Car 2 (silver truck) is silver.", changes=["car 2 is now red"])
+    assert answer_text(asked) == "Car 2 (silver truck) is silver. Car 2 is now red."
     assert answer_text(TurnReport(notes=["Which rig? Allowed: street."])) == "Which rig? Allowed: street."
 
 
@@ -728,3 +730,14 @@ def test_the_chat_command_refuses_bad_places_in_one_line(tmp_path):
         result = CliRunner().invoke(app, ["chat", *args, "-q", "-m", "hi"])
         assert result.exit_code == 2, (args, result.output)
         assert result.stderr.startswith("error: ") and len(result.stderr.splitlines()) == 1, result.output
+
+
+def test_turning_a_partner_to_face_away_when_it_already_does_leaves_it_as_it_is(graph):
+    """Car 4 faces away along its road (277 degrees, 'away from us' in the answers); 'make car 4 face
+    away from us' turned it 29 degrees, diagonally across the road."""
+    before = _loaded(graph, "away")["scene"].partner("4")
+    out = _say(graph, "make car 4 face away from us", thread="away")
+    assert out["turn"].error is None and out["scene"].partner("4") == before
+    assert "Car 4 (black truck) already faces away from us (within 29 degrees)" in out["messages"][-1].content
+    turned = _say(graph, "make car 4 face us", thread="away")["scene"].partner("4")
+    assert turned.heading_deg is None and turned.yaw_deg is not None

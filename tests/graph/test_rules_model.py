@@ -3587,3 +3587,11 @@ def test_a_verbless_move_towards_or_away_from_us(text, instruction):
 def test_full_width_digits_are_digits():
     name, args = plan("make car ３ red", partners=THREE)
     assert [t["instruction"] for t in args["tasks"]] == ["Paint partner 3 red."], args
+
+
+def test_a_question_asked_with_a_command_is_answered_with_it():
+    """'what colour is car 12? make it red' painted car 12 and never said what colour it had been."""
+    name, args = plan("what colour is car 12? make it red", partners=TWO, focus="7")
+    assert [t["instruction"] for t in args["tasks"]] == ["Paint partner 12 red."], args
+    assert args["answer"] == "Car 12 (black van) is black.", args
+    assert "answer" not in plan("make car 12 red", partners=TWO)[1]
