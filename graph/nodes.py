@@ -993,11 +993,12 @@ class Agents:
                 c.ok and str(c.args.get("partner_id")) == p.id and "shown" not in c.args for c in turn.calls
             )
         ]
-        if taken_out:
+        if taken_out:  # the first note: the answer says one, and a change nobody sees matters most
             verb = "is" if len(taken_out) == 1 else "are"
-            notes.append(
+            notes.insert(
+                0,
                 f"{cars_phrase(taken_out)} {verb} out of the picture, so this does not show; 'show car "
-                f"{taken_out[0]} again' draws it"
+                f"{taken_out[0]} again' draws it",
             )
         named = {t.partner_id for t in turn.tasks if t.partner_id and t.partner_id != "all"}
         if len(named) == 1 and draft.partner(next(iter(named))) is not None:

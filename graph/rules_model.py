@@ -372,6 +372,11 @@ WHICH_WAY_RE = re.compile(
     r"^\s*(?:which|what|(?P<how_many>how\s+many))\s+(?:of\s+the\s+)?(?:cars?|partners?|vehicles?|ones?)\s+"
     r"(?:are\s+)?(?P<what>(?:fac|head|point|oncoming|oriented|turned)\w*\b.*)$"
 )
+# "which cars use the milk truck model?", "which ones have a model?"
+WHICH_VERB_RE = re.compile(
+    r"^\s*(?:which|what)\s+(?:of\s+the\s+)?(?:cars?|partners?|vehicles?|ones?)\s+"
+    r"(?P<what>(?:use|uses|have|has|are\s+drawn|is\s+drawn)\b.*)$"
+)
 # "how many cars are behind us?", "how many partners are silver?"
 HOW_MANY_RE = re.compile(
     r"^\s*(?P<how_many>how\s+many)\s+(?:of\s+the\s+)?(?:[a-z]+\s+)?(?:cars?|partners?|vehicles?|ones?)\s+"
@@ -598,6 +603,8 @@ MODEL_PHRASES = tuple(
 )
 KIND_WORD = r"(?:truck|van|suv|sedan|bus|hatchback|pickup|jeep|lorry|lorrie|coach|taxi|cab)"
 """A kind of partner ('vans', 'buses', 'lorries' with their plural ending)."""
+# "which trucks are silver?", "what vans are behind us?"
+WHICH_KIND_RE = re.compile(rf"^\s*(?:which|what)\s+(?P<what>{KIND_WORD}\w*\s+(?:is|are)\s+.+)$")
 # "how many trucks are there?", "how many red vans do we have?"
 HOW_MANY_KIND_RE = re.compile(
     rf"^\s*(?P<how_many>how\s+many)\s+(?P<what>(?:[a-z]+\s+)?{KIND_WORD}\w*)\s+"
@@ -1212,9 +1219,12 @@ BARE_DISTANCE_RE = re.compile(
 """A distance alone after a correcting word: 'no, 30 m', 'actually 25 m ahead', 'sorry, 3 m to the left'."""
 TASK_LENGTH_RE = re.compile(rf"({NUM}) m (?:ahead|behind|to the left|to the right|closer|further away)\b")
 """A length in a Relative Pose instruction the planner wrote."""
-OFFSET_TASK_RE = re.compile(  # the distances of a placement or move the planner wrote
-    rf"(?P<ahead>{NUM}) m (?P<back>ahead|behind) and (?P<left>{NUM}) m to the (?P<side>left|right)"
-    rf"|(?P<length>{NUM}) m (?P<radial>closer|further away)"
+OFFSET_TASK_RE = (
+    re.compile(  # the distances of a placement or move the planner wrote (either axis may be left out)
+        rf"(?P<ahead>{NUM}) m (?P<back>ahead|behind)(?: and (?P<left>{NUM}) m to the (?P<side>left|right))?"
+        rf"|(?P<left_only>{NUM}) m to the (?P<side_only>left|right)"
+        rf"|(?P<length>{NUM}) m (?P<radial>closer|further away)"
+    )
 )
 
 
@@ -1271,6 +1281,26 @@ def _open_ways(text: str) -> tuple[list[re.Match], list[bool]]:
     ways = list(WAY_RE.finditer(text))
     numbered = [bool(re.search(rf"{NUM}\s*{LENGTH_UNIT}\s*$", text[: m.start()], re.I)) for m in ways]
     return [m for m, has in zip(ways, numbered, strict=True) if not has], numbered
+
+
+MODEL_ASKED_RE = re.compile(r"\bmodels?\b|\b3d\b|\bdrawn\s+as\b|^\s*uses?\b")
+"""A question about the partners' 3D models ('which cars use the milk truck model?')."""
+NOT_A_MODEL_NAME = frozenset(
+    "the a an model models use uses used have has drawn as 3d with any its their own is are a".split()
+)
+
+
+def uses_model(partner: dict, asked: str) -> bool:
+    """Whether the partner's chosen 3D model is the one the question names ('the milk truck model':
+    every word in the model's id), or any model when it names none ('which cars have a model?')."""
+    asset = partner.get("asset")
+    words = [w for w in re.findall(r"[a-z0-9]+", asked.lower()) if w not in NOT_A_MODEL_NAME]
+    return bool(asset) and all(w in re.split(r"[_\W]+", asset.lower()) for w in words)
+
+
+def _signed(metres: str | None, negative: bool) -> float | None:
+    """A length the planner wrote, negative behind or to the right; None when it wrote none."""
+    return None if metres is None else -float(metres) if negative else float(metres)
 
 
 def _canonical_way(found: re.Match) -> str:
@@ -1779,7 +1809,7 @@ class _Planner:
         listed = "; ".join(
             f"car {p['id']} ({' '.join(w for w in (p.get('color'), p.get('category')) if w) or 'vehicle'}"
             + (", behind a building" if p["id"] in hidden_ids and not hidden_only else "")
-            + (", shown through buildings" if p.get("see_through") else "")
+            + (", shown through buildings" if p.get("see_through") and p.get("shown") is not False else "")
             + (", hidden from the picture" if p.get("shown") is False and not hidden_only else "")
             + ")"
             for p in chosen
@@ -1945,9 +1975,14 @@ class _Planner:
             or WHICH_WAY_RE.match(lowered)
             or HOW_MANY_RE.match(lowered)
             or HOW_MANY_KIND_RE.match(lowered)
+            or WHICH_VERB_RE.match(lowered)
+            or WHICH_KIND_RE.match(lowered)
         )
         if answer is None and which:
             answer = self.which(which.group("what"))
+            if answer is None and re.search(r"[a-z]", re.sub(r"\bthere\b", "", which.group("what"))):
+                # "which cars are parked?": not a list of every partner, as if all of them were
+                return _reply("I cannot answer that exactly. What I know: " + self.inventory(False))
             args = answer.tool_calls[0]["args"] if answer is not None and answer.tool_calls else {}
             if "about" in args and which.groupdict().get("how_many"):
                 count = f"{len(args['about'])} of the {len(self.partners)} partners"
@@ -2004,22 +2039,32 @@ class _Planner:
         """'which cars are silver?', 'which car is closest?', 'which ones are in view?': the partners
         that fit (None when ``what`` says nothing this can filter by)."""
         what = re.sub(r"^\s*ahead\b", "in front", what)  # "which cars are ahead (of us)?"
-        picked = self.by_place(what, self.partners)
+        what = re.sub(r"\bto\s+(?:our|my|the)\s+(left|right)\b", r"on the \1", what)  # "to our left"
+        words = re.findall(r"[a-z]+", what)
+        singular = " ".join(w.removesuffix("es" if w.endswith("ses") else "s") for w in words)
+        colour, category = find_colour(what), find_category(what) or find_category(singular)
+        kind_of = [p for p in self.partners if category in (None, "car") or p.get("category") == category]
+        picked = self.by_place(what, kind_of)  # "which trucks are behind us?": trucks only
         if picked is None:
-            words = re.findall(r"[a-z]+", what)
-            singular = " ".join(w.removesuffix("es" if w.endswith("ses") else "s") for w in words)
-            colour, category = find_colour(what), find_category(what) or find_category(singular)
             hidden = set(self.hidden_ids())
             facing, heading = facing_from(what), heading_from(what)
             tests = [
                 (colour, lambda p: p.get("color") == colour),
-                (category not in (None, "car"), lambda p: p.get("category") == category),
+                (  # "which cars use the milk truck model?" is about the model, not the kind
+                    category not in (None, "car") and not MODEL_ASKED_RE.search(what),
+                    lambda p: p.get("category") == category,
+                ),
                 (re.search(r"\bin view\b|\bvisible\b|\bseen\b", what), lambda p: bool(p.get("visible"))),
                 (
                     re.search(r"\bsee[- ]?through\b|\bthrough\b|\bx-?ray", what),
                     lambda p: bool(p.get("see_through")),
                 ),
                 (re.search(r"\bboxed\b", what), lambda p: bool(p.get("boxed"))),
+                (
+                    re.search(r"\b(?:transparent|translucent|faded)\b", what),
+                    lambda p: (p.get("opacity") or 1.0) < 1.0,
+                ),
+                (MODEL_ASKED_RE.search(what), lambda p: uses_model(p, what)),
                 (HIDDEN_RE.search(what), lambda p: p["id"] in hidden),
                 (facing or heading is not None, lambda p: self.facing_verdict(p, facing, heading) == "yes: "),
             ]
@@ -2500,8 +2545,11 @@ class _Planner:
         if offset.group("radial"):
             new = f"{_fmt(length)} m {offset.group('radial')}"
         else:
-            ahead = float(offset.group("ahead")) * (-1 if offset.group("back") == "behind" else 1)
-            left = float(offset.group("left")) * (-1 if offset.group("side") == "right" else 1)
+            ahead = _signed(offset.group("ahead"), offset.group("back") == "behind")
+            left = _signed(
+                offset.group("left") or offset.group("left_only"),
+                (offset.group("side") or offset.group("side_only")) == "right",
+            )
             if way in ("left", "right", "to the left", "to the right"):
                 left = length if way.endswith("left") else -length
             elif way:
@@ -3070,6 +3118,16 @@ class _Planner:
                     self.task("asset_management", f"Paint partner {ident} {own.get(ident, colour)}.", ident)
                 handled.add("colour")
         # Transparency ------------------------------------------------------------------------
+        share = re.search(rf"({NUM})\s*(?:%|percent|per cent)", lowered)
+        if (
+            share
+            and float(share.group(1)) > 100
+            and re.search(r"transparen|opa(?:que|city)|see[- ]?through", lowered)
+        ):
+            return _reply(
+                f"{share.group(1)} % is more than there is: transparency and opacity go from 0 to 100 %. "
+                "Nothing was changed."
+            )
         amount = None
         absolute = re.search(
             rf"\b(opacity|transparency)\b.*?(?:\bto\b|=|:|\bat\b)\s*({NUM})\s*(%)?", lowered
@@ -3640,8 +3698,16 @@ class RulesChatModel(BaseChatModel):
                     fresh = _Planner(ctx).plan(answer)
                     if _called(fresh) == "plan_tasks":
                         return fresh  # (else the answer names the partner: "paint car 2")
-                if HISTORY_RE.fullmatch(answer.lower()) or QUESTION_START_RE.match(answer):
-                    return _Planner(ctx).plan(answer)  # "undo", "what partners are there?": not an answer
+                if HISTORY_RE.fullmatch(answer.lower()):  # most likely "never mind", so nothing is undone
+                    last = ctx.get("last_change")
+                    return _reply(
+                        f"OK, I dropped {command[:80]!r}; nothing was changed. Say 'undo' again to take back "
+                        + (f"the last change ({last})." if last else "the last change.")
+                    )
+                if QUESTION_START_RE.match(
+                    answer
+                ):  # "what partners are there?": answered, the command dropped
+                    return _Planner(ctx).plan(answer)
                 asked = [m for m in conversation if isinstance(m, AIMessage)]
                 question = str(asked[-1].content) if asked else ""
                 if PLACE_QUESTION_RE.match(question):  # "How far, and which way?" -> "20 m ahead"

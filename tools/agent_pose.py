@@ -34,7 +34,7 @@ from chatstitch.tools.agent_common import (
     updated,
 )
 from chatstitch.tools.partners import load_partners
-from chatstitch.tools.pose import PartnerPosition, heading_to_ego_yaw, partner_to_ego
+from chatstitch.tools.pose import PartnerPosition, heading_to_ego_yaw, partner_to_ego, wrap_deg_180
 
 AGENT = "relative_pose"
 GROUND_TRUTH_MATCH_M = 2.0
@@ -484,7 +484,7 @@ def make_tools(env: Env) -> list:
             fields = orientation(scene, partner.position, **aim)
             kind, words = _way(**aim)
             how = f"to {kind} {words}"
-            off = abs((yaw_now(scene, partner) - fields["yaw_deg"] + 180) % 360 - 180) if facing else 180.0
+            off = abs(wrap_deg_180(yaw_now(scene, partner) - fields["yaw_deg"])) if facing else 180.0
             if off <= FACING_TOLERANCE_DEG:  # it does already: a turn would put it across its road
                 said = (
                     f"{partner.label()} already faces {words} (within {off:.0f} degrees); it was not turned"

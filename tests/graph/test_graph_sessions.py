@@ -741,3 +741,16 @@ def test_turning_a_partner_to_face_away_when_it_already_does_leaves_it_as_it_is(
     assert "Car 4 (black truck) already faces away from us (within 29 degrees)" in out["messages"][-1].content
     turned = _say(graph, "make car 4 face us", thread="away")["scene"].partner("4")
     assert turned.heading_deg is None and turned.yaw_deg is not None
+
+
+def test_a_change_nobody_sees_is_the_note_said(graph):
+    """'car 1 yellow, car 4 black' with car 1 out of the picture said 'Car 4 is drawn as a box ...'
+    (or 'Car 4 is already black') and not that car 1's change does not show."""
+    _loaded(graph, "unseen")
+    _say(graph, "hide car 1", thread="unseen")
+    out = _say(graph, "car 1 yellow, car 4 black", thread="unseen")
+    assert "Car 1 is out of the picture, so this does not show" in out["messages"][-1].content
+    _say(graph, "show car 5 through the buildings", thread="unseen")
+    _say(graph, "hide car 5", thread="unseen")
+    hidden = _say(graph, "which cars are hidden?", thread="unseen")["messages"][-1].content
+    assert "shown through buildings" not in hidden, hidden  # it is out of the picture

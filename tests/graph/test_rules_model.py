@@ -3352,8 +3352,12 @@ def test_a_question_or_undo_asked_back_instead_of_a_place_is_done():
     question = plan("add a white sedan ahead", partners=THREE)[1]["question"]
     name, args = _answered("add a white sedan ahead", "where is car 3?", question=question, partners=THREE)
     assert name == "reply" and args["text"].startswith("Car 3"), args
+    # "undo" for an answer most likely calls the command off: it does not take back an older change
     name, args = _answered("add a white sedan ahead", "undo", question=question, partners=THREE)
-    assert (name, args) == ("undo", {"steps": 1})
+    assert name == "reply" and args["text"] == (
+        "OK, I dropped 'add a white sedan ahead'; nothing was changed. Say 'undo' again to take back the "
+        "last change."
+    ), args
 
 
 def test_a_side_alone_for_a_way_ahead_is_not_enough_and_it_stays_the_partner_asked_about():
@@ -3544,12 +3548,14 @@ def test_a_comparison_with_a_partner_that_fits_nothing_says_so():
         assert name == "reply" and args["text"].startswith("No partner fits 'the "), args
 
 
-@pytest.mark.parametrize("answer", ["undo", "what partners are there?"])
-def test_undo_or_a_question_for_an_answer_to_which_partner_is_done(answer):
+def test_undo_or_a_question_for_an_answer_to_which_partner_is_done():
     """They were 'I still do not know which partner you mean by 'undo''."""
     question = "Which partner do you mean: car 3 (silver truck), car 5 (black truck)?"
+    answer = "what partners are there?"
     name, args = _answered("make the truck red", answer, question=question, partners=THREE)
     assert (name, args) == plan(answer, partners=THREE), args
+    name, args = _answered("make the truck red", "undo", question=question, partners=THREE, last_change="x")
+    assert args["text"].startswith("OK, I dropped 'make the truck red'") and "(x)" in args["text"], args
 
 
 @pytest.mark.parametrize(
@@ -3595,3 +3601,48 @@ def test_a_question_asked_with_a_command_is_answered_with_it():
     assert [t["instruction"] for t in args["tasks"]] == ["Paint partner 12 red."], args
     assert args["answer"] == "Car 12 (black van) is black.", args
     assert "answer" not in plan("make car 12 red", partners=TWO)[1]
+
+
+PARTNERS_WITH_LOOKS = [
+    {**PLACED_FIVE[0], "asset": "suv"},
+    {**PLACED_FIVE[1], "opacity": 0.5},
+    {**PLACED_FIVE[2], "asset": "cesium_milk_truck"},
+    *PLACED_FIVE[3:],
+]
+
+
+@pytest.mark.parametrize(
+    ("text", "ids"),
+    [
+        ("which cars use the milk truck model?", ["7"]),
+        ("which car uses the milk truck?", ["7"]),
+        ("which cars have a model?", ["3", "7"]),
+        ("which cars are transparent?", ["5"]),
+        ("which cars are to our left?", ["7", "2"]),
+        ("which trucks are behind us?", ["3"]),
+        ("which trucks are silver?", ["3"]),
+    ],
+)
+def test_which_questions_filter_by_model_opacity_side_and_kind(text, ids):
+    """These listed every partner, as if all of them fitted."""
+    name, args = plan(text, partners=PARTNERS_WITH_LOOKS)
+    assert args.get("about") == ids, args
+
+
+def test_a_which_question_it_cannot_filter_by_says_so():
+    name, args = plan("which cars are parked?", partners=PARTNERS_WITH_LOOKS)
+    assert args["text"].startswith("I cannot answer that exactly. What I know: 5 partners"), args
+
+
+def test_a_distance_alone_corrects_a_move_to_a_place():
+    """'move car 1 to 20 m ahead', 'no, 30 m' said it could only correct a move by metres."""
+    last = [
+        {"agent": "relative_pose", "instruction": "Place partner 3 20 m ahead of the ego.", "partner_id": "3"}
+    ]
+    name, args = plan("no, 30 m", partners=THREE, last_tasks=last, last_change_correctable=True)
+    assert args["tasks"][0]["instruction"] == "Place partner 3 30 m ahead of the ego.", args
+
+
+def test_more_than_all_of_it_transparent_is_refused():
+    name, args = plan("make car 5 200 % transparent", partners=THREE)
+    assert name == "reply" and args["text"].startswith("200 % is more than there is"), args
