@@ -141,12 +141,15 @@ def sqlite_checkpointer(path: str | Path):
             "sessions on disk need langgraph-checkpoint-sqlite (pip install langgraph-checkpoint-sqlite)"
         ) from None
     path = Path(path).expanduser()
+    connection = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         connection = sqlite3.connect(str(path), check_same_thread=False)
         saver = SqliteSaver(connection, serde=session_serde())
         saver.setup()
     except (OSError, sqlite3.Error) as error:  # a folder, another kind of file, a place we cannot write
+        if connection is not None:
+            connection.close()
         raise InputError(f"{path}: cannot keep sessions there ({type(error).__name__}: {error})") from None
     return saver
 

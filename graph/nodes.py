@@ -1083,9 +1083,15 @@ def _sentence(parts: list[str]) -> str:
 
 
 def answer_text(turn: TurnReport) -> str:
-    """One or two sentences: what changed (or why nothing did), then the most useful note."""
+    """One or two sentences: what changed (or why nothing did), then the most useful note; the
+    answer to a question asked with the command first ('what colour is car 2? make it red')."""
     if turn.error:
         return f"That did not work: {turn.error.rstrip('.')}. Nothing was changed."
+    said = _what_changed(turn)
+    return f"{turn.answer.rstrip()} {said}" if turn.answer else said
+
+
+def _what_changed(turn: TurnReport) -> str:
     if turn.changes:
         # five are said in full: "and 1 more change" would hide one that fits in the same words; of
         # more, the first two and the last two (the see-through and render a command ends with)
@@ -1095,8 +1101,6 @@ def answer_text(turn: TurnReport) -> str:
             else [*turn.changes[:2], *turn.changes[-2:], f"and {len(turn.changes) - 4} more changes"]
         )
         first = _sentence(shown)
-        if turn.answer:  # "what colour is car 2? make it red": the question's answer, then the change
-            first = f"{turn.answer.rstrip()} {first}"
         return first if not turn.notes else f"{first} {_sentence(turn.notes[:1])}"
     if turn.notes:
         if len(turn.notes) > 1:

@@ -379,7 +379,7 @@ WHICH_VERB_RE = re.compile(
 )
 # "how many cars are behind us?", "how many partners are silver?"
 HOW_MANY_RE = re.compile(
-    r"^\s*(?P<how_many>how\s+many)\s+(?:of\s+the\s+)?(?:[a-z]+\s+)?(?:cars?|partners?|vehicles?|ones?)\s+"
+    r"^\s*(?P<how_many>how\s+many)\s+(?:of\s+the\s+)?(?P<such>[a-z]+\s+)?(?:cars?|partners?|vehicles?|ones?)\s+"
     r"(?:are|is)\s+(?:there\s+)?(?P<what>.+)$"
 )
 DESCRIPTION_RE = re.compile(
@@ -406,6 +406,9 @@ POSITION_RE = re.compile(
 OPACITY_OF_RE = re.compile(r"^\s*what(?:'?s| is)\s+(?P<who>.+?)'s\s+(?:opacity|transparency)\W*$", re.I)
 HEADING_OF_RE = re.compile(
     r"^\s*what(?:'?s| is)\s+(?P<who>.+?)'s\s+(?:heading|direction|orientation)\W*$", re.I
+)
+MODEL_OF_RE = re.compile(
+    r"^\s*what(?:'?s| is)\s+(?:the\s+)?(?:3d\s+)?model\s+(?:of|for)\s+(?P<who>.+?)\W*$", re.I
 )
 # "what did you just do?", "what was the last change?"
 LAST_CHANGE_ASKED_RE = re.compile(
@@ -1185,7 +1188,8 @@ ADDED_NOWHERE_RE = re.compile(
 """A new partner with no place at all: 'add a white sedan'."""
 WAY_RE = re.compile(
     r"(?:\b(?:to|on)\s+(?:the|our|my)\s+)?\b(?P<way>ahead|in front|behind|left|right|forwards?|backwards?"
-    r"|back|closer|nearer|further away|farther away|next to|beside|alongside)\b(?:\s+(?:of\s+)?(?:us|me))?",
+    r"|back|closer|nearer|further away|farther away|towards?|away from|next to|beside|alongside)\b"
+    r"(?:\s+(?:of\s+)?(?:us|me))?",
     re.I,
 )
 """A way from our car ('ahead', 'to the left', 'behind us', 'closer'), with or without its metres."""
@@ -1197,6 +1201,9 @@ CANONICAL_WAY = {
     "right": "to the right",
     "nearer": "closer",
     "farther away": "further away",
+    "toward": "closer",
+    "towards": "closer",
+    "away from": "further away",
 }
 SIDE_UNSAID = ("next to", "beside", "alongside")  # a distance alone does not say which side
 AXIS_OF_WAY = {"left": "side", "right": "side", **dict.fromkeys(SIDE_UNSAID, "side")}
@@ -1283,6 +1290,10 @@ def _open_ways(text: str) -> tuple[list[re.Match], list[bool]]:
     return [m for m, has in zip(ways, numbered, strict=True) if not has], numbered
 
 
+LIST_WORDS_RE = re.compile(
+    r"\b(?:there|here|around|now|in\s+(?:the\s+)?(?:scene|picture|panorama))\b|\bdo\s+we\s+have\b|\bwe\s+have\b"
+)
+"""What a question asking for every partner may say after its noun ('... are there in the scene?')."""
 MODEL_ASKED_RE = re.compile(r"\bmodels?\b|\b3d\b|\bdrawn\s+as\b|^\s*uses?\b")
 """A question about the partners' 3D models ('which cars use the milk truck model?')."""
 NOT_A_MODEL_NAME = frozenset(
@@ -1296,6 +1307,17 @@ def uses_model(partner: dict, asked: str) -> bool:
     asset = partner.get("asset")
     words = [w for w in re.findall(r"[a-z0-9]+", asked.lower()) if w not in NOT_A_MODEL_NAME]
     return bool(asset) and all(w in re.split(r"[_\W]+", asset.lower()) for w in words)
+
+
+def kind_of_word(word: str) -> str | None:
+    """The category a word names: 'trucks' -> 'truck', 'buses', 'lorries', 'hatchbak' (a typo);
+    'car' for 'ones', 'cars' (any partner); None for a word that names no kind."""
+    for plural, single in (("ies", "y"), ("es", ""), ("s", "")):
+        if word.endswith(plural) and find_category(word[: -len(plural)] + single):
+            word = word[: -len(plural)] + single
+            break
+    close = difflib.get_close_matches(word, CATEGORY_WORDS, n=1, cutoff=0.8) if len(word) >= 5 else []
+    return find_category(word) or (find_category(close[0]) if close else None)
 
 
 def _signed(metres: str | None, negative: bool) -> float | None:
@@ -1506,7 +1528,7 @@ class _Planner:
         options = [self.label(p) for p in candidates]
         return _answer(
             "ask_user",
-            {"question": "Which partner do you mean: " + ", ".join(options) + "?", "options": options},
+            {"question": f"{WHICH_PARTNER} " + ", ".join(options) + "?", "options": options},
         )
 
     def file_for(self, text: str, kind: str) -> str | None:
@@ -1764,14 +1786,6 @@ class _Planner:
         the first phrase that describes a partner counts ('use the milk truck model for the van')."""
         lowered = text.lower()
 
-        def kind(word: str) -> str | None:  # "trucks" -> "truck", "buses", "lorries"; "ones", "cars": any
-            for plural, single in (("ies", "y"), ("es", ""), ("s", "")):
-                if word.endswith(plural) and find_category(word[: -len(plural)] + single):
-                    word = word[: -len(plural)] + single
-                    break
-            close = difflib.get_close_matches(word, CATEGORY_WORDS, n=1, cutoff=0.8) if len(word) >= 5 else []
-            return find_category(word) or (find_category(close[0]) if close else None)  # "hatchbak"
-
         for match in DESCRIPTION_RE.finditer(lowered):
             word, noun = match.group(1), match.group(2)
             # "the farthest truck": where it is is by_place's to read, what kind it is is this
@@ -1785,9 +1799,9 @@ class _Planner:
                 and PAINT_VERB.search(lowered)
             ):
                 continue  # "make them both yellow": the colour asked for, not a description
-            category = kind(word)
+            category = kind_of_word(word)
             if colour is not None and noun:  # "the silver hatchback": a colour, then what it paints
-                category = kind(noun)
+                category = kind_of_word(noun)
             if colour is None and category in (None, "car"):
                 continue
             return [
@@ -1979,8 +1993,10 @@ class _Planner:
             or WHICH_KIND_RE.match(lowered)
         )
         if answer is None and which:
-            answer = self.which(which.group("what"))
-            if answer is None and re.search(r"[a-z]", re.sub(r"\bthere\b", "", which.group("what"))):
+            such = which.groupdict().get("such")  # "how many red cars are behind us?": the red ones
+            what = f"{such.strip()} {which.group('what')}" if such else which.group("what")
+            answer = self.which(what)
+            if answer is None and re.search(r"[a-z]", LIST_WORDS_RE.sub("", which.group("what"))):
                 # "which cars are parked?": not a list of every partner, as if all of them were
                 return _reply("I cannot answer that exactly. What I know: " + self.inventory(False))
             args = answer.tool_calls[0]["args"] if answer is not None and answer.tool_calls else {}
@@ -2009,7 +2025,11 @@ class _Planner:
         if len(between) != 2:
             return None
         first, second = self.one(between[0]), self.one(between[1])
-        unfit = [part for part in between if not self.ids_in(part) and DESCRIPTION_RE.search(part)]
+        unfit = [
+            part
+            for part in between
+            if not explicit_ids(part) and (self.described(part) == [] or UNFIT_RE.search(part))
+        ]
         if unfit and self.partners:  # "is the van closer than the black truck?" with no black truck
             words = re.sub(
                 r"^\W*(?:is|are)\s+|\s+(?:closer|nearer|further|farther)(?:\s+away)?\s*$", "", unfit[0]
@@ -2040,11 +2060,15 @@ class _Planner:
         that fit (None when ``what`` says nothing this can filter by)."""
         what = re.sub(r"^\s*ahead\b", "in front", what)  # "which cars are ahead (of us)?"
         what = re.sub(r"\bto\s+(?:our|my|the)\s+(left|right)\b", r"on the \1", what)  # "to our left"
-        words = re.findall(r"[a-z]+", what)
-        singular = " ".join(w.removesuffix("es" if w.endswith("ses") else "s") for w in words)
-        colour, category = find_colour(what), find_category(what) or find_category(singular)
-        kind_of = [p for p in self.partners if category in (None, "car") or p.get("category") == category]
-        picked = self.by_place(what, kind_of)  # "which trucks are behind us?": trucks only
+        colour = find_colour(what)
+        category = next((k for w in re.findall(r"[a-z]+", what) if (k := kind_of_word(w))), None)
+        kind_of = [  # "which trucks are behind us?", "how many red cars are behind us?": those only
+            p
+            for p in self.partners
+            if (category in (None, "car") or p.get("category") == category)
+            and (colour is None or p.get("color") == colour)
+        ]
+        picked = self.by_place(what, kind_of)
         if picked is None:
             hidden = set(self.hidden_ids())
             facing, heading = facing_from(what), heading_from(what)
@@ -2064,7 +2088,12 @@ class _Planner:
                     re.search(r"\b(?:transparent|translucent|faded)\b", what),
                     lambda p: (p.get("opacity") or 1.0) < 1.0,
                 ),
-                (MODEL_ASKED_RE.search(what), lambda p: uses_model(p, what)),
+                (
+                    MODEL_ASKED_RE.search(what),
+                    (lambda p: not p.get("asset"))
+                    if re.search(r"\b(?:no|without)\b", what)
+                    else (lambda p: uses_model(p, what)),
+                ),
                 (HIDDEN_RE.search(what), lambda p: p["id"] in hidden),
                 (facing or heading is not None, lambda p: self.facing_verdict(p, facing, heading) == "yes: "),
             ]
@@ -2246,7 +2275,7 @@ class _Planner:
         """The planner's answer to a command: a plan, a question back, undo/redo or a reply."""
         text = unicodedata.normalize("NFKC", text)  # "car ３" (a full-width digit) is car 3
         answer = self.read(text)
-        if _called(answer) == "ask_user" and re.search(MOVE_VERB, text, re.I):
+        if _called(answer) == "ask_user" and answer.tool_calls[0]["args"]["question"] == MOVE_QUESTION:
             unknown = [i for i in explicit_ids(text) if i not in self.ids]
             if unknown:  # "move car 9": how far is no question for a car not there
                 return self.no_such(unknown, ". Nothing was changed.")
@@ -2308,6 +2337,8 @@ class _Planner:
             stripped = f"where is {position.group('who') or position.group('of')}?"
         if opacity := OPACITY_OF_RE.match(stripped):  # "what is car 4's opacity?"
             stripped = f"how transparent is {opacity.group('who')}?"
+        if model_of := MODEL_OF_RE.match(stripped):  # "what is the model of car 2?"
+            stripped = f"what model does {model_of.group('who')} use?"
         if heading_of := HEADING_OF_RE.match(stripped):  # "what's car 1's heading?"
             stripped = f"which way is {heading_of.group('who')} facing?"
         if LAST_CHANGE_ASKED_RE.fullmatch(stripped):
@@ -2354,7 +2385,7 @@ class _Planner:
             about = asked.tool_calls[0]["args"].get("about", []) if asked is not None else []
             self.clause_ids = [i for i in about if i in self.ids] or self.clause_ids
             planned = self.plan(both.group("command"))
-            if asked is not None and _called(planned) == "plan_tasks":
+            if _called(asked) == "reply" and _called(planned) == "plan_tasks":
                 args = planned.tool_calls[0]["args"]
                 planned = _answer("plan_tasks", {**args, "answer": asked.tool_calls[0]["args"]["text"]})
             return planned
@@ -2542,6 +2573,11 @@ class _Planner:
             )
         index, offset = found[0]
         length, way = float(match.group("length")), (match.group("way") or "").lower()
+        if offset.group("radial") and way:
+            return _reply(
+                f"The last move was {offset.group('radial')}; say the new one whole ('move it "
+                f"{_fmt(length)} m {way}'). Nothing was changed."
+            )
         if offset.group("radial"):
             new = f"{_fmt(length)} m {offset.group('radial')}"
         else:
@@ -3422,6 +3458,9 @@ class _Planner:
         return str(max(numbers, default=0) + 1)
 
 
+WHICH_PARTNER = "Which partner do you mean:"
+CARRIED_RE = re.compile(r"Which partner do you mean for (['\"])(?P<command>.+?)\1:")
+"""A 'which partner?' that carries the command an earlier answer completed ('move the truck 5 m forward')."""
 NOTHING_RE = re.compile(r"\W*(?:neither|none|cancel|never ?mind|forget it|nothing|no)\b", re.I)
 """An answer to a question back that calls the command off."""
 
@@ -3435,11 +3474,12 @@ def placed_by_answer(ctx: dict, command: str, answer: str) -> AIMessage:
     completed = None if explicit_ids(answer) else with_place(command, answer)
     if completed is not None:
         planned = _Planner(ctx).plan(completed)
-        asks_again = _called(planned) == "ask_user" and PLACE_QUESTION_RE.match(
-            planned.tool_calls[0]["args"]["question"]
-        )
-        if not asks_again:
+        asked = planned.tool_calls[0]["args"] if _called(planned) == "ask_user" else None
+        if asked is None:
             return planned
+        if not PLACE_QUESTION_RE.match(asked["question"]):  # "which truck?": asked about the whole command
+            carried = asked["question"].replace(WHICH_PARTNER, f"{WHICH_PARTNER[:-1]} for {completed!r}:", 1)
+            return _answer("ask_user", {**asked, "question": carried}) if len(carried) <= 300 else planned
     elif NOTHING_RE.match(answer):
         return _reply("OK, nothing was changed.")
     elif explicit_ids(answer) or not (WAY_RE.search(answer) or DISTANCE_RE.search(answer)):
@@ -3710,6 +3750,8 @@ class RulesChatModel(BaseChatModel):
                     return _Planner(ctx).plan(answer)
                 asked = [m for m in conversation if isinstance(m, AIMessage)]
                 question = str(asked[-1].content) if asked else ""
+                if carried := CARRIED_RE.match(question):  # the command as an earlier answer completed it
+                    command = carried.group("command")
                 if PLACE_QUESTION_RE.match(question):  # "How far, and which way?" -> "20 m ahead"
                     return placed_by_answer(ctx, command, answer)
                 forced = resolve_answer(answer, ctx, question)

@@ -28,8 +28,7 @@ class PlanArgs(_Args):
     tasks: list[SubTask] = Field(min_length=1, max_length=60, description="the sub-tasks, any order")
     answer: str | None = Field(
         default=None,
-        min_length=1,
-        max_length=600,
+        max_length=1000,
         description="the answer to a question asked together with the command ('what colour is car 2? make "
         "it red'), read from the context; said before the changes",
     )

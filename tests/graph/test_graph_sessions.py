@@ -290,6 +290,8 @@ def test_answer_counts_the_changes_it_does_not_list():
     assert answer_text(TurnReport(notes=["car 2 already looks that way"])) == "Car 2 already looks that way."
     asked = TurnReport(answer="Car 2 (silver truck) is silver.", changes=["car 2 is now red"])
     assert answer_text(asked) == "Car 2 (silver truck) is silver. Car 2 is now red."
+    unchanged = TurnReport(answer="Car 2 faces us.", notes=["car 2 already faces us"])
+    assert answer_text(unchanged) == "Car 2 faces us. Car 2 already faces us."
     assert answer_text(TurnReport(notes=["Which rig? Allowed: street."])) == "Which rig? Allowed: street."
 
 

@@ -3646,3 +3646,72 @@ def test_a_distance_alone_corrects_a_move_to_a_place():
 def test_more_than_all_of_it_transparent_is_refused():
     name, args = plan("make car 5 200 % transparent", partners=THREE)
     assert name == "reply" and args["text"].startswith("200 % is more than there is"), args
+
+
+def test_a_question_that_asks_back_with_a_command_is_no_answer_to_attach():
+    """'where is it? box car 2' with no focus: the question asked which partner; attaching its
+    'text' raised KeyError and failed the turn."""
+    name, args = plan("where is it? box car 2", partners=THREE)
+    assert name == "plan_tasks" and "answer" not in args, args
+
+
+def test_which_partner_after_a_completed_place_keeps_the_completed_command():
+    """'move the truck' -> how far? -> '5 m forward' -> which truck? -> 'car 3' asked how far again,
+    for ever."""
+    question = plan("move the truck", partners=THREE)[1]["question"]
+    name, asked = _answered("move the truck", "5 m forward", question=question, partners=THREE)
+    assert name == "ask_user" and asked["question"].startswith(
+        "Which partner do you mean for 'move the truck 5 m forward': car 3"
+    ), asked
+    name, args = _answered("move the truck", "car 3", question=asked["question"], partners=THREE)
+    assert [t["instruction"] for t in args["tasks"]] == ["Move partner 3 by 5 m ahead and 0 m to the left."]
+
+
+@pytest.mark.parametrize(
+    ("command", "answer"), [("move car 3", "3 m towards us"), ("move car 3 towards us", "3 m")]
+)
+def test_towards_us_answers_how_far(command, answer):
+    question = plan(command, partners=THREE)[1]["question"]
+    name, args = _answered(command, answer, question=question, partners=THREE)
+    assert [t["instruction"] for t in args["tasks"]] == ["Move partner 3 3 m closer."], args
+
+
+def test_a_radial_move_corrected_with_a_way_asks_for_the_whole_move():
+    last = [{"agent": "relative_pose", "instruction": "Move partner 3 4 m closer.", "partner_id": "3"}]
+    name, args = plan("no, 6 m ahead", partners=THREE, last_tasks=last, last_change_correctable=True)
+    assert name == "reply" and args["text"].startswith("The last move was closer"), args
+
+
+@pytest.mark.parametrize(
+    ("text", "ids"),
+    [
+        ("how many red cars are behind us?", ["7"]),
+        ("which lorries are behind us?", ["3"]),
+        ("what is the model of car 7?", None),
+        ("which cars have no model?", ["5", "2", "4"]),
+    ],
+)
+def test_which_questions_keep_their_qualifiers(text, ids):
+    name, args = plan(text, partners=PARTNERS_WITH_LOOKS)
+    if ids is None:  # about one partner: its model
+        assert args["text"] == "Car 7 (red suv) uses the cesium_milk_truck model.", args
+    else:
+        assert args.get("about") == ids, args
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "how far is the nearest car from car 2?",
+        "is car 2 hidden from the view?",
+        "how many cars are there in the scene?",
+    ],
+)
+def test_questions_that_name_no_unknown_partner_are_not_refused(text):
+    name, args = plan(text, partners=PARTNERS_WITH_LOOKS)
+    assert not args["text"].startswith(("No partner fits", "I cannot answer")), args
+
+
+def test_a_place_asked_for_in_an_empty_scene_is_still_asked():
+    name, args = plan("add a white sedan on the left and move it 2 m forward", partners=[])
+    assert name == "ask_user" and args["question"].startswith("How far"), args
