@@ -618,8 +618,7 @@ ALL_RE = re.compile(
     r"|\beverything\b|\beveryone\b|\beverybody\b|\b(?:for|on|to)\s+(?:them\s+)?all\b(?!\s+(?:but|except)\b)"
     r"(?!\s+(?!(?:the|of|partners?|cars?|vehicles?|please|pls)\b)[a-z]{3,})"  # "for all trucks": a kind
     # "hide all", "colour all red" (not "make all trucks red": that is a description)
-    r"|\b(?:hide|unhide|show|box|mark|remove|delete|colou?r|paint|make)\s+all\b(?=\s*(?:[a-z]+\s*)?[.!?]*\s*$)"
-    rf"(?!\s+{KIND_WORD}(?:e?s)?\b)",  # "remove all vans": a kind, not every partner
+    r"|\b(?:hide|unhide|show|box|mark|remove|delete|colou?r|paint|make)\s+all\b(?=\s*(?:[a-z]+\s*)?[.!?]*\s*$)",
     re.I,
 )
 # how users name a method: "with udis", "using calibration", "the sv-udis method"
@@ -1309,6 +1308,15 @@ def uses_model(partner: dict, asked: str) -> bool:
     return bool(asset) and all(w in re.split(r"[_\W]+", asset.lower()) for w in words)
 
 
+def every_partner(text: str) -> bool:
+    """Whether the text means every partner ('hide all', 'all cars', 'everything'), not all of one
+    kind ('remove all vans', 'hide all lorries', 'delete all hatchbaks' with its typo)."""
+    if not ALL_RE.search(text):
+        return False
+    after = re.search(r"\b(?:all|every|each)\s+(?:the\s+)?([a-z]+)", text, re.I)
+    return not (after and kind_of_word(after.group(1).lower()) not in (None, "car"))
+
+
 def kind_of_word(word: str) -> str | None:
     """The category a word names: 'trucks' -> 'truck', 'buses', 'lorries', 'hatchbak' (a typo);
     'car' for 'ones', 'cars' (any partner); None for a word that names no kind."""
@@ -1611,7 +1619,7 @@ class _Planner:
             return ids
         if self.new_ids:
             return list(self.new_ids)
-        if allow_all and ALL_RE.search(text):
+        if allow_all and every_partner(text):
             if HIDDEN_RE.search(text.lower()):  # "hide every car behind a building": those hidden
                 return self.hidden_ids() or _reply(self.none_hidden())
             return ["all"]
@@ -3014,7 +3022,7 @@ class _Planner:
         ):
             # remove_partner takes one id: "all" becomes one task per partner (undo brings them back)
             everyone = (
-                ALL_RE.search(lowered)
+                every_partner(lowered)
                 and not explicit_ids(text)
                 and not self.forced
                 and not EXCEPT_RE.search(lowered)
@@ -3101,7 +3109,7 @@ class _Planner:
             description = model.group(1).strip()
             # the partner is described outside the model's own words ("use the milk truck model for it")
             outside = lowered[: model.start(1)] + " " + lowered[model.end(1) :]
-            everyone = ALL_RE.search(outside) and not explicit_ids(outside) and not EXCEPT_RE.search(outside)
+            everyone = every_partner(outside) and not explicit_ids(outside) and not EXCEPT_RE.search(outside)
             targets = list(self.ids) if everyone else self.resolve(outside, allow_all=False)
             if isinstance(targets, AIMessage):
                 return targets

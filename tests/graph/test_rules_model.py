@@ -3377,6 +3377,8 @@ def test_a_side_alone_for_a_way_ahead_is_not_enough_and_it_stays_the_partner_ask
         ("remove all vans", ["2"]),
         ("hide all suvs", ["7"]),
         ("hide all lorries", ["3", "5"]),
+        ("remove all hatchbaks", ["4"]),  # a typo of a kind is that kind too
+        ("use the sedan model for all vans", ["2"]),
     ],
 )
 def test_all_of_a_kind_is_that_kind_not_every_partner(text, ids):
