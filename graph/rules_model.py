@@ -410,6 +410,12 @@ HEADING_OF_RE = re.compile(
 MODEL_OF_RE = re.compile(
     r"^\s*what(?:'?s| is)\s+(?:the\s+)?(?:3d\s+)?model\s+(?:of|for)\s+(?P<who>.+?)\W*$", re.I
 )
+ASKED_AS = (  # a question about one of a partner's values, in the wording its reader takes
+    (POSITION_RE, "where is {}?"),  # "what is car 9's position?", "what's the location of the van?"
+    (OPACITY_OF_RE, "how transparent is {}?"),  # "what is car 4's opacity?"
+    (MODEL_OF_RE, "what model does {} use?"),  # "what is the model of car 2?"
+    (HEADING_OF_RE, "which way is {} facing?"),  # "what's car 1's heading?"
+)
 # "what did you just do?", "what was the last change?"
 LAST_CHANGE_ASKED_RE = re.compile(
     r"\s*what\s+(?:did\s+you\s+(?:just\s+)?(?:do|change)|have\s+you\s+(?:just\s+)?(?:done|changed)"
@@ -604,15 +610,6 @@ MODEL_PHRASES = tuple(
         rf"([a-z][a-z ]*?)(?:\s+model)?{_TO_END}",
     )
 )
-KIND_WORD = r"(?:truck|van|suv|sedan|bus|hatchback|pickup|jeep|lorry|lorrie|coach|taxi|cab)"
-"""A kind of partner ('vans', 'buses', 'lorries' with their plural ending)."""
-# "which trucks are silver?", "what vans are behind us?"
-WHICH_KIND_RE = re.compile(rf"^\s*(?:which|what)\s+(?P<what>{KIND_WORD}\w*\s+(?:is|are)\s+.+)$")
-# "how many trucks are there?", "how many red vans do we have?"
-HOW_MANY_KIND_RE = re.compile(
-    rf"^\s*(?P<how_many>how\s+many)\s+(?P<what>(?:[a-z]+\s+)?{KIND_WORD}\w*)\s+"
-    r"(?:are\s+there|do\s+we\s+have|are\s+in\s+the\s+(?:scene|picture))\b"
-)
 ALL_RE = re.compile(
     r"\b(all|every|each)\b\s*(?:the\s+)?(?:partners?|cars?|vehicles?|of them)|\bthem all\b"
     r"|\beverything\b|\beveryone\b|\beverybody\b|\b(?:for|on|to)\s+(?:them\s+)?all\b(?!\s+(?:but|except)\b)"
@@ -643,6 +640,24 @@ CATEGORY_WORDS = (
     "coach",
     "taxi",
     "cab",
+)
+KIND_WORD = (
+    "(?:"
+    + "|".join(
+        form
+        for word in CATEGORY_WORDS
+        if word != "car"
+        for form in ((word, word[:-1] + "ie") if word.endswith("y") else (word,))
+    )
+    + ")"
+)
+"""A kind of partner, the start of its name with any plural ending ('vans', 'buses', 'lorries')."""
+# "which trucks are silver?", "what vans are behind us?"
+WHICH_KIND_RE = re.compile(rf"^\s*(?:which|what)\s+(?P<what>{KIND_WORD}\w*\s+(?:is|are)\s+.+)$")
+# "how many trucks are there?", "how many red vans do we have?"
+HOW_MANY_KIND_RE = re.compile(
+    rf"^\s*(?P<how_many>how\s+many)\s+(?P<what>(?:[a-z]+\s+)?{KIND_WORD}\w*)\s+"
+    r"(?:are\s+there|do\s+we\s+have|are\s+in\s+the\s+(?:scene|picture))\b"
 )
 
 AGENT_BY_TOOL = {
@@ -1261,15 +1276,16 @@ def with_place(command: str, answer: str) -> str | None:
     text = metres_said(metric_distances(command.strip().rstrip(".!")))
     open_ways, numbered = _open_ways(text)
     and_more = " and " if any(numbered) else " "
-    if gps_from(said) is None and WAY_RE.search(said):
+    gps = gps_from(said)
+    if gps is None and WAY_RE.search(said):
         ahead_m, left_m = offset_axes(said)
         given = {"ahead": ahead_m is not None or RADIAL_WORD_RE.search(said), "side": left_m is not None}
         if any(not given[AXIS_OF_WAY.get(found.group("way").lower(), "ahead")] for found in open_ways):
             return None  # "add a white sedan ahead" -> "3 m to the right": how far ahead is still unsaid
-    if WAY_RE.search(said) or gps_from(said) is not None:  # the answer says where: it replaces the open ways
+    if WAY_RE.search(said) or gps is not None:  # the answer says where: it replaces the open ways
         for found in reversed(open_ways):
             text = text[: found.start()] + text[found.end() :]
-        where = f"at {said}" if gps_from(said) is not None and not re.match(r"\s*at\b", said) else said
+        where = f"at {said}" if gps is not None and not re.match(r"\s*at\b", said) else said
         kept = re.sub(r"(?:\s*(?:,|\band\b))+\s*$", "", text.rstrip())
         return f"{kept}{and_more}{where}"
     distance = re.fullmatch(rf"({NUM}\s*{LENGTH_UNIT})", said.strip(), re.I)
@@ -2341,14 +2357,9 @@ class _Planner:
                 flags=re.I,
             )
             stripped = f"{head} {other.group('rest') or ''}".strip()
-        if position := POSITION_RE.match(stripped):  # "what is car 9's position?"
-            stripped = f"where is {position.group('who') or position.group('of')}?"
-        if opacity := OPACITY_OF_RE.match(stripped):  # "what is car 4's opacity?"
-            stripped = f"how transparent is {opacity.group('who')}?"
-        if model_of := MODEL_OF_RE.match(stripped):  # "what is the model of car 2?"
-            stripped = f"what model does {model_of.group('who')} use?"
-        if heading_of := HEADING_OF_RE.match(stripped):  # "what's car 1's heading?"
-            stripped = f"which way is {heading_of.group('who')} facing?"
+        for pattern, wording in ASKED_AS:  # "what is car 9's position?" -> "where is car 9?"
+            if found := pattern.match(stripped):
+                stripped = wording.format(found.group("who") or found.groupdict().get("of"))
         if LAST_CHANGE_ASKED_RE.fullmatch(stripped):
             return _reply(self.last_change_words())
         stripped = self.borrowed_colour(metric_distances(stripped))
