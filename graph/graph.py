@@ -35,6 +35,7 @@ from chatstitch.errors import InputError
 from chatstitch.graph.context import Context
 from chatstitch.graph.nodes import Agents, tool_error_text
 from chatstitch.graph.routing import route_after_apply, route_after_planning
+from chatstitch.graph.run_input import checked
 from chatstitch.graph.state import AGENTS, ALL_AGENTS, InputState, OutputState, State
 from chatstitch.graph.tool_node import SerialToolNode
 from chatstitch.tools import (
@@ -247,7 +248,7 @@ def build_graph(
         builder.add_conditional_edges(agent, route_after_apply, after_apply)
     builder.add_edge("compose", END)
     builder.add_edge("respond", END)
-    graph = builder.compile(checkpointer=with_session_serde(checkpointer), name="chatstitch")
+    graph = checked(builder.compile(checkpointer=with_session_serde(checkpointer), name="chatstitch"))
     if checkpointer is not None:
         try:
             from langgraph._internal._constants import CONFIG_KEY_DURABILITY
