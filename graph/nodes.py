@@ -51,7 +51,7 @@ from chatstitch.errors import ChatStitchError, validation_message
 from chatstitch.graph.compose import compose
 from chatstitch.graph.context import Context
 from chatstitch.graph.rules_model import RulesChatModel
-from chatstitch.graph.scene import PartnerState, Scene
+from chatstitch.graph.scene import Scene
 from chatstitch.graph.state import (
     STAGE,
     CallRecord,
@@ -63,6 +63,7 @@ from chatstitch.graph.state import (
 from chatstitch.graph.titles import AGENT_TITLES
 from chatstitch.graph.tool_node import SerialToolNode
 from chatstitch.tools.agent_common import Env, apply_patch, cars_phrase
+from chatstitch.tools.agent_pose import facing_words
 from chatstitch.tools.agent_render import renderer_available, video_available
 from chatstitch.tools.agent_tasks import PLANNER_SCHEMAS, PlanArgs, planner_tools
 
@@ -244,19 +245,9 @@ def returned_words(before: Scene, after: Scene, only: set[str] | None = None) ->
         if partner.position != was.position:  # where it is now (a redo of one of several moves: not "back")
             out.append(f"{name} is {partner.distance_m or 0:.0f} m away")
         if (partner.heading_deg, partner.yaw_deg) != (was.heading_deg, was.yaw_deg):
-            out.append(f"{name} {_facing_words(partner)}")
+            out.append(f"{name} {facing_words(partner.heading_deg, partner.yaw_deg)}")
     out += [f"{p.label()} is gone" for i, p in old.items() if only is None or i in only]
     return out
-
-
-def _facing_words(partner: PartnerState) -> str:
-    """'faces 75 degrees from north' / 'faces 30 degrees left of our heading': its orientation now."""
-    if partner.heading_deg is not None:
-        return f"faces {partner.heading_deg % 360:.0f} degrees from north"
-    yaw = ((partner.yaw_deg or 0.0) + 180) % 360 - 180
-    if abs(yaw) < 0.5:
-        return "faces the way we do"
-    return f"faces {abs(yaw):.0f} degrees {'left' if yaw > 0 else 'right'} of our heading"
 
 
 def _changes_words(count: int) -> str:

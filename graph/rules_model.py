@@ -34,7 +34,8 @@ from langchain_core.messages import AIMessage, BaseMessage, HumanMessage, System
 from langchain_core.outputs import ChatGeneration, ChatResult
 from langchain_core.utils.function_calling import convert_to_openai_tool
 
-from chatstitch.tools.agent_pose import FACING_TOLERANCE_DEG, MAX_OFFSET_M
+from chatstitch.tools.agent_pose import FACING_TOLERANCE_DEG, MAX_OFFSET_M, facing_words
+from chatstitch.tools.pose import degrees_apart, wrap_deg_180
 
 CONTEXT_RE = re.compile(r"<context>\s*(\{.*\})\s*</context>", re.S)
 NUM = r"[-+]?\d+(?:\.\d+)?"
@@ -682,11 +683,6 @@ HELP = (
 # ---------------------------------------------------------------------------- small helpers
 
 
-def _off(a: float, b: float) -> float:
-    """How many degrees apart two directions are (0 to 180)."""
-    return abs((a - b + 180) % 360 - 180)
-
-
 def _num(text: str) -> float:
     value = float(text)
     return int(value) if value.is_integer() else value
@@ -1106,7 +1102,7 @@ FACING_ASKED_RE = re.compile(
 
 def yaw_words(yaw: float) -> str:
     """'the same way as us', 'the opposite way to us', '30 degrees to our left' (from our heading)."""
-    yaw = (yaw + 180) % 360 - 180
+    yaw = wrap_deg_180(yaw)
     if yaw == 0:
         return "the same way as us"
     if abs(yaw) == 180:
@@ -1894,12 +1890,16 @@ class _Planner:
                 if facing or heading is not None:
                     verdict = self.facing_verdict(partner, facing, heading)
                 _, yaw, towards = self.orientation_of(partner)
-                if yaw is not None and towards is not None and _off(yaw, towards) <= FACING_TOLERANCE_DEG:
+                if (
+                    yaw is not None
+                    and towards is not None
+                    and degrees_apart(yaw, towards) <= FACING_TOLERANCE_DEG
+                ):
                     said += ", towards us"
                 elif (
                     yaw is not None
                     and towards is not None
-                    and _off(yaw, towards + 180) <= FACING_TOLERANCE_DEG
+                    and degrees_apart(yaw, towards + 180) <= FACING_TOLERANCE_DEG
                 ):
                     said += ", away from us"
             lines.append(f"{verdict}{self.label(partner)} {said}")
@@ -1929,14 +1929,20 @@ class _Planner:
                     return ""
                 return (
                     "yes: "
-                    if _off(own_yaw, towards + (180 if args["facing"] == "away" else 0))
+                    if degrees_apart(own_yaw, towards + (180 if args["facing"] == "away" else 0))
                     <= FACING_TOLERANCE_DEG
                     else "no: "
                 )
-            return "" if own_yaw is None else "yes: " if _off(own_yaw, args["yaw_deg"]) <= 22.5 else "no: "
+            return (
+                ""
+                if own_yaw is None
+                else "yes: "
+                if degrees_apart(own_yaw, args["yaw_deg"]) <= 22.5
+                else "no: "
+            )
         if heading is None or own_heading is None:
             return ""
-        return "yes: " if _off(own_heading, heading) <= 22.5 else "no: "
+        return "yes: " if degrees_apart(own_heading, heading) <= 22.5 else "no: "
 
     @staticmethod
     def said(partner: dict, asked: str, named: str | None, behind: bool) -> tuple[str, str]:
@@ -1959,15 +1965,7 @@ class _Planner:
             model = partner.get("asset")
             return "", f"uses the {model} model" if model else "has no 3D model chosen yet"
         if asked == "heading":  # "which way is car 3 facing?"
-            heading, yaw = partner.get("heading_deg"), partner.get("yaw_deg")
-            if heading is not None:
-                return "", f"faces {heading:.0f} degrees from north, clockwise"
-            yaw = None if yaw is None else (yaw + 180) % 360 - 180  # within [-180, 180)
-            if yaw is None or abs(yaw) < 1:
-                return "", "faces the way we do"
-            if abs(yaw) > 179:
-                return "", "faces the opposite way to us"
-            return "", f"faces {abs(yaw):.0f} degrees to the {'left' if yaw > 0 else 'right'} of our heading"
+            return "", facing_words(partner.get("heading_deg"), partner.get("yaw_deg"))
         if asked == "opacity":
             opacity = partner.get("opacity")
             opacity = 1.0 if opacity is None else opacity

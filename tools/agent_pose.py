@@ -34,7 +34,13 @@ from chatstitch.tools.agent_common import (
     updated,
 )
 from chatstitch.tools.partners import load_partners
-from chatstitch.tools.pose import PartnerPosition, heading_to_ego_yaw, partner_to_ego, wrap_deg_180
+from chatstitch.tools.pose import (
+    PartnerPosition,
+    degrees_apart,
+    heading_to_ego_yaw,
+    partner_to_ego,
+    wrap_deg_180,
+)
 
 AGENT = "relative_pose"
 GROUND_TRUTH_MATCH_M = 2.0
@@ -283,10 +289,6 @@ def _overlaps(scene: Scene, partner: PartnerState) -> list[str]:
     return [f"{partner.label()} overlaps {' and '.join(near)} (check its place)"]
 
 
-def _wrapped_yaw(yaw_deg: float) -> float:
-    return (yaw_deg + 180) % 360 - 180
-
-
 def orientation(
     scene: Scene,
     position: PartnerPosition,
@@ -300,14 +302,14 @@ def orientation(
     if heading_deg is not None:
         return {"heading_deg": heading_deg % 360, "yaw_deg": None}
     if yaw_deg is not None:
-        return {"yaw_deg": _wrapped_yaw(yaw_deg), "heading_deg": None}
+        return {"yaw_deg": wrap_deg_180(yaw_deg), "heading_deg": None}
     if facing is None:
         return None
     x, y, _ = partner_to_ego(scene.ego, position)
     if math.hypot(x, y) < 0.5:
         raise InputError("it would stand where our car is: give it a heading instead of facing us")
     towards_ego = math.degrees(math.atan2(-y, -x))  # the yaw is counter-clockwise from our heading
-    return {"yaw_deg": _wrapped_yaw(towards_ego + (180 if facing == "away" else 0)), "heading_deg": None}
+    return {"yaw_deg": wrap_deg_180(towards_ego + (180 if facing == "away" else 0)), "heading_deg": None}
 
 
 FACING_WORDS = {"ego": "us", "away": "away from us"}
@@ -336,12 +338,25 @@ def _way(
         return "face", FACING_WORDS[facing]
     if yaw_deg is None:
         return None
-    yaw = _wrapped_yaw(yaw_deg)
+    yaw = wrap_deg_180(yaw_deg)
     if yaw == 0:
         return "face", "the same way as us"
     if abs(yaw) == 180:
         return "face", "the opposite way to us"
     return "face", f"{abs(yaw):g} degrees to our {'left' if yaw > 0 else 'right'}"
+
+
+def facing_words(heading_deg: float | None, yaw_deg: float | None) -> str:
+    """'faces 75 degrees from north, clockwise' / 'faces 30 degrees to the left of our heading' /
+    'faces the way we do': a partner's orientation now, from north when it has a heading."""
+    if heading_deg is not None:
+        return f"faces {heading_deg % 360:.0f} degrees from north, clockwise"
+    yaw = wrap_deg_180(yaw_deg or 0.0)
+    if abs(yaw) < 0.5:
+        return "faces the way we do"
+    if abs(yaw) > 179.5:
+        return "faces the opposite way to us"
+    return f"faces {abs(yaw):.0f} degrees to the {'left' if yaw > 0 else 'right'} of our heading"
 
 
 def _placed_facing_words(**turned: Any) -> str:
@@ -484,7 +499,7 @@ def make_tools(env: Env) -> list:
             fields = orientation(scene, partner.position, **aim)
             kind, words = _way(**aim)
             how = f"to {kind} {words}"
-            off = abs(wrap_deg_180(yaw_now(scene, partner) - fields["yaw_deg"])) if facing else 180.0
+            off = degrees_apart(yaw_now(scene, partner), fields["yaw_deg"]) if facing else 180.0
             if off <= FACING_TOLERANCE_DEG:  # it does already: a turn would put it across its road
                 said = (
                     f"{partner.label()} already faces {words} (within {off:.0f} degrees); it was not turned"
@@ -496,7 +511,7 @@ def make_tools(env: Env) -> list:
             if partner.heading_deg is not None:
                 fields = {"heading_deg": (partner.heading_deg + by_deg) % 360, "yaw_deg": None}
             else:  # the yaw is counter-clockwise
-                fields = {"yaw_deg": _wrapped_yaw((partner.yaw_deg or 0.0) - by_deg), "heading_deg": None}
+                fields = {"yaw_deg": wrap_deg_180((partner.yaw_deg or 0.0) - by_deg), "heading_deg": None}
             how = f"{abs(by_deg):g} degrees {'clockwise' if by_deg > 0 else 'anticlockwise'}"
         turned = locate(env, runtime, scene, updated(partner, **fields))
         return f"turned partner {turned.id} {how}", patch(

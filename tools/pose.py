@@ -135,6 +135,11 @@ def wrap_deg_180(angle_deg: float) -> float:
     return wrapped + 0.0  # no -0.0
 
 
+def degrees_apart(a_deg: float, b_deg: float) -> float:
+    """How many degrees apart two directions are, 0 to 180."""
+    return abs(wrap_deg_180(a_deg - b_deg))
+
+
 def wrap_deg_360(angle_deg: float) -> float:
     """``angle_deg`` wrapped to [0, 360)."""
     wrapped = math.fmod(angle_deg, 360.0)

@@ -680,7 +680,7 @@ def test_a_redo_says_where_a_partner_faces_now_and_a_change_out_of_the_picture_i
     for command in ("turn car 4 to face north-east", "turn car 4 30 degrees right", "again", "undo 2"):
         _say(graph, command, thread="redo-facing")
     redone = _say(graph, "redo", thread="redo-facing")["messages"][-1].content
-    assert redone.endswith("; now car 4 faces 75 degrees from north."), redone
+    assert redone.endswith("; now car 4 faces 75 degrees from north, clockwise."), redone
     _say(graph, "hide car 3", thread="redo-facing")
     painted = _say(graph, "make car 3 red", thread="redo-facing")["messages"][-1].content
     assert "Car 3 is out of the picture, so this does not show; 'show car 3 again' draws it." in painted

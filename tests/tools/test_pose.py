@@ -14,6 +14,7 @@ from chatstitch.tools.pose import (
     MAX_PARTNER_RANGE_M,
     GeoPose,
     PartnerPosition,
+    degrees_apart,
     ego_to_enu,
     ego_to_gps,
     ego_yaw_to_heading,
@@ -22,6 +23,7 @@ from chatstitch.tools.pose import (
     gps_to_ego_many,
     heading_to_ego_yaw,
     partner_to_ego,
+    wrap_deg_180,
 )
 
 LATITUDES = [0.0, 39.95, 60.0, -33.0]
@@ -289,3 +291,16 @@ def test_input_error_is_a_value_error_with_exit_code_2():
         gps_to_ego(EGO, 91.0, 0.0)
     assert isinstance(info.value, InputError)
     assert info.value.exit_code == 2
+
+
+@pytest.mark.parametrize(
+    ("a", "b", "apart"),
+    [(10, 350, 20), (180, -180, 0), (0, 180, 180), (-170, 170, 20), (720, 0, 0), (90, -90, 180)],
+)
+def test_degrees_apart_is_the_smaller_angle_between_two_directions(a, b, apart):
+    assert degrees_apart(a, b) == pytest.approx(apart)
+    assert degrees_apart(b, a) == pytest.approx(apart)
+
+
+def test_wrap_deg_180_keeps_180_and_never_gives_minus_180():
+    assert [wrap_deg_180(a) for a in (180, -180, 540, -540, 0, -0.0, 190)] == [180, 180, 180, 180, 0, 0, -170]
