@@ -200,9 +200,25 @@ def hidden_partners(scene: Scene) -> dict:
     }
 
 
-def context_block(ctx: Context, scene: Scene, history: History) -> str:
+def with_own_colours(summary: dict, scene: Scene, bank: Callable[[], Any]) -> dict:
+    """``summary`` (the scene's, for the prompts) with ``keeps_own_colours`` (the model's name) on each
+    partner whose chosen model cannot be repainted: its colour is noted, not drawn."""
+    chosen = {p.id: p.asset for p in scene.partners if p.asset is not None}
+    if not chosen:  # no bank to load
+        return summary
+    entries = {asset: bank().get(asset) for asset in set(chosen.values())}
+    partners = [
+        {**p, "keeps_own_colours": entries[chosen[p["id"]]].name}
+        if p["id"] in chosen and not entries[chosen[p["id"]]].recolourable
+        else p
+        for p in summary["partners"]
+    ]
+    return {**summary, "partners": partners}
+
+
+def context_block(ctx: Context, scene: Scene, history: History, bank: Callable[[], Any]) -> str:
     data = {
-        "scene": scene.summary(),
+        "scene": with_own_colours(scene.summary(), scene, bank),
         "files": ctx.files.listing(),
         "capabilities": {"renderer": renderer_available(), "video": video_available()},
         "hidden": hidden_partners(scene),
@@ -432,7 +448,11 @@ class Agents:
                 "route": "respond",
             }
         messages: list[BaseMessage] = [
-            SystemMessage(load_prompt("task_management") + "\n\n" + context_block(ctx, scene, history)),
+            SystemMessage(
+                load_prompt("task_management")
+                + "\n\n"
+                + context_block(ctx, scene, history, functools.partial(self.env.bank, runtime))
+            ),
             HumanMessage(turn.command),
         ]
         if continuing:
@@ -684,10 +704,11 @@ class Agents:
                 ]
                 return self.run_tools(agent, state, AIMessage(content="", tool_calls=calls), config, runtime)
             draft: Scene = state.get("draft") or Scene()
+            known = context_block(
+                ctx, draft, state.get("history") or History(), functools.partial(self.env.bank, runtime)
+            )
             messages = [
-                SystemMessage(
-                    load_prompt(agent) + "\n\n" + context_block(ctx, draft, state.get("history") or History())
-                ),
+                SystemMessage(load_prompt(agent) + "\n\n" + known),
                 HumanMessage(task.instruction),
                 *[m for m in state.get("work") or []],
             ]

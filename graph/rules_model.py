@@ -1951,6 +1951,8 @@ class _Planner:
         own = partner.get("color")
         if asked == "colour":
             verdict = "" if named is None else "yes: " if named == own else "no: "
+            if own and (kept := partner.get("keeps_own_colours")):
+                return verdict, f"is noted as {own}, but its {kept} model keeps its own colours"
             return verdict, f"is {own or 'of no set colour'}"
         if asked == "kind":  # "is car 2 a truck?"
             return ("yes: " if partner.get("category") == named else "no: "), (

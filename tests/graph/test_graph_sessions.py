@@ -756,3 +756,16 @@ def test_a_change_nobody_sees_is_the_note_said(graph):
     _say(graph, "hide car 5", thread="unseen")
     hidden = _say(graph, "which cars are hidden?", thread="unseen")["messages"][-1].content
     assert "shown through buildings" not in hidden, hidden  # it is out of the picture
+
+
+def test_the_colour_of_a_partner_whose_model_keeps_its_own_colours_is_said_as_noted(graph):
+    _loaded(graph, "kept-colours")
+    for command in ("use the milk truck model for car 4", "make it blue"):
+        _say(graph, command, thread="kept-colours")
+    asked = _say(graph, "what colour is car 4?", thread="kept-colours")["messages"][-1].content
+    assert asked == (
+        "Car 4 (blue truck) is noted as blue, but its Cesium Milk Truck model keeps its own colours."
+    )
+    _say(graph, "use the suv model for it", thread="kept-colours")
+    asked = _say(graph, "what colour is car 4?", thread="kept-colours")["messages"][-1].content
+    assert asked == "Car 4 (blue truck) is blue."

@@ -3717,3 +3717,14 @@ def test_questions_that_name_no_unknown_partner_are_not_refused(text):
 def test_a_place_asked_for_in_an_empty_scene_is_still_asked():
     name, args = plan("add a white sedan on the left and move it 2 m forward", partners=[])
     assert name == "ask_user" and args["question"].startswith("How far"), args
+
+
+def test_a_colour_the_model_cannot_show_is_answered_as_noted():
+    """'what colour is car 4?' said 'blue' while its milk truck model, which cannot be repainted, drew
+    it in its own colours."""
+    kept = [{"id": "4", "category": "truck", "color": "blue", "asset": "cesium_milk_truck",
+             "keeps_own_colours": "Cesium Milk Truck"}, TWO[1]]  # fmt: skip
+    expected = "Car 4 (blue truck) is noted as blue, but its Cesium Milk Truck model keeps its own colours."
+    assert plan("what colour is car 4?", partners=kept) == ("reply", {"text": expected, "about": ["4"]})
+    assert plan("is car 4 blue?", partners=kept)[1]["text"].startswith("Yes: car 4 (blue truck) is noted as")
+    assert plan("what colour is car 12?", partners=kept)[1]["text"] == "Car 12 (black van) is black."
