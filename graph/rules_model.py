@@ -641,6 +641,11 @@ CATEGORY_WORDS = (
     "coach",
     "taxi",
     "cab",
+    # kinds the bundled bank has no 3D model for: placed, marked and boxed, drawn as their box
+    "motorbike",
+    "motorcycle",
+    "scooter",
+    "bicycle",
 )
 KIND_WORD = (
     "(?:"
@@ -905,7 +910,13 @@ def find_category(text: str) -> str | None:
     words = re.findall(r"[a-z]+", text.lower())
     for word in words:
         if word in CATEGORY_WORDS:
-            return {"lorry": "truck", "coach": "bus", "taxi": "sedan", "cab": "sedan"}.get(word, word)
+            return {
+                "lorry": "truck",
+                "coach": "bus",
+                "taxi": "sedan",
+                "cab": "sedan",
+                "motorcycle": "motorbike",
+            }.get(word, word)
     return None
 
 
@@ -1655,7 +1666,9 @@ class _Planner:
             if len(described) > 1:
                 return self.ask_which(described)
             listed = ", ".join(self.label(p) for p in self.partners)
-            return _reply(f"No partner fits that description (partners: {listed}). Nothing was changed.")
+            unfit = UNFIT_RE.search(lowered)  # "the motorbike": said as it was said
+            what = f"'{unfit.group(0)}'" if unfit else "that description"
+            return _reply(f"No partner fits {what} (partners: {listed}). Nothing was changed.")
         if HIDDEN_RE.search(lowered) and not re.search(
             r"\b(it|its|him|her|that one|this one|them)\b", lowered
         ):

@@ -12,6 +12,8 @@ from chatstitch.tools.agent_common import (
     Env,
     focus_op,
     make_tool,
+    model_for,
+    no_model_words,
     patch,
     put_partner,
     targets,
@@ -47,6 +49,11 @@ def make_tools(env: Env) -> list:
         selection = select_asset(bank, description)
         chosen = validate_asset_id(bank, asset_id) if asset_id else selection.asset_id
         if chosen is None:
+            if model_for(bank, partner) is None:  # "a blue motorbike": placed and boxed, drawn as its box
+                return f"partner {partner.id}: no asset", patch(
+                    focus_op(partner.id),
+                    notes=[f"{no_model_words(partner)}: {partner.label()} is drawn as its box"],
+                )
             raise InputError(selection.reason)
         entry = bank.get(chosen)
         fields: dict[str, Any] = {"asset": chosen, "asset_reason": selection.reason if not asset_id else None}

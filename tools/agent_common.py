@@ -244,3 +244,21 @@ def updated(partner: PartnerState, **fields: Any) -> PartnerState:
     data = partner.model_dump()
     data.update(fields)
     return PartnerState.model_validate(data)
+
+
+def model_for(bank, partner: PartnerState) -> str | None:
+    """The asset a partner is drawn with: its chosen one, else the bank's best for its kind, else the
+    sedan for a partner of no known kind; None for a kind the bank has no model for (a motorbike),
+    which is drawn as its box rather than as some car."""
+    from chatstitch.asset_bank import select_asset
+
+    if partner.asset is not None:
+        return partner.asset
+    found = select_asset(bank, partner.category).asset_id
+    if found is not None:
+        return found
+    return "sedan" if partner.category in ("", "car") else None
+
+
+def no_model_words(partner: PartnerState) -> str:
+    return f"the asset bank has no 3D model for a {partner.category}"

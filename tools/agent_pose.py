@@ -218,14 +218,25 @@ def colour_fields(colour: str | None) -> dict:
     return {"color": named.name, "rgb": tuple(named.rgb)}
 
 
+SIZES_WITHOUT_A_MODEL_M = {
+    "motorbike": (2.2, 0.8, 1.4),
+    "scooter": (1.8, 0.7, 1.2),
+    "bicycle": (1.8, 0.6, 1.1),
+}
+"""Typical length, width and height (m) of kinds the bundled bank has no 3D model for, so that
+their box is not a car's."""
+
+
 def typical_size(env: Env, runtime: Any, category: str) -> dict:
-    """Length, width and height of the bank's asset for a category (the Partner defaults if none)."""
+    """Length, width and height of the bank's asset for a category, else of
+    :data:`SIZES_WITHOUT_A_MODEL_M` (the Partner defaults, a car's, if neither has it)."""
     from chatstitch.asset_bank import select_asset
 
     bank = env.bank(runtime)
     chosen = select_asset(bank, category).asset_id
     if chosen is None:
-        return {}
+        size = SIZES_WITHOUT_A_MODEL_M.get(category)
+        return {} if size is None else dict(zip(("length_m", "width_m", "height_m"), size, strict=True))
     entry = bank.get(chosen)
     return {"length_m": entry.length_m, "width_m": entry.width_m, "height_m": entry.height_m}
 

@@ -36,6 +36,8 @@ from chatstitch.tools.agent_common import (
     as_partner,
     cars_phrase,
     make_tool,
+    model_for,
+    no_model_words,
     patch,
     put_partner,
     require_panorama,
@@ -105,10 +107,12 @@ class VideoArgs(AgentArgs):
 # ---------------------------------------------------------------------- rendering
 
 
-def _asset_and_colour(bank, partner: PartnerState, renderer: str = "mesh") -> tuple[str, Any]:
-    from chatstitch.asset_bank import select_asset
-
-    asset = partner.asset or select_asset(bank, partner.category).asset_id or "sedan"
+def _asset_and_colour(bank, partner: PartnerState, renderer: str = "mesh") -> tuple[str | None, Any]:
+    """The asset a partner is rendered with and its colour (None: the model keeps its own); the
+    asset None for a kind the bank has no model for."""
+    asset = model_for(bank, partner)
+    if asset is None:
+        return None, None
     entry = bank.get(asset)
     paintable = entry.recolourable and renderer == "mesh"  # a radiance field keeps its own colours
     colour = partner.rgb if (partner.rgb is not None and paintable) else None
@@ -203,7 +207,12 @@ def _render_scene(
         items = []
         for partner in group:
             asset, colour = _asset_and_colour(bank, partner, renderer)
+            if asset is None:
+                outcomes[partner.id] = no_model_words(partner)
+                continue
             items.append(PartnerAsset.from_partner(as_partner(partner), scene.ego, asset, colour=colour))
+        if not items:
+            continue
         result = composite_scene(
             panorama,
             items,
@@ -355,6 +364,16 @@ def make_tools(env: Env) -> list:
             )
         bank = env.bank(runtime)
         assets = {p.id: _asset_and_colour(bank, p, renderer) for p in wanted}
+        no_model = [p for p in wanted if assets[p.id][0] is None]
+        if no_model:  # a motorbike: the video draws 3D models only
+            if len(no_model) == len(wanted):
+                raise InputError(f"{no_model_words(no_model[0])}, so there is nothing to draw in a video")
+            left_out += [
+                f"{p.label()} has no 3D model in the asset bank and is left out of the video"
+                for p in no_model
+            ]
+            wanted = [p for p in wanted if assets[p.id][0] is not None]
+            assets = {p.id: assets[p.id] for p in wanted}
         store = env.store(runtime)
         out = store.keyed_path("videos", f"{scene.panorama_key[:16]}-{len(wanted)}-{scene.revision}", ".mp4")
         env.emit(runtime, AGENT, f"writing a video over {sequence}")

@@ -769,3 +769,31 @@ def test_the_colour_of_a_partner_whose_model_keeps_its_own_colours_is_said_as_no
     _say(graph, "use the suv model for it", thread="kept-colours")
     asked = _say(graph, "what colour is car 4?", thread="kept-colours")["messages"][-1].content
     assert asked == "Car 4 (blue truck) is blue."
+
+
+MOTORBIKE = (
+    "Partner car 7 is a blue motorbike at 39.95712, 116.31071, heading 92 degrees, 2.1 by 0.8 by 1.4 metres: "
+    "mark it and box it"
+)
+
+
+def test_a_partner_of_a_kind_the_bank_has_no_model_for_is_placed_boxed_and_said_to_be_drawn_as_its_box(graph):
+    """The define command failed as a whole for a motorbike: its implied asset step found no model."""
+    _say(graph, "Stitch the surround view from the sample street", thread="motorbike")
+    out = _say(graph, MOTORBIKE, thread="motorbike")
+    assert out["turn"].error is None, out["turn"].error
+    bike = out["scene"].partner("7")
+    assert (bike.category, bike.color, bike.boxed, bike.asset) == ("motorbike", "blue", True, None)
+    assert out["messages"][-1].content.endswith(
+        "The asset bank has no 3D model for a motorbike: car 7 (blue motorbike) is drawn as its box."
+    )
+    scooter = _say(graph, "add a scooter 12 m ahead", thread="motorbike")["scene"].partner("8")
+    assert (scooter.category, scooter.length_m, scooter.width_m) == ("scooter", 1.8, 0.7)  # not a car's box
+    seen = _say(graph, "show me car 7 through the building", thread="motorbike")
+    assert seen["scene"].partner("7").rendered is False  # not drawn as some car
+    said = seen["messages"][-1].content
+    assert "(the asset bank has no 3D model for a motorbike); it is shown boxed" in said
+    # a kind that is no vehicle at all is still refused, not placed as a car
+    refused = _say(graph, "add a pedestrian 8 m ahead", thread="motorbike")
+    assert "no good match for 'pedestrian'" in refused["turn"].error
+    assert refused["scene"].partner_ids() == ["7", "8"]

@@ -3728,3 +3728,16 @@ def test_a_colour_the_model_cannot_show_is_answered_as_noted():
     assert plan("what colour is car 4?", partners=kept) == ("reply", {"text": expected, "about": ["4"]})
     assert plan("is car 4 blue?", partners=kept)[1]["text"].startswith("Yes: car 4 (blue truck) is noted as")
     assert plan("what colour is car 12?", partners=kept)[1]["text"] == "Car 12 (black van) is black."
+
+
+def test_kinds_the_bank_has_no_model_for_are_kinds_all_the_same():
+    name, args = plan(
+        "Partner car 7 is a blue motorcycle at 39.95712, 116.31071: mark it and box it", partners=TWO
+    )
+    assert args["tasks"][0]["instruction"].startswith("Place partner 7 (motorbike, blue)"), args
+    bikes = [*TWO, {"id": "9", "category": "motorbike", "color": "blue"}]
+    assert plan("how many motorbikes are there?", partners=bikes)[1]["text"] == (
+        "1 of the 3 partners: car 9 (blue motorbike)."
+    )
+    painted = plan("make the motorbike red", partners=bikes)[1]
+    assert painted["tasks"][0]["instruction"] == "Paint partner 9 red."
