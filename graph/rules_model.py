@@ -3069,12 +3069,20 @@ class _Planner:
             )
         ):
             ids = self.hidden_ids()
-            if not ids:
+            taken_out = [i for i in self.ids if self.user_hidden(i)]
+            if taken_out and not re.search(r"\bbehind\b|\bbuildings?\b|\bthrough\b|\boccluded\b", lowered):
+                # "show the hidden ones" after "hide car 3": those taken out are hidden too; each is
+                # shown as it can be (drawn again, or through the building that hides it)
+                for ident in dict.fromkeys([*taken_out, *ids]):
+                    self.show_again(ident)
+                handled.add("see_through")
+            elif not ids:
                 return _reply(self.none_hidden())
-            for ident in ids:
-                self.task("view_change", f"Compute the render view of partner {ident}.", ident)
-                self.task("foreground_rendering", f"Show partner {ident} through occluders.", ident)
-            handled.add("see_through")
+            else:
+                for ident in ids:
+                    self.task("view_change", f"Compute the render view of partner {ident}.", ident)
+                    self.task("foreground_rendering", f"Show partner {ident} through occluders.", ident)
+                handled.add("see_through")
         # See-through -------------------------------------------------------------------------
         elif re.search(
             THROUGH_OCCLUDERS

@@ -3741,3 +3741,21 @@ def test_kinds_the_bank_has_no_model_for_are_kinds_all_the_same():
     )
     painted = plan("make the motorbike red", partners=bikes)[1]
     assert painted["tasks"][0]["instruction"] == "Paint partner 9 red."
+
+
+def test_the_hidden_ones_are_also_those_the_user_took_out_of_the_picture():
+    """'show the hidden ones' after 'hide car 12' showed only car 7 through its building."""
+    partners = [TWO[0], {**TWO[1], "shown": False}]
+    behind = {"ids": ["7"], "definition": "behind a building"}
+    for text in ("show the hidden ones", "show every hidden partner"):
+        _, args = plan(text, partners=partners, hidden=behind)
+        assert [t["instruction"] for t in args["tasks"]] == [
+            "Show partner 12 in the picture again.",
+            "Compute the render view of partner 7.",
+            "Show partner 7 through occluders.",
+        ], text
+    # behind buildings, said so: those only; with none taken out, as before
+    _, args = plan("let me see every partner hidden behind buildings", partners=partners, hidden=behind)
+    assert [t["partner_id"] for t in args["tasks"]] == ["7", "7"]
+    _, args = plan("show the hidden ones", partners=TWO, hidden=behind)
+    assert [t["partner_id"] for t in args["tasks"]] == ["7", "7"]
