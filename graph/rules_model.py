@@ -1094,10 +1094,21 @@ FACING_WAYS = (  # (pattern, tool arguments or a function of the match, how inst
 )
 
 
-# "turn car 4 to face car 1", "... to face the building": no way to turn a partner (yet)
+# "turn car 4 to face car 1", "... to face the building" (no way to turn a partner to a place)
 FACE_ANOTHER_RE = re.compile(
-    rf"\bfac(?:e|es|ing)\s+(?:towards?\s+)?(?:the\s+)?(?:{VEHICLE}\s*#?\d+|buildings?|[a-z]+\s+{VEHICLE}\b)",
+    rf"\bfac(?:e|es|ing)\s+(?:towards?\s+)?(?:the\s+)?(?:{VEHICLE}\s*#?\d+|buildings?|[a-z]+\s+{VEHICLE}\b)"
+    rf"|\bpoint\b.*\b(?:at|towards?)\s+(?:the\s+)?(?:{VEHICLE}\s*#?\d+|[a-z]+\s+{VEHICLE}\b)",
     re.I,
+)
+# "... to face car 1", "make the van face the black truck", "point car 3 at car 2": the partner faced
+AT_ANOTHER_RE = re.compile(
+    r"\b(?:fac(?:e|es|ing)\s+(?:towards?\s+)?|point(?:s|ed|ing)?\b.*?\b(?:at|towards?)\s+)"
+    rf"(?P<other>(?:the\s+)?(?:[a-z]+\s+){{0,2}}?{VEHICLE}(?:\s*#?\s*\d+)?)\s*[.!?]*\s*$"
+)
+# "turn car 4 the same way as car 1": the partner whose way it takes
+AS_ANOTHER_RE = re.compile(
+    r"\bsame\s+(?:way|direction|heading)\s+as\s+(?!us\b|me\b|our\b|the\s+ego\b)"
+    rf"(?P<other>(?:the\s+)?(?:[a-z]+\s+){{0,2}}?{VEHICLE}(?:\s*#?\s*\d+)?)\s*(?:does|is)?\s*[.!?]*\s*$"
 )
 # "does car 1 face north?", "car 3 is facing us, right?": asked, not told
 FACING_ASKED_RE = re.compile(
@@ -2162,6 +2173,9 @@ class _Planner:
                     else f"No: {self.label(first)} is {a}, {self.label(second)} {b}"
                 )
                 return _reply(verdict + ".", about=[first["id"], second["id"]])
+        other = AT_ANOTHER_RE.search(lowered) or AS_ANOTHER_RE.search(lowered)
+        if other and FACING_ASKED_RE.match(lowered):  # "is car 3 facing the same way as the van?"
+            return self.faces_another(lowered, other)
         asked = QUESTION_RE.match(lowered)
         if asked is None:
             return None
@@ -2946,14 +2960,15 @@ class _Planner:
             )
             handled.add("define")
         # A partner turned in place ------------------------------------------------------------
+        at_another = AT_ANOTHER_RE.search(lowered) or AS_ANOTHER_RE.search(lowered)  # aimed, below
         turn = TURN_RE.search(lowered) or FACING_RE.search(lowered) or TURN_IT_RE.match(lowered)
-        if turn and "define" not in handled:
+        if turn and "define" not in handled and not at_another:
             answer = self.turn(lowered, turn)
             if answer is not None:
                 return answer
             handled.add("turn")
         # A partner turned to a heading or towards us: "turn car 4 to face north", "car 4 faces us"
-        aimed = orientation_from(lowered) or FACE_ANOTHER_RE.search(lowered)
+        aimed = orientation_from(lowered) or FACE_ANOTHER_RE.search(lowered) or at_another
         if aimed and not handled & {"define", "turn"} and offset is None and not re.search(ADD_VERB, lowered):
             answer = self.aim(lowered)
             if answer is not None:
@@ -3372,10 +3387,15 @@ class _Planner:
         as_another = re.search(
             r"\bsame\s+(?:way|direction|heading)\s+as\s+(?!us\b|me\b|our\b|the\s+ego\b)", way
         )
-        if (facing is None and heading is None) or as_another:  # "turn car 4 to face car 1"
+        other = AT_ANOTHER_RE.search(way) or AS_ANOTHER_RE.search(way)
+        if other and FACING_ASKED_RE.match(lowered):  # "does car 4 face car 1?"
+            return self.faces_another(lowered, other)
+        if other:  # "turn car 4 to face car 1"
+            return self.aim_at_another(lowered, way, other)
+        if (facing is None and heading is None) or as_another:  # "turn car 4 to face the building"
             return _reply(
                 "I can turn a partner to a heading ('face north', 'heading 90'), towards or away from our "
-                "car, or by degrees; not to face or match another partner or a place. Nothing was changed."
+                "car or another partner, or by degrees; not to face a place. Nothing was changed."
             )
         if FACING_ASKED_RE.match(lowered):  # "does car 1 face north?": its heading, nothing turned
             asked = self.resolve(lowered, allow_all=False)
@@ -3396,6 +3416,68 @@ class _Planner:
             if ident not in self.ids and ident not in self.new_ids:
                 return self.no_such([ident])
             self.task("relative_pose", f"Turn partner {ident} {how}.", ident)
+        return None
+
+    def faces_another(self, lowered: str, other: re.Match) -> AIMessage:
+        """The answer to 'does car 4 face car 1?' / 'is car 3 facing the same way as the van?'."""
+        faced = self.resolve(other.group("other"), allow_all=False)
+        if isinstance(faced, AIMessage) or len(faced) != 1 or faced[0] not in self.ids:
+            return faced if isinstance(faced, AIMessage) else self.no_such(faced[:1] or ["?"])
+        asked = self.resolve(lowered[: other.start("other")], allow_all=False)
+        if isinstance(asked, AIMessage) or len(asked) != 1 or asked[0] not in self.ids:
+            return asked if isinstance(asked, AIMessage) else self.no_such(asked[:1] or ["?"])
+        known = {p["id"]: p for p in self.partners}
+        partner, target = known[asked[0]], known[faced[0]]
+        _, yaw, _ = self.orientation_of(partner)
+        same = other.re is AS_ANOTHER_RE
+        a, b = self.label(partner), self.label(target)
+        if same:
+            aim, tolerance = self.orientation_of(target)[1], 22.5
+        else:
+            here, there = partner.get("ego_xy"), target.get("ego_xy")
+            aim = (
+                None
+                if not (here and there)
+                else math.degrees(math.atan2(there[1] - here[1], there[0] - here[0]))
+            )
+            tolerance = FACING_TOLERANCE_DEG
+        if yaw is None or aim is None:
+            return _reply(f"I cannot tell which way {a} faces.", about=asked)
+        off = _fmt(round(degrees_apart(yaw, aim)))
+        if degrees_apart(yaw, aim) <= tolerance:
+            said = f"Yes: {a} faces {'the same way as ' if same else ''}{b} (within {off} degrees)."
+        else:
+            said = (
+                f"No: {a} and {b} face {off} degrees apart."
+                if same
+                else f"No: {a} faces {off} degrees away from {b}."
+            )
+        return _reply(said, about=asked)
+
+    def aim_at_another(self, lowered: str, way: str, other: re.Match) -> AIMessage | None:
+        """The tasks of 'turn car 4 to face car 1' / 'point car 3 at the van' (towards another
+        partner) and 'turn car 4 the same way as car 1' (as it faces)."""
+        faced = self.resolve(other.group("other"), allow_all=False)
+        if _called(faced) == "ask_user":  # the turned partner may ask; this one is said again
+            return _reply(f"Which partner do you mean by '{other.group('other')}'? Nothing was changed.")
+        if isinstance(faced, AIMessage):
+            return faced
+        if len(faced) != 1:
+            return _reply("Name one partner to face, e.g. 'turn car 4 to face car 1'. Nothing was changed.")
+        (target,) = faced
+        if target not in self.ids:
+            return self.no_such([target])
+        start = len(lowered) - len(way) + other.start("other")
+        turned = self.resolve(lowered[:start])
+        if isinstance(turned, AIMessage):
+            return turned
+        turned = [i for i in (self.ids if turned == ["all"] else turned) if i != target] or turned
+        same = other.re is AS_ANOTHER_RE
+        for ident in turned:
+            if ident not in self.ids:
+                return self.no_such([ident])
+            how = "the same way as" if same else "to face"
+            self.task("relative_pose", f"Turn partner {ident} {how} partner {target}.", ident)
         return None
 
     def move(self, lowered: str, radial: re.Match | None) -> AIMessage | None:
@@ -3650,6 +3732,12 @@ def specialist_call(agent: str, instruction: str, ctx: dict) -> tuple[str, dict]
                 "partner_id": pid,
                 "by_deg": -step if turned.group(2) == "anticlockwise" else step,
             }
+        another = re.match(
+            r"\s*turn\b.*?\b(?P<how>to face|the same way as) partner (?P<other>\S+?)\.?\s*$", lowered
+        )
+        if another:
+            way = "towards" if another.group("how") == "to face" else "same_as"
+            return "turn_partner", {"partner_id": pid, way: another.group("other")}
         if re.match(r"\s*turn\b.*\bto\s+(?:heading|face)\b", lowered) and (aim := orientation_from(text)):
             return "turn_partner", {"partner_id": pid, **aim}
         radial = RADIAL_RE.search(text)

@@ -168,10 +168,19 @@ class TurnArgs(PartnerRef):
     facing: Facing | None = Field(
         default=None, description="or: 'ego' to face our car, 'away' to turn its back"
     )
+    towards: str | None = Field(
+        default=None, min_length=1, max_length=40, description="or: the id of another partner to face"
+    )
+    same_as: str | None = Field(
+        default=None,
+        min_length=1,
+        max_length=40,
+        description="or: the id of another partner to turn the same way as",
+    )
 
     @model_validator(mode="after")
     def _a_turn(self) -> TurnArgs:
-        _one_way(self, ("by_deg", "heading_deg", "yaw_deg", "facing"), required=True)
+        _one_way(self, ("by_deg", "heading_deg", "yaw_deg", "facing", "towards", "same_as"), required=True)
         if self.by_deg == 0:
             raise ValueError("give by_deg, not 0")
         return self
@@ -321,6 +330,31 @@ def orientation(
         raise InputError("it would stand where our car is: give it a heading instead of facing us")
     towards_ego = math.degrees(math.atan2(-y, -x))  # the yaw is counter-clockwise from our heading
     return {"yaw_deg": wrap_deg_180(towards_ego + (180 if facing == "away" else 0)), "heading_deg": None}
+
+
+def as_another(
+    scene: Scene, partner: PartnerState, other: PartnerState, same_way: bool
+) -> tuple[dict, str, float]:
+    """(orientation fields, how it is said, degrees it turns) for ``partner`` turned to face
+    ``other`` or, ``same_way``, as ``other`` faces (its heading from north, when it has one)."""
+    if other.id == partner.id:
+        raise InputError(f"car {partner.id} cannot be turned {'as' if same_way else 'towards'} itself")
+    if same_way:
+        fields = (
+            {"heading_deg": other.heading_deg, "yaw_deg": None}
+            if other.heading_deg is not None
+            else {"yaw_deg": yaw_now(scene, other), "heading_deg": None}
+        )
+        yaw, how = yaw_now(scene, other), f"the same way as {other.label()}"
+    else:
+        (x, y, _), (ox, oy, _) = (partner_to_ego(scene.ego, p.position) for p in (partner, other))
+        if math.hypot(ox - x, oy - y) < 0.5:
+            raise InputError(
+                f"car {partner.id} and car {other.id} stand at the same place: give a heading instead"
+            )
+        yaw = math.degrees(math.atan2(oy - y, ox - x))  # counter-clockwise from our heading
+        fields, how = {"yaw_deg": wrap_deg_180(yaw), "heading_deg": None}, f"to face {other.label()}"
+    return fields, how, degrees_apart(yaw_now(scene, partner), yaw)
 
 
 FACING_WORDS = {"ego": "us", "away": "away from us"}
@@ -499,13 +533,25 @@ def make_tools(env: Env) -> list:
         heading_deg: float | None = None,
         yaw_deg: float | None = None,
         facing: Facing | None = None,
+        towards: str | None = None,
+        same_as: str | None = None,
         runtime: Any = None,
     ) -> tuple[str, dict]:
         """In place, about its own centre: by degrees (a heading from north turns with it, or its
-        ego-frame yaw), or to a heading or a yaw, or towards / away from our car."""
+        ego-frame yaw), or to a heading or a yaw, towards / away from our car, towards another
+        partner or the same way as another."""
         scene = env.draft(runtime)
         partner = find_partner(scene, partner_id)
-        if by_deg is None:
+        if towards is not None or same_as is not None:
+            fields, how, off = as_another(
+                scene, partner, find_partner(scene, towards or same_as), towards is None
+            )
+            if off <= (FACING_TOLERANCE_DEG if towards is not None else 0.5):
+                said = f"{partner.label()} already faces {how.removeprefix('to face ')}"
+                return f"partner {partner.id} already turned {how}", patch(
+                    focus_op(partner.id), notes=[f"{said} (within {off:.0f} degrees); it was not turned"]
+                )
+        elif by_deg is None:
             aim = {"heading_deg": heading_deg, "yaw_deg": yaw_deg, "facing": facing}
             fields = orientation(scene, partner.position, **aim)
             kind, words = _way(**aim)

@@ -797,3 +797,22 @@ def test_a_partner_of_a_kind_the_bank_has_no_model_for_is_placed_boxed_and_said_
     refused = _say(graph, "add a pedestrian 8 m ahead", thread="motorbike")
     assert "no good match for 'pedestrian'" in refused["turn"].error
     assert refused["scene"].partner_ids() == ["7", "8"]
+
+
+def test_a_partner_turned_to_face_another_faces_it_and_one_turned_as_another_faces_its_way(graph):
+    import math
+
+    _loaded(graph, "face-another")
+    out = _say(graph, "turn car 1 to face car 4", thread="face-another")  # it faces 164 degrees away
+    assert out["turn"].error is None, out["turn"].error
+    one, four = out["scene"].partner("1"), out["scene"].partner("4")
+    bearing = math.degrees(math.atan2(four.ego_xyz[1] - one.ego_xyz[1], four.ego_xyz[0] - one.ego_xyz[0]))
+    assert (one.yaw_deg, one.heading_deg) == (pytest.approx(bearing, abs=0.01), None)
+    asked = _say(graph, "does car 1 face car 4?", thread="face-another")["messages"][-1].content
+    assert asked == "Yes: car 1 (green van) faces car 4 (black truck) (within 0 degrees)."
+    again = _say(graph, "turn car 1 to face car 4", thread="face-another")["messages"][-1].content
+    assert "already faces car 4 (black truck) (within 0 degrees); it was not turned" in again
+    alike = _say(graph, "turn car 2 the same way as car 1", thread="face-another")["scene"].partner("2")
+    assert (alike.yaw_deg, alike.heading_deg) == (pytest.approx(one.yaw_deg), None)
+    itself = _say(graph, "turn car 4 to face car 4", thread="face-another")
+    assert "car 4 cannot be turned towards itself" in itself["turn"].error

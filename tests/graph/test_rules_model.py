@@ -3046,9 +3046,9 @@ def test_turns_to_a_way_in_other_words(text, turns):
     assert name == "plan_tasks" and [t["instruction"] for t in args["tasks"]] == turns, args
 
 
-def test_a_turn_to_face_another_partner_is_refused_not_misread():
-    name, args = plan("turn car 4 to face car 3", partners=THREE)
-    assert name == "reply" and "not to face or match another partner" in args["text"], args
+def test_a_turn_to_face_a_place_is_refused_not_misread():
+    name, args = plan("turn car 4 to face the building", partners=THREE)
+    assert name == "reply" and "not to face a place" in args["text"], args
 
 
 @pytest.mark.parametrize(
@@ -3228,9 +3228,9 @@ def test_turns_found_in_the_second_round(text, turns):
     assert [t["instruction"] for t in args["tasks"]] == turns, args
 
 
-def test_the_same_way_as_another_partner_is_refused():
+def test_the_same_way_as_another_partner_is_a_turn_of_the_one_named_first():
     name, args = plan("turn the van so it faces the same way as car 3", partners=THREE)
-    assert name == "reply" and "not to face or match another partner" in args["text"], args
+    assert [t["instruction"] for t in args["tasks"]] == ["Turn partner 2 the same way as partner 3."], args
 
 
 def test_the_same_to_several_partners_and_a_partner_left_out_of_a_change_to_all():
@@ -3759,3 +3759,48 @@ def test_the_hidden_ones_are_also_those_the_user_took_out_of_the_picture():
     assert [t["partner_id"] for t in args["tasks"]] == ["7", "7"]
     _, args = plan("show the hidden ones", partners=TWO, hidden=behind)
     assert [t["partner_id"] for t in args["tasks"]] == ["7", "7"]
+
+
+@pytest.mark.parametrize(
+    ("text", "instructions"),
+    [
+        ("turn car 3 to face car 5", ["Turn partner 3 to face partner 5."]),
+        ("make the van face the red suv", ["Turn partner 2 to face partner 7."]),
+        ("point car 4 at car 3", ["Turn partner 4 to face partner 3."]),
+        ("turn car 2 the same way as car 7", ["Turn partner 2 the same way as partner 7."]),
+        ("car 4 should face the same way as the van", ["Turn partner 4 the same way as partner 2."]),
+    ],
+)
+def test_a_partner_is_turned_to_face_another_or_as_another_faces(text, instructions):
+    """'turn car 4 to face car 1' was refused: there was no way to name another partner."""
+    _, args = plan(text, partners=PLACED_FIVE)
+    assert [t["instruction"] for t in args["tasks"]] == instructions
+
+
+def test_facing_another_partner_is_answered_and_its_partner_must_exist():
+    faces = [  # car 3 at (-12, 1) facing ahead (yaw 0), towards car 4 at (30, 0); car 5 faces left
+        {**PLACED_FIVE[0], "yaw_deg": 0},
+        {**PLACED_FIVE[1], "yaw_deg": 90},
+        *PLACED_FIVE[2:4],
+        {**PLACED_FIVE[4], "yaw_deg": 0},
+    ]
+    said = plan("does car 3 face car 4?", partners=faces)[1]["text"]
+    assert said == "Yes: car 3 (silver truck) faces car 4 (white hatchback) (within 1 degrees)."
+    said = plan("does car 3 face car 7?", partners=faces)[1]["text"]  # at (-5, 4): 23 degrees left
+    assert said == "Yes: car 3 (silver truck) faces car 7 (red suv) (within 23 degrees)."
+    said = plan("does car 5 face car 4?", partners=faces)[1]["text"]
+    assert said == "No: car 5 (black truck) faces 73 degrees away from car 4 (white hatchback)."
+    said = plan("is car 5 facing the same way as car 3?", partners=faces)[1]["text"]
+    assert said == "No: car 5 (black truck) and car 3 (silver truck) face 90 degrees apart."
+    assert plan("turn car 3 to face car 9", partners=faces)[1]["text"].startswith("There is no car 9")
+
+
+def test_specialist_turns_towards_or_as_another_partner():
+    assert specialist_call("relative_pose", "Turn partner 3 to face partner 5.", {}) == (
+        "turn_partner",
+        {"partner_id": "3", "towards": "5"},
+    )
+    assert specialist_call("relative_pose", "Turn partner 2 the same way as partner 7.", {}) == (
+        "turn_partner",
+        {"partner_id": "2", "same_as": "7"},
+    )
