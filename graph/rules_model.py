@@ -156,7 +156,7 @@ PRONOUN_RE = re.compile(
 )
 SAME_COLOUR_RE = re.compile(
     rf"\b(?:(?:in|to)\s+)?(?:the\s+)?(?:same\s+colou?r\s+as|colou?r\s+of|match(?:es)?(?:\s+the\s+colou?r\s+of)?)\s+"
-    rf"(?P<ref>(?:the\s+)?{VEHICLE}\s*#?\s*\d+|#?\d+\b|the\s+[a-z]+(?:\s+(?!one\b)[a-z]+)?)",
+    rf"(?P<ref>(?:the\s+)?{VEHICLE}\s*(?:#\s*)?\d+|#?\d+\b|the\s+[a-z]+(?:\s+(?!one\b)[a-z]+)?)",
     re.I,
 )
 EVERY_PARTNER_RE = re.compile(
@@ -168,7 +168,7 @@ SAME_COLOUR_ASKED_RE = re.compile(
 )
 QUESTION_START_RE = re.compile(r"\s*(?:what|which|where|how|why|who|is|are|does|do)\b.*\?\s*$", re.I)
 MATCH_TO_RE = re.compile(
-    rf"^\s*match\s+(?P<who>(?:the\s+)?{VEHICLE}s?\s*#?\s*\d+(?:\s*(?:,|and|&)\s*(?:{VEHICLE}\s*)?#?\d+)*|#?\d+"
+    rf"^\s*match\s+(?P<who>(?:the\s+)?{VEHICLE}s?\s*(?:#\s*)?\d+(?:\s*(?:,|and|&)\s*(?:{VEHICLE}\s*)?#?\d+)*|#?\d+"
     r"|it|them|the\s+[a-z]+(?:\s+[a-z]+)?)\s+(?:to|with)\s+",
     re.I,
 )
@@ -212,11 +212,11 @@ CLAUSE_RE = re.compile(
     r"\s*(?:,\s*and then|,\s*then|,\s*and|;|\band then\b|\bthen\b|\band also\b|\band\b|,|[.!?]"
     r"|,?\s*\bbut\b)\s+"
     rf"(?=(?:(?:please|just|only|actually|also|maybe|then|now|could you|can you)\s+)*{COMMAND_VERB}\b"
-    rf"|{VEHICLE}\s*#?\s*\d+\s+(?:more|less|fully|half|a bit|\d)"  # "... and car 4 more transparent"
+    rf"|{VEHICLE}\s*(?:#\s*)?\d+\s+(?:more|less|fully|half|a bit|\d)"  # "... and car 4 more transparent"
     # "..., and car 11 is a red bus at ...", "... and car 11 at 39.95702, 116.31081"
-    rf"|{VEHICLE}\s*#?\s*\d+\s+(?:is\s+(?:an?|the)\s|(?:is\s+)?at\s+{NUM})"
+    rf"|{VEHICLE}\s*(?:#\s*)?\d+\s+(?:is\s+(?:an?|the)\s|(?:is\s+)?at\s+{NUM})"
     # "turn car 1 to face us and car 4 to face north", "car 1 faces north and car 3 faces south"
-    rf"|{VEHICLE}\s*#?\s*\d+\s+(?:to\s+(?:face|heading)|fac(?:es|ing)|should\s+face)\b"
+    rf"|{VEHICLE}\s*(?:#\s*)?\d+\s+(?:to\s+(?:face|heading)|fac(?:es|ing)|should\s+face)\b"
     rf"|{ANOTHER_ONE})",  # "add a bus 20 m ahead and a van 10 m behind"
     re.I,
 )
@@ -266,7 +266,7 @@ MOVE_VERB = r"\b(?:move|shift|push|nudge|slide|bring|pull|drive|reposition|reloc
 # a partner turned in place: "turn car 2 around", "rotate it 90 degrees to the left", "spin the van 45"
 TURN_RE = re.compile(
     rf"\b(?:turn|rotate|spin|flip)\s+(?P<who>it|them(?:\s+all)?|all(?:\s+(?:of\s+them|partners|cars))?"
-    rf"|{VEHICLE}s?\s*#?\s*\d+(?:\s*(?:,|and|&)\s*(?:{VEHICLE}\s*)?#?\d+)*|#\d+|the\s+[a-z]+(?:\s+[a-z]+)?"
+    rf"|{VEHICLE}s?\s*(?:#\s*)?\d+(?:\s*(?:,|and|&)\s*(?:{VEHICLE}\s*)?#?\d+)*|#\d+|the\s+[a-z]+(?:\s+[a-z]+)?"
     r"|(?:all|every|each|both)(?:\s+(?:of\s+)?the)?\s+[a-z]+(?:\s+[a-z]+)??)"  # "all trucks", "both vans"
     r"\s+(?:(?P<around>(?:a)?round|the other way)\b"
     rf"|(?:by\s+)?(?P<deg>{NUM})\s*(?:°|deg(?:rees?)?\b)?(?:\s*(?:to\s+(?:the|its)\s+)?"
@@ -452,7 +452,7 @@ COUNT_RE = re.compile(r"\bthe\s+(?:\d+|two|three|four|five|six)\s+(?=[a-z])", re
 # "hide car 1, actually no, hide car 3": what comes after is what is meant
 # "car 3 should be orange": what a partner should be, a paint job (or another change) without a verb
 SHOULD_BE_RE = re.compile(
-    rf"(?P<who>(?:{VEHICLE}\s*#?\s*\d+|the\s+[a-z]+)(?:\s*(?:,|and)\s*(?:{VEHICLE}\s*)?#?\d+)*)"
+    rf"(?P<who>(?:{VEHICLE}\s*(?:#\s*)?\d+|the\s+[a-z]+)(?:\s*(?:,|and)\s*(?:{VEHICLE}\s*)?#?\d+)*)"
     r"\s+(?:should|must|needs?\s+to|has\s+to|ought\s+to)\s+be\s+(?P<what>.+?)[.!]*",
     re.I,
 )
@@ -484,7 +484,7 @@ GENERIC_WORDS = ("partner", "car", "vehicle", "one", "partner car", "new partner
 # "make car 1 red, I mean car 3", "hide car 2 and car 3, no, just car 3", "paint car 1 red, no, car 2 blue"
 OTHER_PARTNER_RE = re.compile(
     r"^(?P<head>.+?\d.*?)[,;]\s*(?:sorry|no|i mean|i meant|actually|make that|rather)[,!]?\s+"
-    rf"(?:just\s+|only\s+)?(?P<target>{VEHICLE}\s*#?\s*\d+)(?P<rest>\s+[a-z]+)?\s*[.!]*$",
+    rf"(?:just\s+|only\s+)?(?P<target>{VEHICLE}\s*(?:#\s*)?\d+)(?P<rest>\s+[a-z]+)?\s*[.!]*$",
     re.I,
 )
 CANCELLED_AT_END_RE = re.compile(r"[,;]\s*(?:wait[,!.]?\s*)?no(?:\s+wait)?[.!]*\s*$", re.I)
@@ -532,7 +532,7 @@ ORDINAL_RE = re.compile(
 CORRECTION_RE = re.compile(
     r"\s*(?:(?:hmm+|oh|oops|sorry|well|um+|uh+|ah|wait|ok|okay|no|nope|actually|rather|i meant|i mean"
     r"|make that|just|only)[,!.]*\s+)*"
-    rf"(?:{VEHICLE}s?\s*#?\s*\d+|#\d+|the\s+(?:other\s+)?[a-z]+(?:\s+[a-z]+)?)"
+    rf"(?:{VEHICLE}s?\s*(?:#\s*)?\d+|#\d+|the\s+(?:other\s+)?[a-z]+(?:\s+[a-z]+)?)"
     r"(?:[,\s]+(?:instead|rather|actually|please|then))*\s*[.!]*\s*",
     re.I,
 )
@@ -542,7 +542,7 @@ CORRECTING_WORD = re.compile(
 # the last change again, for one more partner: "and car 4 too", "also the van", "same for car 3"
 ALSO_RE = re.compile(
     r"\s*(?:(?:and|also|plus|now|ok|okay)[,]?\s+)*(?:(?:do\s+)?(?:the\s+)?same\s+(?:for|with|to)\s+)?"
-    rf"(?:{VEHICLE}s?\s*#?\s*\d+(?:\s*(?:,\s*and|,|and|&)\s*(?:{VEHICLE}\s*)?#?\d+)*|#\d+"
+    rf"(?:{VEHICLE}s?\s*(?:#\s*)?\d+(?:\s*(?:,\s*and|,|and|&)\s*(?:{VEHICLE}\s*)?#?\d+)*|#\d+"
     r"|the\s+(?:other\s+)?[a-z]+(?:\s+[a-z]+)?)"
     r"(?:[,\s]+(?:too|as well|also|please))*\s*[.!]*\s*",
     re.I,
@@ -572,12 +572,12 @@ BARE_COLOUR_RE = re.compile(
 )
 # partners and their colours with no verb: "car 1 yellow, car 3 black"
 PARTNER_COLOUR = (  # a partner, and its colour unless it shares the next one's ("car 2 and car 4 blue")
-    rf"(?:{VEHICLE}\s*#?\s*\d+|#\d+)(?:\s+(?:in\s+|to\s+)?(?!and\b)"
+    rf"(?:{VEHICLE}\s*(?:#\s*)?\d+|#\d+)(?:\s+(?:in\s+|to\s+)?(?!and\b)"
     r"(#[0-9a-f]{6}|[a-z]+(?:\s+(?!and\b|please\b)[a-z]+)?))?"
 )
 PARTNER_COLOUR_RE = re.compile(PARTNER_COLOUR, re.I)
-PARTNER_LAST_RE = re.compile(rf"(?:{VEHICLE}s?\s*#?\s*\d+|#\d+)\s*$", re.I)
-PAIR_BOUNDARY_RE = re.compile(rf"\s*(?:,\s*and|,|\band\b)\s+(?=(?:{VEHICLE}\s*#?\s*\d+|#\d+)\s)", re.I)
+PARTNER_LAST_RE = re.compile(rf"(?:{VEHICLE}s?\s*(?:#\s*)?\d+|#\d+)\s*$", re.I)
+PAIR_BOUNDARY_RE = re.compile(rf"\s*(?:,\s*and|,|\band\b)\s+(?=(?:{VEHICLE}\s*(?:#\s*)?\d+|#\d+)\s)", re.I)
 COLOUR_LIST_RE = re.compile(
     rf"\s*{PARTNER_COLOUR}(?:\s*(?:,\s*and|,|;|and|&)\s*{PARTNER_COLOUR})*(?:[,\s]+please)?\s*[.!]*\s*",
     re.I,
@@ -600,7 +600,7 @@ MODEL_PHRASES = tuple(
         rf"\bshould\s+be\s+(?:a|an)\s+([a-z][a-z ]*?)(?:\s+model)?{_TO_END}",
         rf"\b(?:render|draw|show)\s+{_SUBJECT}\s+as\s+(?:a|an|the)\s+([a-z][a-z ]*?){_TO_END}",
         rf"\b(?:use|try|pick|choose)\s+(?:the\s+|a\s+|an\s+)([a-z][a-z ]*?)\s+(?:for|on)\s+"
-        rf"(?:{_SUBJECT}|{VEHICLE}\s*#?\s*\d+|the\s+[a-z ]+?){_TO_END}",
+        rf"(?:{_SUBJECT}|{VEHICLE}\s*(?:#\s*)?\d+|the\s+[a-z ]+?){_TO_END}",
         # "make it a bit more see-through" is a degree, not a model
         rf"\b(?:make {_SUBJECT}|turn {_SUBJECT} into|replace {_SUBJECT} with|swap (?:it )?for)"
         rf"\s+(?:a|an|the)\s+{_NOT_A_DEGREE}"
@@ -957,7 +957,7 @@ def _beside_number_and_place(text: str) -> str:
     """``text`` without its GPS position and its partners' numbers ('car 12')."""
     match = _gps_match(text)
     rest = text[: match.start()] + " " + text[match.end() :] if match else text
-    return re.sub(rf"\b{VEHICLE}\s*#?\s*\d+\b", " ", rest, flags=re.I)
+    return re.sub(rf"\b{VEHICLE}\s*(?:#\s*)?\d+\b", " ", rest, flags=re.I)
 
 
 def kind_said(text: str) -> str:
@@ -1103,12 +1103,12 @@ FACE_ANOTHER_RE = re.compile(
 # "... to face car 1", "make the van face the black truck", "point car 3 at car 2": the partner faced
 AT_ANOTHER_RE = re.compile(
     r"\b(?:fac(?:e|es|ing)\s+(?:towards?\s+)?|point(?:s|ed|ing)?\b.*?\b(?:at|towards?)\s+)"
-    rf"(?P<other>(?:the\s+)?(?:[a-z]+\s+){{0,2}}?{VEHICLE}(?:\s*#?\s*\d+)?)\s*[.!?]*\s*$"
+    rf"(?P<other>(?:the\s+)?(?:[a-z]+\s+){{0,2}}?{VEHICLE}(?:\s*(?:#\s*)?\d+)?)\s*[.!?]*\s*$"
 )
 # "turn car 4 the same way as car 1": the partner whose way it takes
 AS_ANOTHER_RE = re.compile(
     r"\bsame\s+(?:way|direction|heading)\s+as\s+(?!us\b|me\b|our\b|the\s+ego\b)"
-    rf"(?P<other>(?:the\s+)?(?:[a-z]+\s+){{0,2}}?{VEHICLE}(?:\s*#?\s*\d+)?)\s*(?:does|is)?\s*[.!?]*\s*$"
+    rf"(?P<other>(?:the\s+)?(?:[a-z]+\s+){{0,2}}?{VEHICLE}(?:\s*(?:#\s*)?\d+)?)\s*(?:does|is)?\s*[.!?]*\s*$"
 )
 # "does car 1 face north?", "car 3 is facing us, right?": asked, not told
 FACING_ASKED_RE = re.compile(
@@ -2324,7 +2324,7 @@ class _Planner:
 
     def plan(self, text: str) -> AIMessage:
         """The planner's answer to a command: a plan, a question back, undo/redo or a reply."""
-        text = unicodedata.normalize("NFKC", text)  # "car ３" (a full-width digit) is car 3
+        text = plain_text(text)
         answer = self.read(text)
         if _called(answer) == "ask_user" and answer.tool_calls[0]["args"]["question"] == MOVE_QUESTION:
             unknown = [i for i in explicit_ids(text) if i not in self.ids]
@@ -2378,7 +2378,7 @@ class _Planner:
             return _reply("OK, nothing was changed.")
         if other := OTHER_PARTNER_RE.match(stripped):  # "make car 2 green, sorry, car 4"
             head = re.sub(
-                rf"\b{VEHICLE}\s*#?\s*\d+(?:\s*(?:,|and)\s*#?\d+\b)*",
+                rf"\b{VEHICLE}\s*(?:#\s*)?\d+(?:\s*(?:,|and)\s*#?\d+\b)*",
                 other.group("target"),
                 other.group("head"),
                 flags=re.I,
@@ -2901,7 +2901,7 @@ class _Planner:
         stated = rf"\b{VEHICLE}\s*(?:car\s*|vehicle\s*)?#?\s*\d+\s+is"  # "car 9 is a blue bus 15 m behind us"
         relative_to = re.search(
             rf"\b(?:of|from|next to|beside|near|behind)\s+"
-            rf"(?:(?:the\s+)?{VEHICLE}\s*#?\s*\d+|it\b|that one\b)",
+            rf"(?:(?:the\s+)?{VEHICLE}\s*(?:#\s*)?\d+|it\b|that one\b)",
             lowered,
         )
         if offset is not None and "define" not in handled and relative_to:
@@ -3183,7 +3183,7 @@ class _Planner:
             about = MODEL_PAIR_RE.sub(" ", lowered)
         painted = re.sub(rf"\bthe\s+[a-z]+\s+(?=(?:ones?|{VEHICLE}s?)\b)", "the ", about)
         bare = re.fullmatch(  # "car 3 red please": a partner and a colour, no verb
-            rf"\s*(?:please\s+)?(?:{VEHICLE}\s*#?\s*\d+|it|the\s+[a-z]+(?:\s+one)?)"
+            rf"\s*(?:please\s+)?(?:{VEHICLE}\s*(?:#\s*)?\d+|it|the\s+[a-z]+(?:\s+one)?)"
             r"\s+(?:in\s+)?[a-z ]+?\s*(?:please)?[.!]*\s*",
             painted,
         )
@@ -3815,6 +3815,12 @@ def specialist_call(agent: str, instruction: str, ctx: dict) -> tuple[str, dict]
 # ---------------------------------------------------------------------------- the model
 
 
+def plain_text(text: str) -> str:
+    """``text`` as the rules read it: NFKC ("car ３", a full-width digit, is car 3) and each run of
+    white space one space (a pasted message's blank lines made some patterns take minutes)."""
+    return " ".join(unicodedata.normalize("NFKC", text).split())
+
+
 def _conversation(messages: Sequence[BaseMessage]) -> list[BaseMessage]:
     return [m for m in messages if not isinstance(m, SystemMessage)]
 
@@ -3861,7 +3867,7 @@ class RulesChatModel(BaseChatModel):
             forced: list[str] = []
             command = str(humans[0].content)
             if len(humans) > 1:  # [command, question, answer]: the answer names the partner
-                answer = unicodedata.normalize("NFKC", str(humans[-1].content))
+                answer = plain_text(str(humans[-1].content))
                 if NEW_COMMAND_RE.match(answer):  # "make it red" -> which? -> "remove car 1": a new command
                     fresh = _Planner(ctx).plan(answer)
                     if _called(fresh) == "plan_tasks":

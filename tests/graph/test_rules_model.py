@@ -3804,3 +3804,17 @@ def test_specialist_turns_towards_or_as_another_partner():
         "turn_partner",
         {"partner_id": "2", "same_as": "7"},
     )
+
+
+def test_white_space_is_read_as_one_space():
+    """A pasted message: its runs of blank lines and spaces made some patterns take minutes."""
+    assert plan("make   car 12\n\n\n  red", partners=TWO) == plan("make car 12 red", partners=TWO)
+    assert plan("car" + " " * 2000 + "x", partners=TWO)[0] == "reply"
+
+
+def test_a_long_list_of_partners_is_read_without_backtracking_for_ever():
+    """'car 1, ' 30 times never came back: '\\s*#?\\s*' let each space be read two ways (2**30)."""
+    name, args = plan("car 12, " * 40, partners=TWO)
+    assert name == "reply", args
+    name, args = plan(", ".join(["car 7 red", "car 12 blue"] * 20), partners=TWO)
+    assert [t["instruction"] for t in args["tasks"]] == ["Paint partner 7 red.", "Paint partner 12 blue."]
