@@ -505,6 +505,13 @@ UNFIT_RE = re.compile(
     r"\bthe\s+(?!other\b|same\b|last\b|next\b|new\b|nearest\b|closest\b|farthest\b|furthest\b)[a-z]+\s+one\b"
     rf"|\bthe\s+(?:{'|'.join(OTHER_VEHICLES)})s?\b"
 )
+# a plural the planner cannot read ("the ones on fire", "the broken ones", "the two-wheelers"):
+# never the partners talked about last
+UNREAD_PLURAL_RE = re.compile(
+    r"\bthe\s+(?!(?:other|same|last|next|new|nearest|closest|farthest|furthest|both|cars|partners|vehicles)\b)"
+    r"(?:[a-z-]+\s+){0,2}?"
+    r"(?:ones\b(?:\s+(?:on|in|with|without|that|which|who)\b[a-z ]*[a-z])?|[a-z]+-[a-z]+s\b)"
+)
 ORDINAL_WORDS = (
     "first",
     "second",
@@ -1702,6 +1709,10 @@ class _Planner:
             return _reply(f"No partner fits '{unfit.group(0)}' (partners: {listed}). Nothing was changed.")
         if self.clause_ids:  # "show car 5 through the building and make it blue": the same partner
             return list(self.clause_ids)
+        unread = UNREAD_PLURAL_RE.search(lowered)
+        if unread:  # "remove the ones on fire", "the two-wheelers": not the last partners talked about
+            listed = ", ".join(self.label(p) for p in self.partners)
+            return _reply(f"No partner fits '{unread.group(0)}' (partners: {listed}). Nothing was changed.")
         last = [t.get("partner_id") for t in self.ctx.get("last_tasks") or []]
         named = list(known) if "all" in last else [i for i in dict.fromkeys(last) if i in known]
         # the partners a question just before was about ("where are the trucks?"), else the last change's
@@ -1709,7 +1720,7 @@ class _Planner:
         if len(asked) == 1:  # "is car 1 green?", then "make it red"
             return asked
         group = asked or named
-        if re.search(r"\b(?:them|both|those|these|the two)\b", lowered) and len(group) > 1:
+        if re.search(r"\b(?:them|both|those|these|the two)\b(?!-)", lowered) and len(group) > 1:
             return group
         if re.search(r"\b(?:both|the two)\b", lowered) and len(self.partners) > 2:  # two of which?
             return self.ask_which()

@@ -3818,3 +3818,17 @@ def test_a_long_list_of_partners_is_read_without_backtracking_for_ever():
     assert name == "reply", args
     name, args = plan(", ".join(["car 7 red", "car 12 blue"] * 20), partners=TWO)
     assert [t["instruction"] for t in args["tasks"]] == ["Paint partner 7 red.", "Paint partner 12 blue."]
+
+
+@pytest.mark.parametrize(
+    ("text", "phrase"),
+    [
+        ("remove the two-wheelers", "the two-wheelers"),  # read 'the two' as the two silver ones
+        ("delete the ones on fire", "the ones on fire"),
+        ("hide the broken ones", "the broken ones"),
+    ],
+)
+def test_a_plural_it_cannot_read_is_never_the_partners_talked_about_last(text, phrase):
+    """After 'which cars are silver?', 'remove the two-wheelers' removed the three silver ones."""
+    name, args = plan(text, partners=THREE, asked_about=["3", "5"], focus="7")
+    assert name == "reply" and args["text"].startswith(f"No partner fits '{phrase}'"), args
