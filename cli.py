@@ -228,8 +228,7 @@ def mark(
     out: Annotated[Path, typer.Option("--out", help="PNG to write with the partners marked and boxed")],
 ) -> None:
     """Mark and box partner vehicles on a stitched panorama (from their GPS, heading and size)."""
-    import cv2
-
+    from chatstitch.rendering.cli import write_image
     from chatstitch.stitching.panorama import Panorama
     from chatstitch.tools.marks import draw_marks, measure_partners
     from chatstitch.tools.partners import load_partners
@@ -238,9 +237,7 @@ def mark(
     ego = panorama.rig.ego if panorama.rig is not None else None
     marks = measure_partners(panorama, load_partners(partners), ego)
     image = draw_marks(panorama.image, marks, wraps=panorama.wraps)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(out), image):
-        raise InputError(f"{out}: could not write the image (use a .png or .jpg name)")
+    write_image(out, image)
     for item in marks:
         where = (
             f"at ({item.projection.mark_pixel[0]:.0f}, {item.projection.mark_pixel[1]:.0f}) "

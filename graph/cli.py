@@ -13,6 +13,7 @@ Management agent asks back (an ``interrupt``) are answered on the next line.
 from __future__ import annotations
 
 import sys
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any
@@ -97,6 +98,15 @@ def chat(
 
     if artifacts is not None and artifacts.exists() and not artifacts.is_dir():
         raise InputError(f"--artifacts {artifacts}: a file, not a folder")
+    if artifacts is not None:  # found now, not at the first stitch as a tool's internal error
+        try:
+            artifacts.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryFile(dir=artifacts):
+                pass
+        except OSError as error:
+            raise InputError(
+                f"--artifacts {artifacts}: cannot write there ({error.strerror or error})"
+            ) from None
     registry = FileRegistry.with_samples(list(file or []))
     context = Context(files=registry, **({"artifact_dir": artifacts} if artifacts else {}))
     saver = sqlite_checkpointer(db or default_db())
@@ -123,10 +133,15 @@ def chat(
     try:
         for line in _lines(message):
             text = line.strip()
+            if not text and not message:  # a blank line typed or piped is no turn
+                continue
             if text.lower() in EXIT_WORDS:
                 break
             if message:
                 typer.echo(f"you> {text}")
+            if pending and not graph.get_state(config).interrupts:  # answered from another session
+                typer.echo("(that question was answered elsewhere; this is a new command)", err=True)
+                pending = None
             payload: Any = Command(resume=text) if pending else {"messages": [("user", text)]}
             try:
                 answer, pending = run_turn(graph, payload, config, quiet)

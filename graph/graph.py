@@ -88,8 +88,9 @@ def init_model(name: str, timeout_s: float | None = None) -> BaseChatModel:
     options = {"timeout": timeout_s, "max_retries": 0} if timeout_s is not None and owns_retries(name) else {}
     try:
         return init_chat_model(name, **options)
-    except (ImportError, ValueError) as error:
-        raise InputError(f"model {name!r}: {error}") from None
+    except Exception as error:  # an unknown provider, a missing package or API key: one line
+        lines = str(error).strip().splitlines() or [type(error).__name__]
+        raise InputError(f"model {name!r}: {lines[0]}") from None
 
 
 def session_types() -> list[type]:

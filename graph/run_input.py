@@ -8,6 +8,8 @@ LangGraph takes a run's input and config as they come, and here that went wrong 
 - a key other than ``messages`` (``{"scene": ...}``) was dropped without a word;
 - ``Command(resume=answer)`` with no question pending ran nothing and returned the last answer,
   which reads as the answer to this one;
+- a message with the id of one already in the conversation replaced that one where it stood, so
+  the turn planned the previous command again;
 - a config without a ``thread_id`` failed as a bare ``KeyError`` inside the checkpointer;
 - a message whose content is not text failed in langchain's message coercion, as two pydantic
   errors about ``HumanMessage``.
@@ -23,7 +25,7 @@ from typing import Any
 
 from langchain_core.messages import BaseMessage, HumanMessage, convert_to_messages
 from langgraph.graph.state import CompiledStateGraph
-from langgraph.types import Command
+from langgraph.types import Command, StateSnapshot
 from pydantic import ValidationError
 
 from chatstitch.errors import InputError
@@ -55,6 +57,8 @@ def user_command(messages: Any) -> HumanMessage:
                 raise InputError(
                     f"the user's message must be text; it has a {kind or type(block).__name__!r} part"
                 )
+            if isinstance(block, Mapping) and not isinstance(block.get("text"), str):
+                raise InputError("the user's message must be text; a text part has no text")
     return last
 
 
@@ -63,7 +67,8 @@ def _message(item: Any, index: int, count: int) -> BaseMessage:
     content = item.get("content") if isinstance(item, Mapping) else None
     if isinstance(item, tuple) and len(item) == 2:
         content = item[1]
-    if content is not None and not isinstance(content, str | list):
+    said = (isinstance(item, Mapping) and "content" in item) or (isinstance(item, tuple) and len(item) == 2)
+    if said and not isinstance(content, str | list):
         raise InputError(f"{where}: its content must be text, not {type(content).__name__}")
     try:
         return convert_to_messages([item])[0]
@@ -82,7 +87,7 @@ def _thread_id(config: Mapping[str, Any] | None, graph_config: Mapping[str, Any]
     return None
 
 
-def check_run(graph: CompiledStateGraph, input: Any, config: Mapping[str, Any] | None) -> None:
+def check_run(graph: CompiledStateGraph, input: Any, config: Mapping[str, Any] | None) -> HumanMessage | None:
     """Raise ``InputError`` for a run the graph cannot answer truly (see the module docstring).
 
     ``input``: ``{"messages": ...}`` whose last message is the user's text, or
@@ -97,14 +102,20 @@ def check_run(graph: CompiledStateGraph, input: Any, config: Mapping[str, Any] |
             "a conversation needs a thread: pass config={'configurable': {'thread_id': 'my-session'}}"
         )
     if isinstance(input, Command):
-        if input.update is not None or input.goto:
+        if input.update is not None or input.goto or input.graph is not None:
             raise InputError(
                 "only Command(resume=answer) is taken, to answer a question the graph asked; "
                 f"changes come as messages, {EXAMPLE_INPUT}"
             )
-        if input.resume is None:
+        answer = input.resume.get("answer") if isinstance(input.resume, Mapping) else input.resume
+        if answer is None:
             raise InputError("Command(resume=...) needs the answer")
-        return
+        if not isinstance(answer, str | int | float):
+            raise InputError(
+                f"Command(resume=...) takes the answer as text ('car 3') or {{'answer': text}}, "
+                f"not {type(answer).__name__}"
+            )
+        return None
     if not isinstance(input, Mapping):
         raise InputError(
             f"the graph takes {EXAMPLE_INPUT} or Command(resume=answer), not {type(input).__name__}"
@@ -117,34 +128,52 @@ def check_run(graph: CompiledStateGraph, input: Any, config: Mapping[str, Any] |
         )
     if "messages" not in input:
         raise InputError(f"no message to answer: give the user's message, {EXAMPLE_INPUT}")
-    user_command(input["messages"])
+    return user_command(input["messages"])
 
 
-def resumes(graph: CompiledStateGraph, input: Any) -> bool:
-    """Whether ``input`` answers a question of a thread that the graph's checkpointer keeps."""
-    return isinstance(input, Command) and graph.checkpointer is not None
-
-
-def resumes_nothing(config: Mapping[str, Any] | None, graph_config: Mapping[str, Any] | None) -> InputError:
-    return InputError(
-        f"no question is waiting for an answer in thread {_thread_id(config, graph_config)!r}: "
-        f"send the answer as a message, {EXAMPLE_INPUT}"
+def reads_the_thread(graph: CompiledStateGraph, input: Any, message: HumanMessage | None) -> bool:
+    """Whether :func:`check_against_thread` must see the thread: an answer (is a question
+    pending?) or a message with its own id (is the id taken?), with the graph's own checkpointer."""
+    return graph.checkpointer is not None and (
+        isinstance(input, Command) or getattr(message, "id", None) is not None
     )
+
+
+def check_against_thread(state: StateSnapshot, input: Any, message: HumanMessage | None, thread: Any) -> None:
+    """Raise ``InputError`` for an answer with no question pending, or a message whose id the
+    conversation has: LangGraph's reducer replaces that message where it stands, so the newest one
+    stays the assistant's and the turn planned the previous command again."""
+    if isinstance(input, Command) and not state.interrupts:
+        raise InputError(
+            f"no question is waiting for an answer in thread {thread!r}: "
+            f"send the answer as a message, {EXAMPLE_INPUT}"
+        )
+    taken = {m.id for m in (state.values or {}).get("messages") or []}
+    if message is not None and message.id in taken:
+        raise InputError(f"message id {message.id!r} is already in the conversation: give a new id, or none")
+
+
+def _with_configurable(config: Mapping[str, Any] | None) -> dict:
+    """``config`` with a ``configurable`` mapping (``get_state`` needs one; the thread may be the
+    graph's own, from ``with_config``)."""
+    return {**(config or {}), "configurable": dict((config or {}).get("configurable") or {})}
 
 
 class ChatStitchGraph(CompiledStateGraph):
     """The compiled ChatStitch graph: LangGraph's, with each run's input checked first."""
 
     def stream(self, input: Any, config: Any = None, **kwargs: Any) -> Iterator[Any]:  # type: ignore[override]
-        check_run(self, input, config)
-        if resumes(self, input) and not self.get_state(config).interrupts:
-            raise resumes_nothing(config, self.config)
+        message = check_run(self, input, config)
+        if reads_the_thread(self, input, message):
+            state = self.get_state(_with_configurable(config))
+            check_against_thread(state, input, message, _thread_id(config, self.config))
         return super().stream(input, config, **kwargs)
 
     async def astream(self, input: Any, config: Any = None, **kwargs: Any) -> AsyncIterator[Any]:  # type: ignore[override]
-        check_run(self, input, config)
-        if resumes(self, input) and not (await self.aget_state(config)).interrupts:
-            raise resumes_nothing(config, self.config)
+        message = check_run(self, input, config)
+        if reads_the_thread(self, input, message):
+            state = await self.aget_state(_with_configurable(config))
+            check_against_thread(state, input, message, _thread_id(config, self.config))
         async for chunk in super().astream(input, config, **kwargs):
             yield chunk
 

@@ -89,7 +89,7 @@ def _select_for(bank: Any, category: str, colour: str | None) -> tuple[str | Non
     return choice.asset_id, applied, choice.reason
 
 
-def _write_png(path: Path, image: np.ndarray) -> None:
+def write_image(path: Path, image: np.ndarray) -> None:
     """Encode first, then write a temporary file and rename it: no half-written image is left."""
     suffix = path.suffix.lower() or ".png"
     if suffix not in (".png", ".jpg", ".jpeg"):
@@ -183,7 +183,7 @@ def composite_command(
         labels=labels,
         renderer=renderer,
     )
-    _write_png(out, scene.image)
+    write_image(out, scene.image)
     for line in skipped:
         typer.echo(line)
     for outcome in scene.partners:
@@ -307,7 +307,7 @@ def render_command(
 
     view = View.parse({"azimuth_deg": azimuth, "elevation_deg": elevation, "distance_m": distance})
     render = render_asset(AssetBank.default(), asset_id, view, _parse_size(size), colour=colour)
-    _write_png(out, cv2.cvtColor(render.rgba, cv2.COLOR_RGBA2BGRA))
+    write_image(out, cv2.cvtColor(render.rgba, cv2.COLOR_RGBA2BGRA))
     covered = float((render.rgba[..., 3] > 0).mean())
     typer.echo(
         f"wrote {out} ({render.size[0]}x{render.size[1]}, {100 * covered:.0f}% covered, "

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from typer.testing import CliRunner
 
@@ -72,3 +74,28 @@ def test_stitch_folder_writes_contract(weir_small, tmp_path):
     }
     score = runner.invoke(app, ["score", str(tmp_path / "w")])
     assert score.exit_code == 0 and '"mean_psnr"' in score.stdout
+
+
+def test_mark_to_a_name_that_is_no_image_is_one_line(tmp_path):
+    """'--out m.txt' was OpenCV's 38-line 'could not find a writer' traceback."""
+    result, sample = tmp_path / "street", Path(__file__).resolve().parents[1] / "samples" / "street"
+    stitched = runner.invoke(
+        app, ["stitch", "--rig", str(sample / "rig.json"), "--out", str(result), "--method", "calibrated"]
+    )
+    assert stitched.exit_code == 0, stitched.output
+    _one_line_error(
+        runner.invoke(
+            app,
+            [
+                "mark",
+                "--result",
+                str(result),
+                "--partners",
+                "samples/street/partners.json",
+                "--out",
+                str(tmp_path / "m.txt"),
+            ],
+        ),
+        "give a .png or .jpg file name",
+    )
+    assert not (tmp_path / "m.txt").exists()

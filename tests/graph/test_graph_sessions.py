@@ -713,8 +713,9 @@ def test_how_far_is_asked_back_and_the_answer_places_the_partner(graph):
 
 
 def test_the_chat_command_refuses_bad_places_in_one_line(tmp_path):
-    """A file or an unwritable path as --db, a file as --artifacts, a folder as --file: one line on
-    stderr and exit code 2 (a SQLite file that is not a database was a 41-line traceback)."""
+    """A file or an unwritable path as --db, a file or an unwritable place as --artifacts, a folder as
+    --file, an unknown model: one line on stderr and exit code 2 (a SQLite file that is not a database
+    was a 41-line traceback; an unwritable --artifacts failed at the first stitch)."""
     from chatstitch.graph.cli import chat
 
     app = typer.Typer()
@@ -727,7 +728,9 @@ def test_the_chat_command_refuses_bad_places_in_one_line(tmp_path):
         ["--db", str(tmp_path)],
         ["--db", "/proc/nonexistent/sessions.sqlite"],
         ["--db", str(tmp_path / "s.sqlite"), "--artifacts", str(not_a_db)],
+        ["--db", str(tmp_path / "s.sqlite"), "--artifacts", "/proc/chatstitch-artifacts"],  # at start-up
         ["--db", str(tmp_path / "s.sqlite"), "--file", str(tmp_path)],
+        ["--db", str(tmp_path / "s.sqlite"), "--model", "bogus"],  # one line, not the providers' list
     ):
         result = CliRunner().invoke(app, ["chat", *args, "-q", "-m", "hi"])
         assert result.exit_code == 2, (args, result.output)
@@ -816,3 +819,26 @@ def test_a_partner_turned_to_face_another_faces_it_and_one_turned_as_another_fac
     assert (alike.yaw_deg, alike.heading_deg) == (pytest.approx(one.yaw_deg), None)
     itself = _say(graph, "turn car 4 to face car 4", thread="face-another")
     assert "car 4 cannot be turned towards itself" in itself["turn"].error
+
+
+def test_a_provider_model_without_its_api_key_is_one_line(monkeypatch):
+    """'--model openai:gpt-4o-mini' with no OPENAI_API_KEY printed a 67-line traceback."""
+    from chatstitch.errors import InputError
+
+    monkeypatch.delenv("OPENAI_API_KEY", raising=False)
+    with pytest.raises(InputError, match="model 'openai:gpt-4o-mini': .*OPENAI_API_KEY") as raised:
+        build_graph("openai:gpt-4o-mini", checkpointer=InMemorySaver())
+    assert "\n" not in str(raised.value)
+
+
+def test_blank_lines_piped_to_the_chat_command_are_no_turns(tmp_path, artifact_dir):
+    from chatstitch.graph.cli import chat
+
+    app = typer.Typer()
+    app.command("chat")(chat)
+    app.command("other")(lambda: None)
+    args = ["chat", "--db", str(tmp_path / "s.sqlite"), "--artifacts", str(artifact_dir), "-q"]
+    result = CliRunner().invoke(app, args, input="\n\nwhat partners are there?\n\n")
+    assert result.exit_code == 0, result.output
+    assert "Please type a command" not in result.output
+    assert result.output.count("chatstitch> ") == 1, result.output

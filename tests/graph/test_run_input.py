@@ -127,3 +127,41 @@ def test_user_command_is_the_last_message_coerced():
     assert user_command({"role": "human", "content": "undo"}).content == "undo"
     with pytest.raises(InputError, match="message 2 of 2: its content must be text, not dict"):
         user_command([("user", "hi"), ("user", {"text": "x"})])
+
+
+def test_a_message_with_an_id_the_conversation_has_is_refused(graph):
+    """It replaced the old message where it stood, and the turn ran the previous command again."""
+    _say(graph, "Stitch the surround view from the sample street")
+    graph.invoke({"messages": [HumanMessage("add a white sedan 30 m ahead", id="m1")]}, THREAD)
+    before = (2 * 2, len(list(graph.get_state_history(THREAD))))
+    with pytest.raises(InputError, match="message id 'm1' is already in the conversation"):
+        graph.invoke({"messages": [HumanMessage("make car 1 red", id="m1")]}, THREAD)
+    _unchanged(graph, before)
+    out = graph.invoke({"messages": [HumanMessage("make car 1 red", id="m2")]}, THREAD)
+    assert out["scene"].partner("1").color == "red"
+
+
+def test_a_thread_given_by_with_config_takes_answers(graph):
+    own = graph.with_config(configurable={"thread_id": "own"})
+    own.invoke({"messages": [("user", "Stitch the surround view from the sample street")]})
+    own.invoke({"messages": [("user", "add a red suv")]})
+    out = own.invoke(Command(resume="20 m ahead"))
+    assert [p.id for p in out["scene"].partners] == ["1"]
+    with pytest.raises(InputError, match="no question is waiting for an answer in thread 'own'"):
+        own.invoke(Command(resume="car 1"), {})
+
+
+@pytest.mark.parametrize(
+    ("payload", "words"),
+    [
+        ({"messages": [("user", None)]}, "content must be text, not NoneType"),
+        ({"messages": [{"role": "user", "content": [{"type": "text", "text": None}]}]}, "has no text"),
+        (Command(resume={"x": "car 3"}), "needs the answer"),
+        (Command(resume=["car 3"]), "not list"),
+        (Command(graph=Command.PARENT, resume="car 3"), "only Command"),
+    ],
+)
+def test_more_inputs_that_are_no_user_text_are_refused(graph, payload, words):
+    _say(graph, "hello")
+    with pytest.raises(InputError, match=words):
+        graph.invoke(payload, THREAD)
