@@ -62,7 +62,7 @@ from chatstitch.graph.state import (
 )
 from chatstitch.graph.titles import AGENT_TITLES
 from chatstitch.graph.tool_node import SerialToolNode
-from chatstitch.tools.agent_common import Env, apply_patch, cars_phrase
+from chatstitch.tools.agent_common import Env, apply_patch, cars_phrase, model_for, no_model_words
 from chatstitch.tools.agent_pose import facing_words
 from chatstitch.tools.agent_render import renderer_available, video_available
 from chatstitch.tools.agent_tasks import PLANNER_SCHEMAS, PlanArgs, planner_tools
@@ -992,11 +992,15 @@ class Agents:
                 for p in draft.partners
                 if (everyone or p.id in changed_ids) and p.shown and not p.see_through
             ]
+            bank, by_id = self.env.bank(runtime), {p.id: p for p in draft.partners}
+            boxed = [i for i in plain if model_for(bank, by_id[i]) is None]  # a motorbike: a box even so
+            plain = [i for i in plain if i not in boxed]
             if plain:
                 notes.append(
                     f"{cars_phrase(plain)} {'is' if len(plain) == 1 else 'are'} drawn as a box; the 3D "
                     "model, colour and opacity show when shown through the buildings"
                 )
+            notes += [f"{cars_phrase([i])} is drawn as its box: {no_model_words(by_id[i])}" for i in boxed]
         taken_out = [  # changed while out of the picture: the user would see nothing change
             p.id
             for p in draft.partners

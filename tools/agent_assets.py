@@ -7,6 +7,7 @@ from typing import Any
 from pydantic import Field
 
 from chatstitch.errors import InputError
+from chatstitch.graph.scene import Scene
 from chatstitch.tools.agent_common import (
     AgentArgs,
     Env,
@@ -50,10 +51,14 @@ def make_tools(env: Env) -> list:
         chosen = validate_asset_id(bank, asset_id) if asset_id else selection.asset_id
         if chosen is None:
             if model_for(bank, partner) is None:  # "a blue motorbike": placed and boxed, drawn as its box
-                return f"partner {partner.id}: no asset", patch(
-                    focus_op(partner.id),
-                    notes=[f"{no_model_words(partner)}: {partner.label()} is drawn as its box"],
+                committed = (getattr(runtime, "state", None) or {}).get("scene")
+                placed_now = isinstance(committed, Scene) and committed.partner(partner.id) is None
+                said = (
+                    []
+                    if placed_now
+                    else [f"{no_model_words(partner)}: {partner.label()} is drawn as its box"]
                 )
+                return f"partner {partner.id}: no asset", patch(focus_op(partner.id), notes=said)
             raise InputError(selection.reason)
         entry = bank.get(chosen)
         fields: dict[str, Any] = {"asset": chosen, "asset_reason": selection.reason if not asset_id else None}

@@ -25,6 +25,8 @@ from chatstitch.tools.agent_common import (
     find_partner,
     focus_op,
     make_tool,
+    model_for,
+    no_model_words,
     normalise_id,
     patch,
     put_partner,
@@ -445,6 +447,7 @@ def make_tools(env: Env) -> list:
             partner = updated(existing, source=source, **fields)
         partner = locate(env, runtime, scene, partner)
         verb = "placed" if existing is None else "moved"
+        unmodelled = existing is None and model_for(env.bank(runtime), partner) is None
         summary = f"{verb} partner {ident} {partner.distance_m:.1f} m from the ego, {_where(partner)}"
         return summary, patch(
             put_partner(partner),
@@ -454,6 +457,8 @@ def make_tools(env: Env) -> list:
                 f"{verb} and marked {partner.label()} {partner.distance_m:.0f} m away"
                 f"{_placed_facing_words(**turned)}, "
                 f"{_where(partner)}"
+                # said in the change: a turn's answer says one of its notes, and an overlap may come first
+                + (f" (drawn as its box: {no_model_words(partner)})" if unmodelled else "")
             ],
         )
 

@@ -787,11 +787,18 @@ def test_a_partner_of_a_kind_the_bank_has_no_model_for_is_placed_boxed_and_said_
     assert out["turn"].error is None, out["turn"].error
     bike = out["scene"].partner("7")
     assert (bike.category, bike.color, bike.boxed, bike.asset) == ("motorbike", "blue", True, None)
-    assert out["messages"][-1].content.endswith(
-        "The asset bank has no 3D model for a motorbike: car 7 (blue motorbike) is drawn as its box."
+    said = out["messages"][-1].content  # in the change: an overlap note would come first
+    assert "(drawn as its box: the asset bank has no 3D model for a motorbike); boxed car 7" in said, said
+    assert said.count("no 3D model") == 1, said
+    painted = _say(graph, "make it red", thread="motorbike")["messages"][-1].content
+    assert (
+        painted
+        == "Car 7 is now red. Car 7 is drawn as its box: the asset bank has no 3D model for a motorbike."
     )
     scooter = _say(graph, "add a scooter 12 m ahead", thread="motorbike")["scene"].partner("8")
     assert (scooter.category, scooter.length_m, scooter.width_m) == ("scooter", 1.8, 0.7)  # not a car's box
+    asked = _say(graph, "use the scooter model for car 8", thread="motorbike")["messages"][-1].content
+    assert asked == "The asset bank has no 3D model for a scooter: car 8 (scooter) is drawn as its box."
     seen = _say(graph, "show me car 7 through the building", thread="motorbike")
     assert seen["scene"].partner("7").rendered is False  # not drawn as some car
     said = seen["messages"][-1].content
