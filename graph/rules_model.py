@@ -39,7 +39,10 @@ from chatstitch.tools.pose import degrees_apart, wrap_deg_180
 
 CONTEXT_RE = re.compile(r"<context>\s*(\{.*\})\s*</context>", re.S)
 NUM = r"[-+]?\d+(?:\.\d+)?"
-VEHICLE = r"(?:partner|car|vehicle|truck|van|suv|sedan|bus|hatchback|pickup|jeep|lorry|coach|taxi|cab|id)"
+VEHICLE = (
+    r"(?:partner|car|vehicle|truck|van|suv|sedan|bus|hatchback|pickup|jeep|lorry|coach|taxi|cab"
+    r"|motorbike|motorcycle|scooter|moped|bicycle|id)"
+)
 _NOT_A_UNIT = (
     r"(?![\d.]*\s*(?:m|metres|meters|metre|meter|km|deg|degrees|°|%|percent|per cent|pct)(?![a-z]))(?!\.\d)"
 )
@@ -652,6 +655,7 @@ CATEGORY_WORDS = (
     "motorbike",
     "motorcycle",
     "scooter",
+    "moped",
     "bicycle",
 )
 KIND_WORD = (
@@ -923,6 +927,7 @@ def find_category(text: str) -> str | None:
                 "taxi": "sedan",
                 "cab": "sedan",
                 "motorcycle": "motorbike",
+                "moped": "scooter",
             }.get(word, word)
     return None
 

@@ -3832,3 +3832,11 @@ def test_a_plural_it_cannot_read_is_never_the_partners_talked_about_last(text, p
     """After 'which cars are silver?', 'remove the two-wheelers' removed the three silver ones."""
     name, args = plan(text, partners=THREE, asked_about=["3", "5"], focus="7")
     assert name == "reply" and args["text"].startswith(f"No partner fits '{phrase}'"), args
+
+
+def test_a_two_wheeler_with_no_place_is_asked_where_as_a_car_is():
+    for text in ("add a scooter", "add a red motorbike"):
+        name, args = plan(text, partners=TWO)
+        assert name == "ask_user" and args["question"].startswith("Where is it?"), (text, args)
+    _, args = plan("add a yellow moped 12 m ahead", partners=TWO)
+    assert args["tasks"][0]["instruction"].startswith("Place partner 13 (scooter, yellow) 12 m ahead"), args
