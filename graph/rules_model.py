@@ -3599,6 +3599,8 @@ class _Planner:
 WHICH_PARTNER = "Which partner do you mean:"
 CARRIED_RE = re.compile(r"Which partner do you mean for (['\"])(?P<command>.+?)\1:")
 """A 'which partner?' that carries the command an earlier answer completed ('move the truck 5 m forward')."""
+PLACE_CARRIED_RE = re.compile(r" \(for (['\"])(?P<command>.+?)\1\)$")
+"""A 'how far?' that carries the command given as an answer to an earlier question."""
 NOTHING_RE = re.compile(r"\W*(?:neither|none|cancel|never ?mind|forget it|nothing|no)\b", re.I)
 """An answer to a question back that calls the command off."""
 
@@ -3888,6 +3890,14 @@ class RulesChatModel(BaseChatModel):
                     fresh = _Planner(ctx).plan(answer)
                     if _called(fresh) == "plan_tasks":
                         return fresh  # (else the answer names the partner: "paint car 2")
+                    asks = fresh.tool_calls[0]["args"] if _called(fresh) == "ask_user" else None
+                    if asks and PLACE_QUESTION_RE.match(asks["question"]):  # its own "how far?"
+                        carried = f"{asks['question']} (for {answer!r})"
+                        return (
+                            _answer("ask_user", {**asks, "question": carried})
+                            if len(carried) <= 300
+                            else fresh
+                        )
                 if HISTORY_RE.fullmatch(answer.lower()):  # most likely "never mind", so nothing is undone
                     last = ctx.get("last_change")
                     return _reply(
@@ -3900,8 +3910,8 @@ class RulesChatModel(BaseChatModel):
                     return _Planner(ctx).plan(answer)
                 asked = [m for m in conversation if isinstance(m, AIMessage)]
                 question = str(asked[-1].content) if asked else ""
-                if carried := CARRIED_RE.match(question):  # the command as an earlier answer completed it
-                    command = carried.group("command")
+                if carried := CARRIED_RE.match(question) or PLACE_CARRIED_RE.search(question):
+                    command = carried.group("command")  # an answer's own command, asked about in turn
                 if PLACE_QUESTION_RE.match(question):  # "How far, and which way?" -> "20 m ahead"
                     return placed_by_answer(ctx, command, answer)
                 forced = resolve_answer(answer, ctx, question)

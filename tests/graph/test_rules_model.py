@@ -3840,3 +3840,20 @@ def test_a_two_wheeler_with_no_place_is_asked_where_as_a_car_is():
         assert name == "ask_user" and args["question"].startswith("Where is it?"), (text, args)
     _, args = plan("add a yellow moped 12 m ahead", partners=TWO)
     assert args["tasks"][0]["instruction"].startswith("Place partner 13 (scooter, yellow) 12 m ahead"), args
+
+
+def test_a_new_command_given_as_an_answer_asks_its_own_how_far_and_takes_the_answer():
+    """'add a red truck 15 m behind us on the left' as the answer to 'how far to the left?' was
+    'I still do not know how far...', and its own answer '3 m' was then not understood."""
+    asked = "How far to the left? Say it in metres: '3 m'."
+    truck = "add a red truck 15 m behind us on the left"
+    name, args = _answered(
+        "add a black sedan 20 m ahead in the left lane", truck, question=asked, partners=TWO
+    )
+    assert (name, args["question"]) == ("ask_user", f"{asked} (for {truck!r})")
+    name, args = _answered(
+        "add a black sedan 20 m ahead in the left lane", "3 m", question=args["question"], partners=TWO
+    )
+    assert args["tasks"][0]["instruction"].startswith(
+        "Place partner 13 (truck, red) 15 m behind and 3 m to the left"
+    )
