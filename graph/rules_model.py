@@ -1504,7 +1504,9 @@ def _answer(name: str, args: dict) -> AIMessage:
 
 
 def _reply(text: str, about: Sequence[str] = ()) -> AIMessage:
-    return _answer("reply", {"text": text, "about": list(about)} if about else {"text": text})
+    """A plain answer; ``about``: the partners it is about, each once (one may be listed under two
+    meanings, as behind a building and taken out of the picture)."""
+    return _answer("reply", {"text": text, "about": list(dict.fromkeys(about))} if about else {"text": text})
 
 
 def cars_words(ids: Sequence[str]) -> str:
@@ -2652,10 +2654,14 @@ class _Planner:
                 left = length if way.endswith("left") else -length
             elif way:
                 ahead = -length if way in ("behind", "back") else length
-            elif ahead and left:
+            elif ahead and left:  # the words of the place being corrected, with the user's metres
+                along, side = (
+                    "ahead" if ahead > 0 else "behind",
+                    "to the left" if left > 0 else "to the right",
+                )
                 return _reply(
-                    "Which distance: ahead or to the side? Say 'no, 30 m ahead' or 'no, 3 m to the left'. "
-                    "Nothing was changed."
+                    f"Which distance: {along} or to the side? Say 'no, {_fmt(length)} m {along}' or "
+                    f"'no, {_fmt(length)} m {side}'. Nothing was changed."
                 )
             elif left:
                 left = math.copysign(length, left)
@@ -3413,6 +3419,20 @@ class _Planner:
                 "I can turn a partner to a heading ('face north', 'heading 90'), towards or away from our "
                 "car or another partner, or by degrees; not to face a place. Nothing was changed."
             )
+        if FACING_ASKED_RE.match(lowered) and ANY_PARTNER_RE.search(lowered) and not explicit_ids(lowered):
+            # "are any partners facing us?": every partner, not the one talked about last
+            yes = [p for p in self.partners if self.facing_verdict(p, facing, heading) == "yes: "]
+            named = next((name for name, deg in COMPASS.items() if deg == heading and " " not in name), None)
+            words = facing[1] if facing else named or f"{_fmt(heading)} degrees from north"
+            n = len(self.partners)
+            if not yes:
+                return _reply(f"No: none of the {n} partners faces {words}.")
+            listed, verb = "; ".join(self.label(p) for p in yes), "faces" if len(yes) == 1 else "face"
+            if re.search(r"\b(?:all|every|each)\b", lowered):  # "do all cars face north?": each of them
+                if len(yes) == n:
+                    return _reply(f"Yes: all {n} partners face {words}.", about=[p["id"] for p in yes])
+                return _reply(f"No: only {listed} {verb} {words}.", about=[p["id"] for p in yes])
+            return _reply(f"Yes: {listed} {verb} {words}.", about=[p["id"] for p in yes])
         if FACING_ASKED_RE.match(lowered):  # "does car 1 face north?": its heading, nothing turned
             asked = self.resolve(lowered, allow_all=False)
             if isinstance(asked, AIMessage):
@@ -3599,6 +3619,10 @@ class _Planner:
 WHICH_PARTNER = "Which partner do you mean:"
 CARRIED_RE = re.compile(r"Which partner do you mean for (['\"])(?P<command>.+?)\1:")
 """A 'which partner?' that carries the command an earlier answer completed ('move the truck 5 m forward')."""
+ANY_PARTNER_RE = re.compile(
+    r"\b(?:any|all|every|each)\b(?:\s+(?:of\s+)?(?:the\s+)?(?:partners?|cars?|vehicles?|ones?))?"
+)
+"""'are any partners facing us?', 'do all cars face north?': asked of every partner."""
 PLACE_CARRIED_RE = re.compile(r" \(for (['\"])(?P<command>.+?)\1\)$")
 """A 'how far?' that carries the command given as an answer to an earlier question."""
 NOTHING_RE = re.compile(r"\W*(?:neither|none|cancel|never ?mind|forget it|nothing|no)\b", re.I)

@@ -3538,7 +3538,13 @@ def test_a_distance_alone_with_nothing_to_correct_says_so():
     assert name == "reply" and args["text"].startswith("I can change a distance right after"), args
     both = [{**PLACED_8[0], "instruction": "Place partner 8 20 m ahead and 5 m to the right of the ego."}]
     name, args = plan("no, 30 m", partners=THREE, last_tasks=both, last_change_correctable=True)
-    assert name == "reply" and args["text"].startswith("Which distance: ahead or to the side?"), args
+    assert name == "reply" and args["text"].startswith(
+        "Which distance: ahead or to the side? Say 'no, 30 m ahead' or 'no, 30 m to the right'."
+    ), args
+    # a place behind: its own words ('no, 30 m ahead' moved it from behind us to ahead)
+    behind = [{**PLACED_8[0], "instruction": "Place partner 8 20 m behind and 3 m to the left of the ego."}]
+    name, args = plan("no, 30 m", partners=THREE, last_tasks=behind, last_change_correctable=True)
+    assert "Say 'no, 30 m behind' or 'no, 30 m to the left'." in args["text"], args
 
 
 def test_a_comparison_with_a_partner_that_fits_nothing_says_so():
@@ -3857,3 +3863,22 @@ def test_a_new_command_given_as_an_answer_asks_its_own_how_far_and_takes_the_ans
     assert args["tasks"][0]["instruction"].startswith(
         "Place partner 13 (truck, red) 15 m behind and 3 m to the left"
     )
+
+
+def test_a_partner_hidden_both_ways_is_counted_once():
+    """'how many partners are hidden?' said '2 of the 5' for car 12, behind a building and taken out."""
+    partners = [TWO[0], {**TWO[1], "shown": False}]
+    behind = {"ids": ["12"], "definition": "behind a building"}
+    name, args = plan("how many partners are hidden?", partners=partners, hidden=behind)
+    assert args["text"].startswith("1 of the 2 partners: "), args
+    assert args["about"] == ["12"]
+
+
+def test_any_or_all_partners_facing_a_way_is_asked_of_every_partner():
+    """'are any partners facing us?' answered for the one partner talked about last."""
+    faces = [{**PLACED_FIVE[0], "yaw_deg": 0}, {**PLACED_FIVE[1], "yaw_deg": 90}, *PLACED_FIVE[2:4]]
+    faces.append({**PLACED_FIVE[4], "yaw_deg": 0})  # car 3 behind us and car 4 ahead, both facing ahead
+    said = plan("are any partners facing us?", partners=faces, focus="4")[1]
+    assert (said["text"], said["about"]) == ("Yes: car 3 (silver truck) faces us.", ["3"])
+    said = plan("do all cars face away from us?", partners=faces)[1]["text"]
+    assert said == "No: only car 4 (white hatchback) faces away from us."
