@@ -182,7 +182,8 @@ QUESTION_RE = re.compile(
     r"|which way (?:is|are|does|do)|what(?:'?s| is) the heading of|what heading (?:is|does|has)"
     r"|how (?:transparent|opaque|see-through) (?:is|are)|what(?:'?s| is) the (?:opacity|transparency) of"
     r"|what opacity (?:is|does|has)|(?:what|which) direction (?:is|are|does|do)"
-    r"|how (?:is|are)(?=[^?]*\boriented\b))\b"
+    r"|how (?:is|are)(?=[^?]*\boriented\b)"
+    r"|how (?:big|large|long|wide|tall|high) (?:is|are)|what(?:'?s| is) the size of|what size (?:is|are))\b"
 )
 # the whole command is an undo or redo: a count in it can only be the number of steps
 HISTORY_RE = re.compile(
@@ -2002,6 +2003,10 @@ class _Planner:
             )
         if asked == "see_through":
             return "", f"{'is' if partner.get('see_through') else 'is not'} shown through the buildings"
+        if asked == "size":  # "how big is car 3?": the size its box has, or would have
+            size = " x ".join(f"{round(v, 1):g}" for v in partner.get("size_m") or [])
+            boxed = "boxed" if partner.get("boxed") else "not boxed yet"
+            return "", f"is {size} m (length x width x height; {boxed})" if size else "has no size known"
         if asked == "boxed":
             size = " x ".join(f"{round(v, 1):g}" for v in partner.get("size_m") or []) + " m"
             return "", f"is boxed ({size})" if partner.get("boxed") else "is not boxed"
@@ -2218,6 +2223,8 @@ class _Planner:
             ids = found
         if not ids:
             return None
+        if not set(ids) & set(self.ids):  # "what size is car 14?"
+            return self.no_such(ids)
         word = asked.group("word")
         kinds = {
             "how is": "heading",
@@ -2233,6 +2240,16 @@ class _Planner:
             "what's the transparency": "opacity",
             "what is the transparency": "opacity",
             "what opacity": "opacity",
+            "how big": "size",
+            "how large": "size",
+            "how long": "size",
+            "how wide": "size",
+            "how tall": "size",
+            "how high": "size",
+            "what's the size": "size",
+            "whats the size": "size",
+            "what is the size": "size",
+            "what size": "size",
             "how": "distance",
             "where": "where",
             "what model": "model",

@@ -3882,3 +3882,16 @@ def test_any_or_all_partners_facing_a_way_is_asked_of_every_partner():
     assert (said["text"], said["about"]) == ("Yes: car 3 (silver truck) faces us.", ["3"])
     said = plan("do all cars face away from us?", partners=faces)[1]["text"]
     assert said == "No: only car 4 (white hatchback) faces away from us."
+
+
+@pytest.mark.parametrize(
+    "text", ["how big is car 3?", "what size is car 3?", "how long is the silver truck?"]
+)
+def test_a_partners_size_is_answered(text):
+    """'how big is the motorbike?' was not understood."""
+    partners = [{**THREE[0], "size_m": [7.5, 2.5, 3.4], "boxed": True}, *THREE[1:]]
+    said = plan(text, partners=partners)[1]
+    assert said == {
+        "text": "Car 3 (silver truck) is 7.5 x 2.5 x 3.4 m (length x width x height; boxed).",
+        "about": ["3"],
+    }
