@@ -600,7 +600,7 @@ MODEL_PHRASES = tuple(
     re.compile(pattern)
     for pattern in (
         r"\b(?:use|try|pick|choose|take)\s+(?:the\s+|a\s+|an\s+)?(.+?)\s+(?:model|asset|mesh)\b",
-        rf"\bgive\s+{_SUBJECT}\s+(?:the\s+|a\s+|an\s+)?(.+?)\s+(?:model|asset|mesh)\b",
+        rf"\bgive\s+(?:{_SUBJECT}|(?:the|both|all)\s+(?:[a-z]+\s+)?[a-z]+?)\s+(?:the\s+|a\s+|an\s+)?(.+?)\s+(?:model|asset|mesh)\b",
         # "change car 3's model to a bus", "swap the model of car 4 for a van"
         rf"\b(?:model|asset|mesh)\s+(?:of\s+{_SUBJECT}\s+)?(?:to|for|with)"
         rf"\s+(?:a|an|the)\s+([a-z][a-z ]*?){_TO_END}",
@@ -611,7 +611,7 @@ MODEL_PHRASES = tuple(
         rf"\bshould\s+be\s+(?:a|an)\s+([a-z][a-z ]*?)(?:\s+model)?{_TO_END}",
         rf"\b(?:render|draw|show)\s+{_SUBJECT}\s+as\s+(?:a|an|the)\s+([a-z][a-z ]*?){_TO_END}",
         rf"\b(?:use|try|pick|choose)\s+(?:the\s+|a\s+|an\s+)([a-z][a-z ]*?)\s+(?:for|on)\s+"
-        rf"(?:{_SUBJECT}|{VEHICLE}\s*(?:#\s*)?\d+|the\s+[a-z ]+?){_TO_END}",
+        rf"(?:{_SUBJECT}|{VEHICLE}\s*(?:#\s*)?\d+|(?:the|both|all|all the|every)\s+[a-z ]+?){_TO_END}",
         # "make it a bit more see-through" is a degree, not a model
         rf"\b(?:make {_SUBJECT}|turn {_SUBJECT} into|replace {_SUBJECT} with|swap (?:it )?for)"
         rf"\s+(?:a|an|the)\s+{_NOT_A_DEGREE}"
@@ -3194,7 +3194,8 @@ class _Planner:
         if model and "define" not in handled:
             description = model.group(1).strip()
             # the partner is described outside the model's own words ("use the milk truck model for it")
-            outside = lowered[: model.start(1)] + " " + lowered[model.end(1) :]
+            before = re.sub(r"\b(?:the|an?)\s*$", "", lowered[: model.start(1)])  # its article is the model's
+            outside = before + " " + lowered[model.end(1) :]
             everyone = every_partner(outside) and not explicit_ids(outside) and not EXCEPT_RE.search(outside)
             targets = list(self.ids) if everyone else self.resolve(outside, allow_all=False)
             if isinstance(targets, AIMessage):

@@ -3895,3 +3895,18 @@ def test_a_partners_size_is_answered(text):
         "text": "Car 3 (silver truck) is 7.5 x 2.5 x 3.4 m (length x width x height; boxed).",
         "about": ["3"],
     }
+
+
+@pytest.mark.parametrize(
+    ("text", "ids", "model"),
+    [
+        ("give the van the jeep model", ["2"], "jeep"),
+        ("give both trucks the bus model", ["3", "5"], "bus"),
+        ("use the milk truck for both trucks", ["3", "5"], "milk truck"),  # asked which of all five
+    ],
+)
+def test_model_swaps_in_more_words(text, ids, model):
+    _, args = plan(text, partners=THREE, focus="7")
+    assert [t["instruction"] for t in args["tasks"]] == [
+        f"Use the '{model}' model for partner {i}." for i in ids
+    ]
