@@ -2284,15 +2284,33 @@ class _Planner:
         return _reply(self.about(ids, kind, colour, **aim), about=[i for i in ids if i in self.ids])
 
     # -- the intents
-    def repeated(self) -> AIMessage:
+    def repeated(self, lowered: str) -> AIMessage:
         """'again', 'once more', 'even more': the last change's steps again, when they add up (a move,
-        a turn, an opacity step); a change to a value done again changes nothing, and says so."""
+        a turn, an opacity step); a change to a value done again changes nothing, and says so. 'A bit
+        more' after '50% transparent' is a step more transparent."""
         last = self.ctx.get("last_tasks") or []
         if not last:
             return _reply("There is no change to do again yet. Nothing was changed.")
         if self.ctx.get("last_change_correctable") is False:
             return _reply("The last step was an undo or redo; say what to do again. Nothing was changed.")
         steps = [t for t in last if STEP_INSTRUCTION_RE.match(t["instruction"])]
+        set_opacity = [t for t in last if t["instruction"].startswith("Set the opacity of partner ")]
+        if not steps and set_opacity and re.search(r"\bmore\b", lowered):
+            step = (
+                0.1
+                if re.search(r"\b(?:a bit|a little|slightly|a touch|tiny bit|little bit)\b", lowered)
+                else 0.2
+            )
+            went = re.search(
+                r"opacity (\d+(?:\.\d+)?) -> (\d+(?:\.\d+)?)", str(self.ctx.get("last_change") or "")
+            )
+            way = (
+                "more opaque" if went and float(went.group(2)) > float(went.group(1)) else "more transparent"
+            )
+            steps = [
+                {**t, "instruction": f"Make partner {t['partner_id']} {way} by {_fmt(step)}."}
+                for t in set_opacity
+            ]
         if not steps:
             return _reply(
                 "Doing the last change again would change nothing: it set things to a value. 'Again' "
@@ -2537,7 +2555,7 @@ class _Planner:
         if CORRECTION_RE.fullmatch(lowered) and CORRECTING_WORD.search(lowered):
             return self.correct(lowered)
         if REPEAT_RE.fullmatch(lowered):  # "again", "even more": the last step once more
-            return self.repeated()
+            return self.repeated(lowered)
         if ALSO_RE.fullmatch(lowered) and ALSO_WORD.search(lowered):
             return self.correct(lowered, keep_last=True)
         if TAKE_BACK_RE.fullmatch(lowered):  # "hide car 5", "actually, don't": the change just made

@@ -3910,3 +3910,21 @@ def test_model_swaps_in_more_words(text, ids, model):
     assert [t["instruction"] for t in args["tasks"]] == [
         f"Use the '{model}' model for partner {i}." for i in ids
     ]
+
+
+def test_more_after_an_opacity_set_is_a_step_the_same_way():
+    """'make it 50% transparent', then 'a bit more': 'doing the last change again would change nothing'."""
+    last = [
+        {
+            "agent": "foreground_rendering",
+            "instruction": "Set the opacity of partner 7 to 0.5.",
+            "partner_id": "7",
+        }
+    ]
+    context = {"partners": TWO, "last_tasks": last, "last_change_correctable": True}
+    _, args = plan("a bit more", **context, last_change="car 7 (red suv): opacity 1.00 -> 0.50")
+    assert [t["instruction"] for t in args["tasks"]] == ["Make partner 7 more transparent by 0.1."]
+    _, args = plan("even more", **context, last_change="car 7 (red suv): opacity 0.20 -> 0.50")
+    assert [t["instruction"] for t in args["tasks"]] == ["Make partner 7 more opaque by 0.2."]
+    name, args = plan("again", **context, last_change="car 7 (red suv): opacity 1.00 -> 0.50")
+    assert name == "reply" and args["text"].startswith("Doing the last change again would change nothing")
