@@ -384,9 +384,11 @@ WHICH_VERB_RE = re.compile(
 )
 # "how many cars are behind us?", "how many partners are silver?"
 HOW_MANY_RE = re.compile(
-    r"^\s*(?P<how_many>how\s+many)\s+(?:of\s+the\s+)?(?P<such>[a-z]+\s+)?(?:cars?|partners?|vehicles?|ones?)\s+"
+    r"^\s*(?P<how_many>how\s+many)\s+(?:(?:of\s+the\s+)?(?P<such>[a-z]+\s+)?(?:cars?|partners?|vehicles?|ones?)\s+)?"
     r"(?:are|is)\s+(?:there\s+)?(?P<what>.+)$"
 )
+CAN_SEE_RE = re.compile(r"\b(?:can|do)\s+(?:i|we|you)\s+see\b")
+"""'how many cars can I see?', 'which ones do we see?': asked as 'are in view'."""
 DESCRIPTION_RE = re.compile(
     r"\b(?:the|both|either|an?|one|every|each|all(?:\s+the)?)\s+(?:other\s+)?(?!of\b)([a-z]+)(?:\s+([a-z]+))?"
 )
@@ -2053,7 +2055,7 @@ class _Planner:
         """The answer to a question about the partners ('where is car 3?', 'which cars are silver?'),
         or None when ``text`` is no question this can answer."""
         answer = self.question(text)
-        lowered = text.lower()
+        lowered = CAN_SEE_RE.sub("are in view", text.lower())
         which = (
             WHICH_RE.match(lowered)
             or EXTREME_RE.match(lowered)
@@ -2149,7 +2151,14 @@ class _Planner:
                     category not in (None, "car") and not MODEL_ASKED_RE.search(what),
                     lambda p: p.get("category") == category,
                 ),
-                (re.search(r"\bin view\b|\bvisible\b|\bseen\b", what), lambda p: bool(p.get("visible"))),
+                (
+                    re.search(r"\bin view\b|\bvisible\b|\bseen\b", what),
+                    lambda p: bool(p.get("visible")) and p.get("shown") is not False,
+                ),
+                (  # "how many partners are in the picture?": not those taken out of it
+                    re.search(r"\bin\s+(?:the\s+)?(?:picture|panorama|image)\b|\bdrawn\b", what),
+                    lambda p: p.get("shown") is not False,
+                ),
                 (
                     re.search(r"\bsee[- ]?through\b|\bthrough\b|\bx-?ray", what),
                     lambda p: bool(p.get("see_through")),

@@ -3928,3 +3928,12 @@ def test_more_after_an_opacity_set_is_a_step_the_same_way():
     assert [t["instruction"] for t in args["tasks"]] == ["Make partner 7 more opaque by 0.2."]
     name, args = plan("again", **context, last_change="car 7 (red suv): opacity 1.00 -> 0.50")
     assert name == "reply" and args["text"].startswith("Doing the last change again would change nothing")
+
+
+def test_counting_the_partners_in_the_picture_or_in_view_leaves_out_those_taken_out():
+    """'how many partners are in the picture?' after 'hide car 5' listed all five."""
+    partners = [{**p, "visible": True} for p in THREE]
+    partners[1], partners[2] = {**partners[1], "shown": False}, {**partners[2], "visible": False}
+    for text in ("how many partners are in the picture?", "how many are in the picture?"):
+        assert plan(text, partners=partners)[1]["about"] == ["3", "7", "2", "4"], text
+    assert plan("how many cars can I see?", partners=partners)[1]["about"] == ["3", "2", "4"]
