@@ -173,6 +173,8 @@ class DemoApp:
 
         try:
             self.check_model(model)
+            if session.pending and not self.graph.get_state(session.config).interrupts:
+                session.pending = None  # answered from elsewhere (another tab on this thread): a new command
             payload: Any = Command(resume=text) if session.pending else {"messages": [("user", text)]}
             session.pending = None
             stream = self.graph.stream(

@@ -206,12 +206,11 @@ def with_own_colours(summary: dict, scene: Scene, bank: Callable[[], Any]) -> di
     chosen = {p.id: p.asset for p in scene.partners if p.asset is not None}
     if not chosen:  # no bank to load
         return summary
-    entries = {asset: bank().get(asset) for asset in set(chosen.values())}
+    known = set(bank().ids)  # an asset an older session chose may be gone from this bank
+    entries = {asset: bank().get(asset) for asset in set(chosen.values()) if asset in known}
+    kept = {i: entries[a].name for i, a in chosen.items() if a in entries and not entries[a].recolourable}
     partners = [
-        {**p, "keeps_own_colours": entries[chosen[p["id"]]].name}
-        if p["id"] in chosen and not entries[chosen[p["id"]]].recolourable
-        else p
-        for p in summary["partners"]
+        {**p, "keeps_own_colours": kept[p["id"]]} if p["id"] in kept else p for p in summary["partners"]
     ]
     return {**summary, "partners": partners}
 

@@ -387,7 +387,7 @@ HOW_MANY_RE = re.compile(
     r"^\s*(?P<how_many>how\s+many)\s+(?:(?:of\s+the\s+)?(?P<such>[a-z]+\s+)?(?:cars?|partners?|vehicles?|ones?)\s+)?"
     r"(?:are|is)\s+(?:there\s+)?(?P<what>.+)$"
 )
-CAN_SEE_RE = re.compile(r"\b(?:can|do)\s+(?:i|we|you)\s+see\b")
+CAN_SEE_RE = re.compile(r"\b(?:can|do)\s+(?:i|we|you)\s+see\b(?!\s+(?:\w+\s+)?through\b)")
 """'how many cars can I see?', 'which ones do we see?': asked as 'are in view'."""
 DESCRIPTION_RE = re.compile(
     r"\b(?:the|both|either|an?|one|every|each|all(?:\s+the)?)\s+(?:other\s+)?(?!of\b)([a-z]+)(?:\s+([a-z]+))?"
@@ -515,8 +515,9 @@ UNFIT_RE = re.compile(
 # never the partners talked about last
 UNREAD_PLURAL_RE = re.compile(
     r"\bthe\s+(?!(?:other|same|last|next|new|nearest|closest|farthest|furthest|both|cars|partners|vehicles)\b)"
-    r"(?:[a-z-]+\s+){0,2}?"
-    r"(?:ones\b(?:\s+(?:on|in|with|without|that|which|who)\b[a-z ]*[a-z])?|[a-z]+-[a-z]+s\b)"
+    r"(?:(?:[a-z-]+\s+){1,2}?ones\b"  # "the broken ones"
+    r"|ones\s+(?:on\s+fire|(?:that|which|who|with|without)\b(?!\s+(?:you|we|i)\b)[a-z ]*[a-z])"  # "on fire"
+    r"|[a-z]+-[a-z]+s\b)"  # "the two-wheelers"
 )
 ORDINAL_WORDS = (
     "first",
@@ -1118,7 +1119,13 @@ FACE_ANOTHER_RE = re.compile(
 # "... to face car 1", "make the van face the black truck", "point car 3 at car 2": the partner faced
 AT_ANOTHER_RE = re.compile(
     r"\b(?:fac(?:e|es|ing)\s+(?:towards?\s+)?|point(?:s|ed|ing)?\b.*?\b(?:at|towards?)\s+)"
-    rf"(?P<other>(?:the\s+)?(?:[a-z]+\s+){{0,2}}?{VEHICLE}(?:\s*(?:#\s*)?\d+)?)\s*[.!?]*\s*$"
+    rf"(?P<other>(?:the\s+)?(?:(?!away\b|from\b|opposite\b|to\b)[a-z]+\s+){{0,2}}?{VEHICLE}(?:\s*(?:#\s*)?\d+)?)"
+    r"\s*[.!?]*\s*$"
+)
+# "turn car 4 to face away from car 3": no tool turns a partner that way
+AWAY_FROM_ANOTHER_RE = re.compile(
+    rf"\bfac(?:e|es|ing)\s+(?:away\s+from|opposite(?:\s+to)?)\s+(?:the\s+)?(?:[a-z]+\s+){{0,2}}?{VEHICLE}\b"
+    rf"|\b(?:back|backs)\s+to\s+(?:the\s+)?(?:[a-z]+\s+){{0,2}}?{VEHICLE}\b"
 )
 # "turn car 4 the same way as car 1": the partner whose way it takes
 AS_ANOTHER_RE = re.compile(
@@ -2208,6 +2215,8 @@ class _Planner:
         other = AT_ANOTHER_RE.search(lowered) or AS_ANOTHER_RE.search(lowered)
         if other and FACING_ASKED_RE.match(lowered):  # "is car 3 facing the same way as the van?"
             return self.faces_another(lowered, other)
+        if FACING_ASKED_RE.match(lowered) and ANY_PARTNER_RE.search(lowered) and orientation_words(lowered):
+            return None  # "are any of the cars facing us?": asked of every partner, in aim()
         asked = QUESTION_RE.match(lowered)
         if asked is None:
             return None
@@ -2304,7 +2313,11 @@ class _Planner:
             return _reply("The last step was an undo or redo; say what to do again. Nothing was changed.")
         steps = [t for t in last if STEP_INSTRUCTION_RE.match(t["instruction"])]
         set_opacity = [t for t in last if t["instruction"].startswith("Set the opacity of partner ")]
-        if not steps and set_opacity and re.search(r"\bmore\b", lowered):
+        if (
+            not steps
+            and set_opacity
+            and re.search(r"\b(?:even|a bit|a little|some)\s+more\b|^\W*more\b", lowered)
+        ):
             step = (
                 0.1
                 if re.search(r"\b(?:a bit|a little|slightly|a touch|tiny bit|little bit)\b", lowered)
@@ -3454,9 +3467,16 @@ class _Planner:
         as_another = re.search(
             r"\bsame\s+(?:way|direction|heading)\s+as\s+(?!us\b|me\b|our\b|the\s+ego\b)", way
         )
+        if AWAY_FROM_ANOTHER_RE.search(lowered):  # not away from us: a way no tool turns to
+            return _reply(
+                "I can turn a partner to face another partner or the same way as it, not away from it "
+                "('turn car 4 to face car 3', then 'turn it around'). Nothing was changed."
+            )
         other = AT_ANOTHER_RE.search(way) or AS_ANOTHER_RE.search(way)
         if other and FACING_ASKED_RE.match(lowered):  # "does car 4 face car 1?"
             return self.faces_another(lowered, other)
+        if other and said_again:  # "turn car 4 to face car 2, sorry, I mean face car 3"
+            return _reply("Say it again in one go ('turn car 4 to face car 3'). Nothing was changed.")
         if other:  # "turn car 4 to face car 1"
             return self.aim_at_another(lowered, way, other)
         if (facing is None and heading is None) or as_another:  # "turn car 4 to face the building"
@@ -3549,10 +3569,19 @@ class _Planner:
         if target not in self.ids:
             return self.no_such([target])
         start = len(lowered) - len(way) + other.start("other")
-        turned = self.resolve(lowered[:start])
+        subject = lowered[:start]
+        if not (explicit_ids(subject) or PRONOUN_RE.search(subject) or self.described(subject)):
+            # "point the camera at car 3": no partner to turn (the one talked about last is no guess)
+            return _reply(
+                f"Which partner should face car {target}? Say e.g. 'turn car 4 to face car {target}'. "
+                "Nothing was changed."
+            )
+        turned = self.resolve(subject)
         if isinstance(turned, AIMessage):
             return turned
-        turned = [i for i in (self.ids if turned == ["all"] else turned) if i != target] or turned
+        turned = [i for i in (self.ids if turned == ["all"] else turned) if i != target]
+        if not turned:
+            return _reply(f"Car {target} cannot be turned to face itself. Nothing was changed.")
         same = other.re is AS_ANOTHER_RE
         for ident in turned:
             if ident not in self.ids:
@@ -3665,7 +3694,7 @@ WHICH_PARTNER = "Which partner do you mean:"
 CARRIED_RE = re.compile(r"Which partner do you mean for (['\"])(?P<command>.+?)\1:")
 """A 'which partner?' that carries the command an earlier answer completed ('move the truck 5 m forward')."""
 ANY_PARTNER_RE = re.compile(
-    r"\b(?:any|all|every|each)\b(?:\s+(?:of\s+)?(?:the\s+)?(?:partners?|cars?|vehicles?|ones?))?"
+    r"\b(?:any|all|every|each)\s+(?:of\s+(?:the\s+)?)?(?:the\s+)?(?:partners?|cars?|vehicles?|ones?|of\s+them)\b"
 )
 """'are any partners facing us?', 'do all cars face north?': asked of every partner."""
 PLACE_CARRIED_RE = re.compile(r" \(for (['\"])(?P<command>.+?)\1\)$")
@@ -3820,10 +3849,10 @@ def specialist_call(agent: str, instruction: str, ctx: dict) -> tuple[str, dict]
                 "by_deg": -step if turned.group(2) == "anticlockwise" else step,
             }
         another = re.match(
-            r"\s*turn\b.*?\b(?P<how>to face|the same way as) partner (?P<other>\S+?)\.?\s*$", lowered
+            r"\s*turn\b.*?\b(?P<how>to face|the same way as) partner (?P<other>\S+?)\.?\s*$", text, re.I
         )
         if another:
-            way = "towards" if another.group("how") == "to face" else "same_as"
+            way = "towards" if another.group("how").lower() == "to face" else "same_as"
             return "turn_partner", {"partner_id": pid, way: another.group("other")}
         if re.match(r"\s*turn\b.*\bto\s+(?:heading|face)\b", lowered) and (aim := orientation_from(text)):
             return "turn_partner", {"partner_id": pid, **aim}

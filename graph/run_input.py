@@ -107,7 +107,9 @@ def check_run(graph: CompiledStateGraph, input: Any, config: Mapping[str, Any] |
                 "only Command(resume=answer) is taken, to answer a question the graph asked; "
                 f"changes come as messages, {EXAMPLE_INPUT}"
             )
-        answer = input.resume.get("answer") if isinstance(input.resume, Mapping) else input.resume
+        answer = input.resume
+        if isinstance(answer, Mapping):  # {"answer": text}, or LangGraph's {interrupt id: answer}
+            answer = answer.get("answer", next(iter(answer.values())) if len(answer) == 1 else None)
         if answer is None:
             raise InputError("Command(resume=...) needs the answer")
         if not isinstance(answer, str | int | float):
@@ -116,6 +118,8 @@ def check_run(graph: CompiledStateGraph, input: Any, config: Mapping[str, Any] |
                 f"not {type(answer).__name__}"
             )
         return None
+    if input is None and ((config or {}).get("configurable") or {}).get("checkpoint_id"):
+        return None  # LangGraph's replay or fork from a checkpoint (LangGraph Studio's time travel)
     if not isinstance(input, Mapping):
         raise InputError(
             f"the graph takes {EXAMPLE_INPUT} or Command(resume=answer), not {type(input).__name__}"

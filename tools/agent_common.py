@@ -246,10 +246,19 @@ def updated(partner: PartnerState, **fields: Any) -> PartnerState:
     return PartnerState.model_validate(data)
 
 
+SIZES_WITHOUT_A_MODEL_M = {
+    "motorbike": (2.2, 0.8, 1.4),
+    "scooter": (1.8, 0.7, 1.2),
+    "bicycle": (1.8, 0.6, 1.1),
+}
+"""Two-wheelers, which the bundled bank has no 3D model for: their typical length, width and height
+(m), so that their box is not a car's, and they are drawn as that box rather than as some car."""
+
+
 def model_for(bank, partner: PartnerState) -> str | None:
     """The asset a partner is drawn with: its chosen one, else the bank's best for its kind, else the
-    sedan for a partner of no known kind; None for a kind the bank has no model for (a motorbike),
-    which is drawn as its box rather than as some car."""
+    sedan (any other kind is drawn as a car); None for a two-wheeler the bank has no model for,
+    which is drawn as its box."""
     from chatstitch.asset_bank import select_asset
 
     if partner.asset is not None:
@@ -257,7 +266,7 @@ def model_for(bank, partner: PartnerState) -> str | None:
     found = select_asset(bank, partner.category).asset_id
     if found is not None:
         return found
-    return "sedan" if partner.category in ("", "car") else None
+    return None if partner.category in SIZES_WITHOUT_A_MODEL_M else "sedan"
 
 
 def no_model_words(partner: PartnerState) -> str:

@@ -18,6 +18,7 @@ from pydantic import Field, model_validator
 from chatstitch.errors import InputError
 from chatstitch.graph.scene import PartnerState, Scene
 from chatstitch.tools.agent_common import (
+    SIZES_WITHOUT_A_MODEL_M,
     AgentArgs,
     Env,
     as_partner,
@@ -227,15 +228,6 @@ def colour_fields(colour: str | None) -> dict:
     if named is None:
         raise InputError(f"{colour!r} is not a colour I know (try red, blue, white, silver or #rrggbb)")
     return {"color": named.name, "rgb": tuple(named.rgb)}
-
-
-SIZES_WITHOUT_A_MODEL_M = {
-    "motorbike": (2.2, 0.8, 1.4),
-    "scooter": (1.8, 0.7, 1.2),
-    "bicycle": (1.8, 0.6, 1.1),
-}
-"""Typical length, width and height (m) of kinds the bundled bank has no 3D model for, so that
-their box is not a car's."""
 
 
 def typical_size(env: Env, runtime: Any, category: str) -> dict:

@@ -824,8 +824,8 @@ def test_a_partner_turned_to_face_another_faces_it_and_one_turned_as_another_fac
     assert "already faces car 4 (black truck) (within 0 degrees); it was not turned" in again
     alike = _say(graph, "turn car 2 the same way as car 1", thread="face-another")["scene"].partner("2")
     assert (alike.yaw_deg, alike.heading_deg) == (pytest.approx(one.yaw_deg), None)
-    itself = _say(graph, "turn car 4 to face car 4", thread="face-another")
-    assert "car 4 cannot be turned towards itself" in itself["turn"].error
+    itself = _say(graph, "turn car 4 to face car 4", thread="face-another")["messages"][-1].content
+    assert itself == "Car 4 cannot be turned to face itself. Nothing was changed."
 
 
 def test_a_provider_model_without_its_api_key_is_one_line(monkeypatch):

@@ -3937,3 +3937,34 @@ def test_counting_the_partners_in_the_picture_or_in_view_leaves_out_those_taken_
     for text in ("how many partners are in the picture?", "how many are in the picture?"):
         assert plan(text, partners=partners)[1]["about"] == ["3", "7", "2", "4"], text
     assert plan("how many cars can I see?", partners=partners)[1]["about"] == ["3", "2", "4"]
+
+
+@pytest.mark.parametrize(
+    ("text", "start"),
+    [
+        ("point the camera at car 3", "Which partner should face car 3?"),  # not the one talked about last
+        ("turn car 4 to face away from car 3", "I can turn a partner to face another partner"),  # not towards
+        ("turn car 4 to face car 2, sorry, I mean face car 3", "Say it again in one go"),  # not cars 4 and 2
+        ("make car 4 face car 2, no, car 3", "Car 3 cannot be turned to face itself"),
+    ],
+)
+def test_a_turn_towards_another_partner_never_guesses_who_turns(text, start):
+    name, args = plan(text, partners=PLACED_FIVE, focus="4")
+    assert name == "reply" and args["text"].startswith(start), args
+
+
+def test_the_words_near_new_readings_keep_their_old_meaning():
+    """From the review: 'the ones you listed', 'at all', 'once more' after an opacity set."""
+    name, args = plan("make the ones you listed blue", partners=THREE, asked_about=["3", "5"])
+    assert (name, args.get("options")) == ("ask_user", ["car 3 (silver truck)", "car 5 (black truck)"]), args
+    name, args = plan("does the van face us at all?", partners=[{**THREE[3], "yaw_deg": 0}, *THREE[:3]])
+    assert args["about"] == ["2"], args
+    last = [
+        {
+            "agent": "foreground_rendering",
+            "instruction": "Set the opacity of partner 7 to 0.5.",
+            "partner_id": "7",
+        }
+    ]
+    name, args = plan("once more", partners=TWO, last_tasks=last, last_change_correctable=True)
+    assert name == "reply" and args["text"].startswith("Doing the last change again would change nothing")

@@ -156,7 +156,7 @@ def test_a_thread_given_by_with_config_takes_answers(graph):
     [
         ({"messages": [("user", None)]}, "content must be text, not NoneType"),
         ({"messages": [{"role": "user", "content": [{"type": "text", "text": None}]}]}, "has no text"),
-        (Command(resume={"x": "car 3"}), "needs the answer"),
+        (Command(resume={"x": "car 3", "y": "car 4"}), "needs the answer"),
         (Command(resume=["car 3"]), "not list"),
         (Command(graph=Command.PARENT, resume="car 3"), "only Command"),
     ],
@@ -165,3 +165,12 @@ def test_more_inputs_that_are_no_user_text_are_refused(graph, payload, words):
     _say(graph, "hello")
     with pytest.raises(InputError, match=words):
         graph.invoke(payload, THREAD)
+
+
+def test_a_replay_from_a_checkpoint_is_langgraphs_own_and_is_let_through(graph):
+    """LangGraph Studio's time travel runs ``invoke(None, config with checkpoint_id)``."""
+    _say(graph, "hello")
+    first = list(graph.get_state_history(THREAD))[-1]
+    graph.invoke(None, first.config)  # no InputError
+    with pytest.raises(InputError, match="not NoneType"):
+        graph.invoke(None, THREAD)

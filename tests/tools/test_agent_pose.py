@@ -23,3 +23,18 @@ from chatstitch.tools.agent_pose import facing_words
 )
 def test_facing_words(heading, yaw, words):
     assert facing_words(heading, yaw) == words
+
+
+def test_only_two_wheelers_are_drawn_as_their_box_other_kinds_the_bank_lacks_as_a_car():
+    """An 'ambulance' (a kind the bank lacks) was drawn as a sedan; a motorbike has no model."""
+    from chatstitch.asset_bank import AssetBank
+    from chatstitch.graph.scene import PartnerState
+    from chatstitch.tools.agent_common import model_for
+    from chatstitch.tools.pose import PartnerPosition
+
+    bank, place = AssetBank.default(), PartnerPosition.parse({"ego": [10.0, 0.0]})
+    kinds = {
+        k: model_for(bank, PartnerState(id="1", category=k, position=place))
+        for k in ("ambulance", "car", "motorbike", "van")
+    }
+    assert kinds == {"ambulance": "sedan", "car": "sedan", "motorbike": None, "van": "van"}
