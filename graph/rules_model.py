@@ -3932,9 +3932,14 @@ def specialist_call(agent: str, instruction: str, ctx: dict) -> tuple[str, dict]
 
 
 def plain_text(text: str) -> str:
-    """``text`` as the rules read it: NFKC ("car ３", a full-width digit, is car 3) and each run of
+    """``text`` as the rules read it: NFKC ("car ３", a full-width digit, is car 3), its lines as
+    clauses ("make car 3 red" / "hide car 5" is two commands, not "hide" for both) and each run of
     white space one space (a pasted message's blank lines made some patterns take minutes)."""
-    return " ".join(unicodedata.normalize("NFKC", text).split())
+    lines = [" ".join(line.split()) for line in unicodedata.normalize("NFKC", text).splitlines()]
+    out = ""
+    for line in filter(None, lines):
+        out += (" " if out[-1] in ".,;:!?" else ", ") + line if out else line
+    return out
 
 
 def _conversation(messages: Sequence[BaseMessage]) -> list[BaseMessage]:

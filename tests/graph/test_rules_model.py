@@ -8,7 +8,13 @@ import pytest
 from dialogue_runner import matches
 from langchain_core.messages import AIMessage, HumanMessage, SystemMessage, ToolMessage
 
-from chatstitch.graph.rules_model import RulesChatModel, explicit_ids, metric_distances, specialist_call
+from chatstitch.graph.rules_model import (
+    RulesChatModel,
+    explicit_ids,
+    metric_distances,
+    plain_text,
+    specialist_call,
+)
 from chatstitch.tools.agent_tasks import planner_tools
 
 FILES = [
@@ -3812,10 +3818,16 @@ def test_specialist_turns_towards_or_as_another_partner():
     )
 
 
-def test_white_space_is_read_as_one_space():
-    """A pasted message: its runs of blank lines and spaces made some patterns take minutes."""
-    assert plan("make   car 12\n\n\n  red", partners=TWO) == plan("make car 12 red", partners=TWO)
-    assert plan("car" + " " * 2000 + "x", partners=TWO)[0] == "reply"
+def test_white_space_is_read_as_one_space_and_lines_as_clauses():
+    """A pasted message: its runs of blank lines and spaces made some patterns take minutes, and
+    'make car 7 red' / 'hide car 12' on two lines hid both (the line break read as a space)."""
+    assert plan("make   car 12   red", partners=TWO) == plan("make car 12 red", partners=TWO)
+    _, args = plan("make car 7 red\n\n\n  hide car 12", partners=TWO)
+    assert [t["instruction"] for t in args["tasks"]] == [
+        "Paint partner 7 red.",
+        "Hide partner 12 from the picture.",
+    ]
+    assert plain_text("car" + " " * 2000 + "x\r\n") == "car x"
 
 
 def test_a_long_list_of_partners_is_read_without_backtracking_for_ever():
