@@ -62,7 +62,7 @@ from chatstitch.graph.state import (
 )
 from chatstitch.graph.titles import AGENT_TITLES
 from chatstitch.graph.tool_node import SerialToolNode
-from chatstitch.tools.agent_common import Env, apply_patch, cars_phrase, model_for, no_model_words
+from chatstitch.tools.agent_common import Env, apply_patch, cars_phrase, drawn_as_box, no_model_words
 from chatstitch.tools.agent_pose import facing_words
 from chatstitch.tools.agent_render import renderer_available, video_available
 from chatstitch.tools.agent_tasks import PLANNER_SCHEMAS, PlanArgs, planner_tools
@@ -206,8 +206,9 @@ def with_own_colours(summary: dict, scene: Scene, bank: Callable[[], Any]) -> di
     chosen = {p.id: p.asset for p in scene.partners if p.asset is not None}
     if not chosen:  # no bank to load
         return summary
-    known = set(bank().ids)  # an asset an older session chose may be gone from this bank
-    entries = {asset: bank().get(asset) for asset in set(chosen.values()) if asset in known}
+    assets = bank()
+    known = set(assets.ids)  # an asset an older session chose may be gone from this bank
+    entries = {asset: assets.get(asset) for asset in set(chosen.values()) if asset in known}
     kept = {i: entries[a].name for i, a in chosen.items() if a in entries and not entries[a].recolourable}
     partners = [
         {**p, "keeps_own_colours": kept[p["id"]]} if p["id"] in kept else p for p in summary["partners"]
@@ -992,7 +993,7 @@ class Agents:
                 if (everyone or p.id in changed_ids) and p.shown and not p.see_through
             ]
             bank, by_id = self.env.bank(runtime), {p.id: p for p in draft.partners}
-            boxed = [i for i in plain if model_for(bank, by_id[i]) is None]  # a motorbike: a box even so
+            boxed = [i for i in plain if drawn_as_box(bank, by_id[i])]  # a motorbike: a box even so
             plain = [i for i in plain if i not in boxed]
             if plain:
                 notes.append(

@@ -35,7 +35,7 @@ from langchain_core.outputs import ChatGeneration, ChatResult
 from langchain_core.utils.function_calling import convert_to_openai_tool
 
 from chatstitch.tools.agent_pose import FACING_TOLERANCE_DEG, MAX_OFFSET_M, facing_words
-from chatstitch.tools.pose import degrees_apart, wrap_deg_180
+from chatstitch.tools.pose import bearing_deg, degrees_apart, wrap_deg_180
 
 CONTEXT_RE = re.compile(r"<context>\s*(\{.*\})\s*</context>", re.S)
 NUM = r"[-+]?\d+(?:\.\d+)?"
@@ -1967,7 +1967,7 @@ class _Planner:
             heading = (ego_heading - yaw) % 360
         if yaw is None and heading is not None and ego_heading is not None:
             yaw = ego_heading - heading
-        towards = math.degrees(math.atan2(-xy[1], -xy[0])) if xy and any(xy) else None
+        towards = bearing_deg(xy, (0.0, 0.0)) if xy and any(xy) else None
         return heading, yaw, towards
 
     def facing_verdict(self, partner: dict, facing: tuple[dict, str] | None, heading: float | None) -> str:
@@ -3521,14 +3521,10 @@ class _Planner:
 
     def faces_another(self, lowered: str, other: re.Match) -> AIMessage:
         """The answer to 'does car 4 face car 1?' / 'is car 3 facing the same way as the van?'."""
-        faced = self.resolve(other.group("other"), allow_all=False)
-        if isinstance(faced, AIMessage) or len(faced) != 1 or faced[0] not in self.ids:
-            return faced if isinstance(faced, AIMessage) else self.no_such(faced[:1] or ["?"])
-        asked = self.resolve(lowered[: other.start("other")], allow_all=False)
-        if isinstance(asked, AIMessage) or len(asked) != 1 or asked[0] not in self.ids:
-            return asked if isinstance(asked, AIMessage) else self.no_such(asked[:1] or ["?"])
-        known = {p["id"]: p for p in self.partners}
-        partner, target = known[asked[0]], known[faced[0]]
+        target, partner = (self.one_known(t) for t in (other.group("other"), lowered[: other.start("other")]))
+        if isinstance(target, AIMessage) or isinstance(partner, AIMessage):
+            return target if isinstance(target, AIMessage) else partner
+        asked = [partner["id"]]
         _, yaw, _ = self.orientation_of(partner)
         same = other.re is AS_ANOTHER_RE
         a, b = self.label(partner), self.label(target)
@@ -3536,11 +3532,7 @@ class _Planner:
             aim, tolerance = self.orientation_of(target)[1], 22.5
         else:
             here, there = partner.get("ego_xy"), target.get("ego_xy")
-            aim = (
-                None
-                if not (here and there)
-                else math.degrees(math.atan2(there[1] - here[1], there[0] - here[0]))
-            )
+            aim = bearing_deg(here, there) if here and there else None
             tolerance = FACING_TOLERANCE_DEG
         if yaw is None or aim is None:
             return _reply(f"I cannot tell which way {a} faces.", about=asked)
@@ -3554,6 +3546,15 @@ class _Planner:
                 else f"No: {a} faces {off} degrees away from {b}."
             )
         return _reply(said, about=asked)
+
+    def one_known(self, text: str) -> dict | AIMessage:
+        """The one partner of the scene ``text`` names, else the question back or the reply."""
+        found = self.resolve(text, allow_all=False)
+        if isinstance(found, AIMessage):
+            return found
+        if len(found) != 1 or found[0] not in self.ids:
+            return self.no_such(found[:1] or ["?"])
+        return next(p for p in self.partners if p["id"] == found[0])
 
     def aim_at_another(self, lowered: str, way: str, other: re.Match) -> AIMessage | None:
         """The tasks of 'turn car 4 to face car 1' / 'point car 3 at the van' (towards another

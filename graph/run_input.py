@@ -64,10 +64,11 @@ def user_command(messages: Any) -> HumanMessage:
 
 def _message(item: Any, index: int, count: int) -> BaseMessage:
     where = f"message {index + 1} of {count}" if count > 1 else "the message"
-    content = item.get("content") if isinstance(item, Mapping) else None
-    if isinstance(item, tuple) and len(item) == 2:
-        content = item[1]
-    said = (isinstance(item, Mapping) and "content" in item) or (isinstance(item, tuple) and len(item) == 2)
+    if isinstance(item, Mapping) and "content" in item:
+        said, content = True, item["content"]
+    else:
+        said = isinstance(item, tuple) and len(item) == 2
+        content = item[1] if said else None
     if said and not isinstance(content, str | list):
         raise InputError(f"{where}: its content must be text, not {type(content).__name__}")
     try:
@@ -91,8 +92,8 @@ def check_run(graph: CompiledStateGraph, input: Any, config: Mapping[str, Any] |
     """Raise ``InputError`` for a run the graph cannot answer truly (see the module docstring).
 
     ``input``: ``{"messages": ...}`` whose last message is the user's text, or
-    ``Command(resume=answer)`` (whether a question is pending is :func:`resumes_nothing`'s to
-    say: it reads the thread's checkpoint). With the graph's own checkpointer the
+    ``Command(resume=answer)`` (whether a question is pending is :func:`check_against_thread`'s
+    to say: it reads the thread's checkpoint). With the graph's own checkpointer the
     config must name a ``thread_id`` (a host that brings its own saver, as LangGraph Server does,
     compiles without one and keeps its threads itself)."""
     saves_threads = graph.checkpointer is not None

@@ -11,9 +11,9 @@ from chatstitch.graph.scene import Scene
 from chatstitch.tools.agent_common import (
     AgentArgs,
     Env,
+    drawn_as_box,
     focus_op,
     make_tool,
-    model_for,
     no_model_words,
     patch,
     put_partner,
@@ -50,7 +50,7 @@ def make_tools(env: Env) -> list:
         selection = select_asset(bank, description)
         chosen = validate_asset_id(bank, asset_id) if asset_id else selection.asset_id
         if chosen is None:
-            if model_for(bank, partner) is None:  # "a blue motorbike": placed and boxed, drawn as its box
+            if drawn_as_box(bank, partner):  # "a blue motorbike": placed and boxed, drawn as its box
                 committed = (getattr(runtime, "state", None) or {}).get("scene")
                 placed_now = isinstance(committed, Scene) and committed.partner(partner.id) is None
                 said = (

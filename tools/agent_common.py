@@ -269,5 +269,11 @@ def model_for(bank, partner: PartnerState) -> str | None:
     return None if partner.category in SIZES_WITHOUT_A_MODEL_M else "sedan"
 
 
+def drawn_as_box(bank, partner: PartnerState) -> bool:
+    """Whether ``partner`` has no 3D model (a two-wheeler the bank lacks); decided by its kind first,
+    so a car costs no asset selection."""
+    return partner.category in SIZES_WITHOUT_A_MODEL_M and model_for(bank, partner) is None
+
+
 def no_model_words(partner: PartnerState) -> str:
     return f"the asset bank has no 3D model for a {partner.category}"

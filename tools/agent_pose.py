@@ -23,10 +23,10 @@ from chatstitch.tools.agent_common import (
     Env,
     as_partner,
     cars_phrase,
+    drawn_as_box,
     find_partner,
     focus_op,
     make_tool,
-    model_for,
     no_model_words,
     normalise_id,
     patch,
@@ -39,6 +39,7 @@ from chatstitch.tools.agent_common import (
 from chatstitch.tools.partners import load_partners
 from chatstitch.tools.pose import (
     PartnerPosition,
+    bearing_deg,
     degrees_apart,
     heading_to_ego_yaw,
     partner_to_ego,
@@ -322,7 +323,7 @@ def orientation(
     x, y, _ = partner_to_ego(scene.ego, position)
     if math.hypot(x, y) < 0.5:
         raise InputError("it would stand where our car is: give it a heading instead of facing us")
-    towards_ego = math.degrees(math.atan2(-y, -x))  # the yaw is counter-clockwise from our heading
+    towards_ego = bearing_deg((x, y), (0.0, 0.0))
     return {"yaw_deg": wrap_deg_180(towards_ego + (180 if facing == "away" else 0)), "heading_deg": None}
 
 
@@ -346,7 +347,7 @@ def as_another(
             raise InputError(
                 f"car {partner.id} and car {other.id} stand at the same place: give a heading instead"
             )
-        yaw = math.degrees(math.atan2(oy - y, ox - x))  # counter-clockwise from our heading
+        yaw = bearing_deg((x, y), (ox, oy))
         fields, how = {"yaw_deg": wrap_deg_180(yaw), "heading_deg": None}, f"to face {other.label()}"
     return fields, how, degrees_apart(yaw_now(scene, partner), yaw)
 
@@ -439,7 +440,7 @@ def make_tools(env: Env) -> list:
             partner = updated(existing, source=source, **fields)
         partner = locate(env, runtime, scene, partner)
         verb = "placed" if existing is None else "moved"
-        unmodelled = existing is None and model_for(env.bank(runtime), partner) is None
+        unmodelled = existing is None and drawn_as_box(env.bank(runtime), partner)
         summary = f"{verb} partner {ident} {partner.distance_m:.1f} m from the ego, {_where(partner)}"
         return summary, patch(
             put_partner(partner),

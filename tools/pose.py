@@ -140,6 +140,12 @@ def degrees_apart(a_deg: float, b_deg: float) -> float:
     return abs(wrap_deg_180(a_deg - b_deg))
 
 
+def bearing_deg(from_xy: Sequence[float], to_xy: Sequence[float]) -> float:
+    """The yaw (degrees, counter-clockwise from our heading, in the ego frame: x ahead, y left) that
+    points from ground point ``from_xy`` to ``to_xy``; towards our car when ``to_xy`` is (0, 0)."""
+    return math.degrees(math.atan2(to_xy[1] - from_xy[1], to_xy[0] - from_xy[0]))
+
+
 def wrap_deg_360(angle_deg: float) -> float:
     """``angle_deg`` wrapped to [0, 360)."""
     wrapped = math.fmod(angle_deg, 360.0)

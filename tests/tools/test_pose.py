@@ -14,6 +14,7 @@ from chatstitch.tools.pose import (
     MAX_PARTNER_RANGE_M,
     GeoPose,
     PartnerPosition,
+    bearing_deg,
     degrees_apart,
     ego_to_enu,
     ego_to_gps,
@@ -304,3 +305,11 @@ def test_degrees_apart_is_the_smaller_angle_between_two_directions(a, b, apart):
 
 def test_wrap_deg_180_keeps_180_and_never_gives_minus_180():
     assert [wrap_deg_180(a) for a in (180, -180, 540, -540, 0, -0.0, 190)] == [180, 180, 180, 180, 0, 0, -170]
+
+
+@pytest.mark.parametrize(
+    ("a", "b", "yaw"),
+    [((0, 0), (10, 0), 0), ((0, 0), (0, 5), 90), ((10, 0), (0, 0), 180), ((3, 4), (3, -1), -90)],
+)
+def test_bearing_deg_points_from_one_ground_point_to_another(a, b, yaw):
+    assert bearing_deg(a, b) == pytest.approx(yaw)
